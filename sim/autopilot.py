@@ -1,0 +1,158 @@
+"""Heading / altitude / speed holds onto the f16 fly-by-wire FCS commands.
+
+The f16 model has no autopilot; its FCS turns ``fcs/aileron-cmd-norm`` into a roll-rate demand
+(``p = aileron / 0.31821`` rad/s) and ``fcs/elevator-cmd-norm`` into a pitch-rate demand
+(``q = -elevator / 6.2`` rad/s; negative is nose up), each closed by the FCS's own PID. This
+module is the cascade on top, one loop per axis:
+
+- lateral: heading error -> turn rate ``psi_dot = k_psi * err`` -> coordinated bank
+  ``phi_cmd = atan(V psi_dot / g)`` (clipped to the bank limit and to the load-factor limit
+  ``acos(1 / n_max)``) -> roll rate ``p = k_phi e + k_i int(e)`` -> aileron. The integral is
+  needed because the f16 FCS yaw damper leaves ~2 deg of sideslip in a turn, whose dihedral
+  roll moment otherwise makes a P loop settle ~5 deg past the bank limit.
+- vertical: altitude error -> climb rate ``vz = k_h err`` -> flight-path angle
+  ``gamma_cmd = asin(vz / V)`` -> flight-path rate ``gamma_dot = k_g e + k_i int(e)`` -> load
+  factor ``n = (cos gamma + V gamma_dot / g) / cos phi`` (clipped to ``[-1, n_max]``) ->
+  body pitch rate ``q = g / V (n - cos gamma cos phi)`` -> elevator. The ``1 / cos phi`` term is
+  the turn compensation: a level turn at bank phi needs ``n = 1 / cos phi`` and
+  ``q = g / V sin phi tan phi`` without any altitude error building up first.
+- speed: PI on true-airspeed error around the trimmed throttle.
+- coordination: rudder feed-forward of the steady-turn yaw rate ``r = g sin(phi) / V``.
+
+Rate choice: the cascade runs at the 10 Hz control rate, not the 60 Hz physics rate. The FCS
+already closes the fast roll-rate and pitch-rate loops at the physics rate, so the outer loops
+here only have time constants of ~0.5 s (bank) and slower; measured on the f16 (see
+``tests/test_sim_flight.py`` and ``bench/README.md``), 10 Hz flies the same manoeuvres within the
+same tolerances as 60 Hz while leaving the physics as the dominant cost.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from mrtgn.sim.airframes import AirframeSpec
+from mrtgn.sim.frames import wrap_pi
+
+G_MPS2 = 9.80665
+
+
+@dataclass(frozen=True)
+class AutopilotCommand:
+    """What guidance asks for: a true heading (rad, clockwise from north), an altitude (m MSL),
+    a true airspeed (m/s) and optionally a tighter bank limit than the airframe's."""
+
+    heading_rad: float
+    alt_m: float
+    speed_mps: float
+    max_bank_rad: float | None = None
+
+
+@dataclass(frozen=True)
+class FcsCommand:
+    """Normalised FCS inputs written to JSBSim (``fcs/*-cmd-norm``)."""
+
+    aileron_norm: float
+    elevator_norm: float
+    rudder_norm: float
+    throttle_norm: float
+
+
+def _clip(value: float, low: float, high: float) -> float:
+    return low if value < low else high if value > high else value
+
+
+class Autopilot:
+    """The heading/altitude/speed cascade for one aircraft (state: two integrators)."""
+
+    def __init__(self, spec: AirframeSpec):
+        self.spec = spec
+        self.gains = spec.gains
+        # a level turn at the load-factor limit banks at most acos(1 / n_max)
+        self._load_bank_limit_rad = math.acos(1.0 / spec.max_load_factor_g)
+        self.reset()
+
+    def reset(self, trim_throttle_norm: float = 0.5) -> None:
+        """Clear the integrators; the throttle PI is centred on the trimmed throttle."""
+        self._trim_throttle_norm = trim_throttle_norm
+        self._gamma_integral_rad_s = 0.0
+        self._bank_integral_rad_s = 0.0
+        self._speed_integral_mps_s = 0.0
+
+    def bank_limit_rad(self, command: AutopilotCommand) -> float:
+        limit = min(self.spec.max_bank_rad, self._load_bank_limit_rad)
+        if command.max_bank_rad is not None:
+            limit = min(limit, command.max_bank_rad)
+        return limit
+
+    def update(self, state, command: AutopilotCommand, dt_s: float) -> FcsCommand:
+        """One control step: ``state`` is an :class:`~mrtgn.sim.aircraft.AircraftState`."""
+        g = self.gains
+        speed = max(state.speed_mps, 1.0)
+        roll = state.roll_rad
+
+        # lateral: heading -> turn rate -> bank -> roll rate -> aileron
+        heading_error = wrap_pi(command.heading_rad - state.yaw_rad)
+        turn_rate = _clip(
+            g.heading_to_turn_rate_per_s * heading_error,
+            -g.max_turn_rate_rad_s,
+            g.max_turn_rate_rad_s,
+        )
+        bank_limit = self.bank_limit_rad(command)
+        bank_cmd = _clip(math.atan(speed * turn_rate / G_MPS2), -bank_limit, bank_limit)
+        bank_error = bank_cmd - roll
+        if abs(bank_error) < g.bank_integral_window_rad:  # no wind-up during roll-ins
+            self._bank_integral_rad_s += bank_error * dt_s
+        roll_rate = _clip(
+            g.bank_to_roll_rate_per_s * bank_error
+            + g.bank_integral_per_s * self._bank_integral_rad_s,
+            -g.max_roll_rate_rad_s,
+            g.max_roll_rate_rad_s,
+        )
+        aileron = _clip(g.roll_rate_to_aileron_norm * roll_rate, -1.0, 1.0)
+
+        # vertical: altitude -> climb rate -> flight path -> load factor -> pitch rate -> elevator
+        climb_rate = _clip(
+            g.alt_to_climb_rate_per_s * (command.alt_m - state.z_m),
+            -g.max_descent_rate_mps,
+            g.max_climb_rate_mps,
+        )
+        gamma_cmd = _clip(
+            math.asin(_clip(climb_rate / speed, -1.0, 1.0)),
+            -g.max_flight_path_rad,
+            g.max_flight_path_rad,
+        )
+        gamma = math.asin(_clip(state.vz_mps / speed, -1.0, 1.0))
+        gamma_error = gamma_cmd - gamma
+        gamma_rate = g.gamma_to_pitch_rate_per_s * gamma_error + g.gamma_integral_per_s * (
+            self._gamma_integral_rad_s
+        )
+        cos_gamma = math.cos(gamma)
+        cos_roll = max(math.cos(roll), 0.2)  # past ~78 deg bank the 1/cos term is meaningless
+        load = (cos_gamma + speed * gamma_rate / G_MPS2) / cos_roll
+        load_limited = _clip(load, -1.0, self.spec.max_load_factor_g)
+        if load_limited == load:  # anti-windup: integrate only while the load is unsaturated
+            self._gamma_integral_rad_s += gamma_error * dt_s
+        pitch_rate = G_MPS2 / speed * (load_limited - cos_gamma * cos_roll)
+        elevator = _clip(-g.pitch_rate_to_elevator_norm * pitch_rate, -1.0, 1.0)
+
+        # speed: PI around the trimmed throttle
+        speed_error = command.speed_mps - state.speed_mps
+        throttle_raw = (
+            self._trim_throttle_norm
+            + g.speed_to_throttle_per_mps * speed_error
+            + g.speed_integral_per_mps_s * self._speed_integral_mps_s
+        )
+        throttle = _clip(throttle_raw, g.throttle_min_norm, g.throttle_max_norm)
+        if throttle == throttle_raw:
+            self._speed_integral_mps_s += speed_error * dt_s
+
+        # turn coordination: feed the steady-turn yaw rate r = g sin(phi) / V forward, so the
+        # FCS yaw damper does not fight the turn (computed from the bank, not the measured r, so
+        # the damper still damps the dutch roll)
+        turn_yaw_rate = G_MPS2 * math.sin(roll) / speed
+        rudder = _clip(-g.turn_yaw_rate_to_rudder_norm * turn_yaw_rate, -1.0, 1.0)
+
+        return FcsCommand(
+            aileron_norm=aileron, elevator_norm=elevator, rudder_norm=rudder, throttle_norm=throttle
+        )

@@ -1,0 +1,270 @@
+"""Guidance: goals -> :class:`AutopilotCommand`, as pure functions of aircraft states.
+
+A mission behaviour hands each aircraft one *goal* per control step; :func:`guide` turns it into
+a heading / altitude / speed command through one dispatch table (goal type -> law), then applies
+the minimum-altitude guard to every command. Nothing here touches JSBSim, so each law is tested on
+hand-computed geometry.
+
+Conventions: local ENU metres (x east, y north, z altitude MSL); headings are true headings,
+clockwise from north, ``heading = atan2(dx, dy)``. The unit vector of heading ``psi`` is
+``h = (sin psi, cos psi)`` and the unit vector to its right is ``(cos psi, -sin psi)``.
+
+Turn radius reminder for goal parameters: ``R = V^2 / (g tan(bank))``, ~3.7 km for an f16 at
+250 m/s and 60 deg bank, so orbit radii should be a few kilometres.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, Mapping, Union
+
+from mrtgn.sim.aircraft import AircraftState
+from mrtgn.sim.autopilot import AutopilotCommand
+from mrtgn.sim.frames import wrap_pi
+
+
+@dataclass(frozen=True)
+class GuidanceConfig:
+    """Gains of the guidance laws (shared by every aircraft)."""
+
+    formation_lookahead_m: float = 1500.0  # steer at the slot's track this far ahead of the slot
+    formation_speed_gain_per_s: float = 0.05  # speed += k * along-track error (m)
+    formation_max_speed_delta_mps: float = 60.0
+    orbit_convergence_gain: float = 2.0  # radial correction atan(k (d - R) / R)
+    pursuit_max_lead_s: float = 120.0  # cap on the predicted intercept time
+
+
+@dataclass(frozen=True)
+class FlyTo:
+    """Fly straight at a point (direct-to steering) at an altitude and speed."""
+
+    x_m: float
+    y_m: float
+    alt_m: float
+    speed_mps: float
+
+
+@dataclass(frozen=True)
+class HoldHeading:
+    """Hold a true heading, altitude and speed."""
+
+    heading_rad: float
+    alt_m: float
+    speed_mps: float
+
+
+@dataclass(frozen=True)
+class Formation:
+    """Keep a slot at an offset in the leader's heading frame (forward, right, up; metres).
+
+    Steering: head for the point ``formation_lookahead_m`` ahead of the slot along the leader's
+    heading (converges onto the slot's track without overshooting it). Speed: the base speed plus
+    ``k * along-track error`` (positive when the slot is ahead), clipped, so a follower that lags
+    catches up and one that is ahead falls back. Altitude: the leader's altitude + ``up_m``.
+    """
+
+    leader_id: int
+    forward_m: float
+    right_m: float
+    up_m: float
+    base_speed_mps: float
+
+
+@dataclass(frozen=True)
+class Pursue:
+    """Lead pursuit of a point moving at constant velocity: head for the predicted intercept
+    ``p + v t`` where ``|p + v t - own| = speed t``; pure pursuit when no intercept exists."""
+
+    target_x_m: float
+    target_y_m: float
+    target_vx_mps: float
+    target_vy_mps: float
+    alt_m: float
+    speed_mps: float
+
+
+@dataclass(frozen=True)
+class Orbit:
+    """Circle a (moving) centre at a radius, clockwise or counter-clockwise seen from above.
+
+    Vector field: at bearing ``theta`` from the centre and distance ``d``, the desired direction
+    relative to the centre is ``theta + s (pi/2 + atan(k (d - R) / R))`` with ``s = +1`` clockwise,
+    ``-1`` counter-clockwise (tangent on the circle, inward outside, outward inside). The centre's
+    velocity is added so the circle is flown relative to the moving point at ground speed
+    ``speed_mps``.
+    """
+
+    center_x_m: float
+    center_y_m: float
+    center_vx_mps: float
+    center_vy_mps: float
+    radius_m: float
+    alt_m: float
+    speed_mps: float
+    clockwise: bool
+
+
+@dataclass(frozen=True)
+class Weave:
+    """A decoy / defensive weave: ``heading = base + amplitude sin(2 pi t / period + phase)``,
+    with ``t`` the aircraft's own clock, so the manoeuvre is a pure function of the state."""
+
+    heading_rad: float
+    amplitude_rad: float
+    period_s: float
+    alt_m: float
+    speed_mps: float
+    phase_rad: float = 0.0
+
+
+Goal = Union[FlyTo, HoldHeading, Formation, Pursue, Orbit, Weave]
+
+DEFAULT_CONFIG = GuidanceConfig()
+
+
+def bearing_rad(from_x_m: float, from_y_m: float, to_x_m: float, to_y_m: float) -> float:
+    """True bearing (clockwise from north) from one point to another."""
+    return math.atan2(to_x_m - from_x_m, to_y_m - from_y_m)
+
+
+def _fly_to(goal: FlyTo, own: AircraftState, others, config: GuidanceConfig) -> AutopilotCommand:
+    heading = bearing_rad(own.x_m, own.y_m, goal.x_m, goal.y_m)
+    return AutopilotCommand(heading_rad=heading, alt_m=goal.alt_m, speed_mps=goal.speed_mps)
+
+
+def _hold_heading(goal: HoldHeading, own, others, config) -> AutopilotCommand:
+    return AutopilotCommand(
+        heading_rad=wrap_pi(goal.heading_rad), alt_m=goal.alt_m, speed_mps=goal.speed_mps
+    )
+
+
+def formation_slot(goal: Formation, leader: AircraftState) -> tuple[float, float, float]:
+    """(x, y, z) of the slot: leader + forward * h + right * r + up, h = leader heading."""
+    s, c = math.sin(leader.yaw_rad), math.cos(leader.yaw_rad)
+    x = leader.x_m + goal.forward_m * s + goal.right_m * c
+    y = leader.y_m + goal.forward_m * c - goal.right_m * s
+    return x, y, leader.z_m + goal.up_m
+
+
+def _formation(
+    goal: Formation, own: AircraftState, others: Mapping[int, AircraftState], config
+) -> AutopilotCommand:
+    try:
+        leader = others[goal.leader_id]
+    except KeyError:
+        raise LookupError(f"formation leader {goal.leader_id} is not an active aircraft") from None
+    slot_x, slot_y, slot_z = formation_slot(goal, leader)
+    s, c = math.sin(leader.yaw_rad), math.cos(leader.yaw_rad)
+    aim_x = slot_x + config.formation_lookahead_m * s
+    aim_y = slot_y + config.formation_lookahead_m * c
+    along_track_m = (slot_x - own.x_m) * s + (slot_y - own.y_m) * c  # > 0: slot is ahead
+    delta = config.formation_speed_gain_per_s * along_track_m
+    limit = config.formation_max_speed_delta_mps
+    delta = max(-limit, min(limit, delta))
+    return AutopilotCommand(
+        heading_rad=bearing_rad(own.x_m, own.y_m, aim_x, aim_y),
+        alt_m=slot_z,
+        speed_mps=goal.base_speed_mps + delta,
+    )
+
+
+def intercept_time_s(rx_m: float, ry_m: float, vx_mps: float, vy_mps: float, speed_mps: float):
+    """Smallest t > 0 with |r + v t| = speed t (r: target relative position), or None.
+
+    (v.v - s^2) t^2 + 2 (r.v) t + r.r = 0.
+    """
+    a = vx_mps * vx_mps + vy_mps * vy_mps - speed_mps * speed_mps
+    b = 2.0 * (rx_m * vx_mps + ry_m * vy_mps)
+    cc = rx_m * rx_m + ry_m * ry_m
+    if abs(a) < 1e-9:  # target as fast as the pursuer: linear equation
+        return -cc / b if b < 0 else None
+    disc = b * b - 4.0 * a * cc
+    if disc < 0:
+        return None
+    root = math.sqrt(disc)
+    candidates = [t for t in ((-b - root) / (2 * a), (-b + root) / (2 * a)) if t > 0]
+    return min(candidates) if candidates else None
+
+
+def _pursue(goal: Pursue, own: AircraftState, others, config: GuidanceConfig) -> AutopilotCommand:
+    rx, ry = goal.target_x_m - own.x_m, goal.target_y_m - own.y_m
+    t = intercept_time_s(rx, ry, goal.target_vx_mps, goal.target_vy_mps, max(own.speed_mps, 1.0))
+    if t is None:
+        t = 0.0  # no intercept: pure pursuit
+    t = min(t, config.pursuit_max_lead_s)
+    heading = math.atan2(rx + goal.target_vx_mps * t, ry + goal.target_vy_mps * t)
+    return AutopilotCommand(heading_rad=heading, alt_m=goal.alt_m, speed_mps=goal.speed_mps)
+
+
+def orbit_heading_rad(goal: Orbit, own: AircraftState, config: GuidanceConfig) -> float:
+    """Heading of the orbit vector field at ``own`` (see :class:`Orbit`)."""
+    dx, dy = own.x_m - goal.center_x_m, own.y_m - goal.center_y_m
+    d = math.hypot(dx, dy)
+    theta = math.atan2(dx, dy)  # bearing of own from the centre
+    sense = 1.0 if goal.clockwise else -1.0
+    rel = theta + sense * (
+        0.5 * math.pi + math.atan(config.orbit_convergence_gain * (d - goal.radius_m) / goal.radius_m)
+    )
+    ux, uy = math.sin(rel), math.cos(rel)
+    # ground velocity v_c + a u with |v_c + a u| = speed (a >= 0): fly the circle relative to
+    # the moving centre at the commanded ground speed
+    vcx, vcy = goal.center_vx_mps, goal.center_vy_mps
+    u_dot_v = ux * vcx + uy * vcy
+    disc = u_dot_v * u_dot_v - (vcx * vcx + vcy * vcy) + goal.speed_mps * goal.speed_mps
+    a = -u_dot_v + math.sqrt(disc) if disc > 0 else goal.speed_mps
+    return math.atan2(vcx + a * ux, vcy + a * uy)
+
+
+def _orbit(goal: Orbit, own: AircraftState, others, config: GuidanceConfig) -> AutopilotCommand:
+    return AutopilotCommand(
+        heading_rad=orbit_heading_rad(goal, own, config), alt_m=goal.alt_m, speed_mps=goal.speed_mps
+    )
+
+
+def _weave(goal: Weave, own: AircraftState, others, config) -> AutopilotCommand:
+    offset = goal.amplitude_rad * math.sin(2.0 * math.pi * own.time_s / goal.period_s + goal.phase_rad)
+    return AutopilotCommand(
+        heading_rad=wrap_pi(goal.heading_rad + offset), alt_m=goal.alt_m, speed_mps=goal.speed_mps
+    )
+
+
+GuidanceLaw = Callable[[Goal, AircraftState, Mapping[int, AircraftState], GuidanceConfig], AutopilotCommand]
+
+GUIDANCE_LAWS: dict[type, GuidanceLaw] = {
+    FlyTo: _fly_to,
+    HoldHeading: _hold_heading,
+    Formation: _formation,
+    Pursue: _pursue,
+    Orbit: _orbit,
+    Weave: _weave,
+}
+
+
+def guide(
+    goal: Goal,
+    own: AircraftState,
+    others: Mapping[int, AircraftState],
+    *,
+    min_alt_m: float,
+    config: GuidanceConfig = DEFAULT_CONFIG,
+) -> AutopilotCommand:
+    """The autopilot command for ``goal``; ``others`` maps agent id -> state (may include own).
+
+    Minimum-altitude guard, applied to every command: the commanded altitude is raised to
+    ``min_alt_m`` (altitude MSL; the caller passes terrain elevation + clearance).
+    Raises ``LookupError`` when a :class:`Formation` leader is not in ``others``.
+    """
+    try:
+        law = GUIDANCE_LAWS[type(goal)]
+    except KeyError:
+        raise TypeError(f"no guidance law for goal type {type(goal).__name__}") from None
+    command = law(goal, own, others, config)
+    if command.alt_m < min_alt_m:
+        command = AutopilotCommand(
+            heading_rad=command.heading_rad,
+            alt_m=min_alt_m,
+            speed_mps=command.speed_mps,
+            max_bank_rad=command.max_bank_rad,
+        )
+    return command
