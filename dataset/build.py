@@ -1,0 +1,163 @@
+"""``build_graphs``: raw trajectories -> graph folder (graphs, manifest, splits, normalisation).
+
+Each scenario is read, validated, featurised and written to ``<scenario_id>.npz`` atomically
+(optionally in ``workers`` processes). ``manifest.json`` is rewritten after every scenario with
+the source's content hash, so a killed run resumes where it stopped and a re-run skips every
+scenario whose source files (and the graph format version) are unchanged. A bad source is
+recorded as failed in the manifest, no graph file is written for it, and after the others are
+built the run raises one :class:`MrtgnError` naming the file and the problem (splits and
+normalisation are only written when every source built).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mrtgn.dataset.features import scenario_features
+from mrtgn.dataset.folder import MANIFEST, NORMALIZATION, SPLITS, read_manifest
+from mrtgn.dataset.graphs import GRAPH_FORMAT_VERSION, ScenarioGraph, load_scenario, save_scenario
+from mrtgn.dataset.normalization import NormalizationConfig, fit_normalization, write_normalization
+from mrtgn.dataset.raw import DenseScenario
+from mrtgn.dataset.sources import Source, source_format
+from mrtgn.dataset.splits import SplitConfig, make_splits, write_splits
+from mrtgn.errors import MrtgnError
+from mrtgn.io import atomic_write_json, file_hash, spec_hash
+from mrtgn.progress import NullProgress, Progress
+
+
+@dataclass(frozen=True)
+class BuildConfig:
+    source_format: str = "mrtgn"
+    """Key of :data:`mrtgn.dataset.sources.SOURCE_FORMATS`: ``mrtgn`` parquet or ``htid`` CSV."""
+    workers: int = 1
+    """Processes building scenarios in parallel (1 = in this process)."""
+    splits: SplitConfig = field(default_factory=SplitConfig)
+    normalization: NormalizationConfig = field(default_factory=NormalizationConfig)
+
+
+@dataclass(frozen=True)
+class BuildReport:
+    built: tuple[str, ...]
+    skipped: tuple[str, ...]
+    scenarios: int
+    edges: int
+    seconds: float
+
+
+def graph_from_dense(dense: DenseScenario, source_format_name: str) -> ScenarioGraph:
+    """Featurise a dense scenario (labels -1 wherever the agent is inactive)."""
+    feats = scenario_features(dense.time, dense.position, dense.velocity, dense.active, dense.yaw, dense.node_override)
+    labels = {name: _masked(getattr(dense, name), dense.active) for name in ("team", "intent", "phase", "role")}
+    return ScenarioGraph(
+        scenario_id=dense.scenario_id, time=dense.time, agent_ids=dense.agent_ids,
+        node_features=feats.node_features, edge_features=feats.edge_features, active=dense.active,
+        first_sample=feats.first_sample, source_format=source_format_name, **labels,
+    )
+
+
+def _masked(labels, active):
+    out = labels.copy()
+    out[~active] = -1
+    return out
+
+
+def source_hash(source: Source, fmt: str) -> str:
+    return spec_hash({"format": fmt, "version": GRAPH_FORMAT_VERSION,
+                      "files": {p.name: file_hash(p) for p in source.files}})
+
+
+def _build_one(source: Source, fmt: str, out_dir: Path, digest: str) -> dict:
+    """Build one scenario; returns its manifest entry (status ``failed`` with the reason on bad input)."""
+    entry = {"scenario_id": source.scenario_id, "source": source.path.name, "source_hash": digest}
+    try:
+        graph = graph_from_dense(source_format(fmt).read(source), fmt)
+    except MrtgnError as err:
+        return {**entry, "status": "failed", "reason": str(err)}
+    file = f"{source.scenario_id}.npz"
+    save_scenario(graph, out_dir / file)
+    return {**entry, "status": "ok", "file": file, "samples": graph.num_samples,
+            "agents": graph.num_agents, "edges": graph.num_edges}
+
+
+def build_graphs(
+    raw_dir: str | Path,
+    out_dir: str | Path,
+    config: BuildConfig = BuildConfig(),
+    progress: Progress = NullProgress(),
+) -> BuildReport:
+    """Build (or bring up to date) the graph folder ``out_dir`` from ``raw_dir``."""
+    start_s = time.perf_counter()
+    raw_dir, out_dir = Path(raw_dir), Path(out_dir)
+    fmt = source_format(config.source_format)
+    if not raw_dir.is_dir():
+        raise MrtgnError("raw trajectory folder does not exist", path=raw_dir)
+    sources = fmt.discover(raw_dir)
+    if not sources:
+        raise MrtgnError(f"no {config.source_format} trajectory files found", path=raw_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+    old = {e["scenario_id"]: e for e in read_manifest(out_dir)["scenarios"]}
+    current = {s.scenario_id for s in sources}
+    for sid, e in old.items():  # outputs of sources that no longer exist
+        if sid not in current and e.get("file") and (out_dir / e["file"]).exists():
+            (out_dir / e["file"]).unlink()
+    entries = {sid: e for sid, e in old.items() if sid in current}
+
+    digests = {s.scenario_id: source_hash(s, config.source_format) for s in sources}
+    todo = [s for s in sources if not _up_to_date(entries.get(s.scenario_id), digests[s.scenario_id], out_dir)]
+    skipped = tuple(sorted(current - {s.scenario_id for s in todo}))
+    if todo:  # the folder is unfinished until splits and statistics are rewritten at the end
+        for name in (SPLITS, NORMALIZATION):
+            (out_dir / name).unlink(missing_ok=True)
+    progress.start(len(todo), "building graphs")
+    for entry in _run(todo, config, out_dir, digests):
+        entries[entry["scenario_id"]] = entry
+        _write_manifest(out_dir, entries)
+        progress.advance(1, scenario=entry["scenario_id"], status=entry["status"])
+    _write_manifest(out_dir, entries)
+
+    failed = [e for e in entries.values() if e["status"] != "ok"]
+    if failed:
+        more = f" (and {len(failed) - 1} more bad source(s), see {out_dir / MANIFEST})" if len(failed) > 1 else ""
+        raise MrtgnError(failed[0]["reason"] + more)
+
+    ok_ids = sorted(entries)
+    splits = make_splits(ok_ids, config.splits)
+    write_splits(out_dir / SPLITS, splits)
+    progress.log(f"splits: {len(splits.train)} train / {len(splits.val)} val / {len(splits.test)} test")
+    train = (load_scenario(out_dir / entries[sid]["file"]) for sid in splits.train)
+    write_normalization(out_dir / NORMALIZATION, fit_normalization(train, config.normalization))
+    return BuildReport(
+        built=tuple(sorted(s.scenario_id for s in todo)), skipped=skipped, scenarios=len(ok_ids),
+        edges=sum(int(e["edges"]) for e in entries.values()), seconds=time.perf_counter() - start_s,
+    )
+
+
+def _up_to_date(entry: dict | None, digest: str, out_dir: Path) -> bool:
+    return (entry is not None and entry.get("status") == "ok" and entry.get("source_hash") == digest
+            and (out_dir / entry["file"]).exists())
+
+
+def _run(todo: list[Source], config: BuildConfig, out_dir: Path, digests: dict[str, str]):
+    """Yield manifest entries as scenarios finish (in a process pool when ``workers > 1``)."""
+    if config.workers <= 1 or len(todo) <= 1:
+        for s in todo:
+            yield _build_one(s, config.source_format, out_dir, digests[s.scenario_id])
+        return
+    # spawn: the parent may have imported torch (via the CLI); forking it is not safe.
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=config.workers, mp_context=ctx) as pool:
+        futures = [pool.submit(_build_one, s, config.source_format, out_dir, digests[s.scenario_id]) for s in todo]
+        for fut in as_completed(futures):
+            yield fut.result()
+
+
+def _write_manifest(out_dir: Path, entries: dict[str, dict]) -> None:
+    atomic_write_json(out_dir / MANIFEST, {
+        "format_version": GRAPH_FORMAT_VERSION,
+        "scenarios": [entries[k] for k in sorted(entries)],
+    })

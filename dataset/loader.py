@@ -1,0 +1,148 @@
+"""Training windows (docs/architecture.md section 3): the only dataset module that imports torch.
+
+:class:`WindowLoader` groups ``batch_size`` scenarios (padded to the group's largest N and T) and
+yields their consecutive windows ``[0, L), [L, 2L), ...`` for truncated back-propagation through
+time, ``reset=True`` on the first window of each group. :func:`stream` yields one sample at a
+time (B = 1, L = 1). Both build every batch with the same function (:func:`_window`), so a
+scenario's samples are identical in both views.
+
+Features are normalised with the dataset's :class:`~mrtgn.dataset.normalization.Normalization`
+(fitted on the training split, applied identically to every split) and then zeroed where the
+entry is not observed: a node not observed under the protocol, an edge with an unobserved end,
+a self-edge, and all padding. Labels are -1 there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Iterator, Sequence
+
+import numpy as np
+import torch
+
+from mrtgn.dataset.graphs import ScenarioGraph
+from mrtgn.dataset.normalization import Normalization
+from mrtgn.dataset.protocols import observation_mask
+
+LABELS: tuple[str, ...] = ("team", "intent", "phase", "role")
+
+
+@dataclass
+class WindowBatch:
+    """B scenarios x L samples x N agents (padded); see docs/architecture.md section 3."""
+
+    node_features: torch.Tensor  # (B, L, N, 10) float32, normalised, 0 where not observed
+    edge_features: torch.Tensor  # (B, L, N, N, 11) float32, normalised, 0 where an end is not observed
+    observed: torch.Tensor  # (B, L, N) bool: active and visible under the protocol
+    team: torch.Tensor  # (B, L, N) int64, -1 where not observed
+    intent: torch.Tensor  # (B, L, N) int64
+    phase: torch.Tensor  # (B, L, N) int64
+    role: torch.Tensor  # (B, L, N) int64
+    valid_time: torch.Tensor  # (B, L) bool: False past a scenario's end
+    reset: torch.Tensor  # (B,) bool: first window of a scenario group
+    time_index: torch.Tensor  # (B, L) int64: sample index t, -1 for time padding
+    agent_ids: torch.Tensor  # (B, N) int64, -1 for padding agents
+    scenario_ids: list[str]
+
+    def to(self, device: torch.device | str) -> "WindowBatch":
+        moved = {f.name: getattr(self, f.name) for f in fields(self)}
+        for name, value in moved.items():
+            if isinstance(value, torch.Tensor):
+                moved[name] = value.to(device)
+        return WindowBatch(**moved)
+
+
+@dataclass(frozen=True)
+class _Prepared:
+    scenario: ScenarioGraph
+    observed: np.ndarray  # (T, N) bool
+
+
+def _prepare(scenarios: Sequence[ScenarioGraph], observe: str) -> list[_Prepared]:
+    return [_Prepared(sc, observation_mask(sc, observe)) for sc in scenarios]
+
+
+def _window(group: Sequence[_Prepared], norm: Normalization, t0: int, length: int, n_max: int,
+            reset: bool) -> WindowBatch:
+    """Samples ``[t0, t0 + length)`` of every scenario of ``group``, padded to (length, n_max)."""
+    b = len(group)
+    nodes = np.zeros((b, length, n_max, 10), dtype=np.float32)
+    edges = np.zeros((b, length, n_max, n_max, 11), dtype=np.float32)
+    observed = np.zeros((b, length, n_max), dtype=bool)
+    labels = {name: np.full((b, length, n_max), -1, dtype=np.int64) for name in LABELS}
+    valid_time = np.zeros((b, length), dtype=bool)
+    time_index = np.full((b, length), -1, dtype=np.int64)
+    agent_ids = np.full((b, n_max), -1, dtype=np.int64)
+    for k, prep in enumerate(group):
+        sc = prep.scenario
+        n = sc.num_agents
+        agent_ids[k, :n] = sc.agent_ids
+        t1 = min(t0 + length, sc.num_samples)
+        if t1 <= t0:
+            continue
+        span = t1 - t0
+        obs = prep.observed[t0:t1]  # (span, n)
+        pair = obs[:, :, None] & obs[:, None, :] & ~np.eye(n, dtype=bool)  # (span, n, n)
+        nodes[k, :span, :n] = norm.apply_nodes(sc.node_features[t0:t1]) * obs[..., None]
+        edges[k, :span, :n, :n] = norm.apply_edges(sc.edge_features[t0:t1]) * pair[..., None]
+        observed[k, :span, :n] = obs
+        for name in LABELS:
+            labels[name][k, :span, :n] = np.where(obs, getattr(sc, name)[t0:t1], -1)
+        valid_time[k, :span] = True
+        time_index[k, :span] = np.arange(t0, t1)
+    return WindowBatch(
+        node_features=torch.from_numpy(nodes), edge_features=torch.from_numpy(edges),
+        observed=torch.from_numpy(observed), **{name: torch.from_numpy(v) for name, v in labels.items()},
+        valid_time=torch.from_numpy(valid_time), reset=torch.full((b,), reset, dtype=torch.bool),
+        time_index=torch.from_numpy(time_index), agent_ids=torch.from_numpy(agent_ids),
+        scenario_ids=[p.scenario.scenario_id for p in group],
+    )
+
+
+class WindowLoader:
+    """Windows of ``window`` samples over groups of ``batch_size`` scenarios.
+
+    Each pass (``iter``) is one epoch. With ``shuffle`` the scenario order of epoch e is the
+    permutation of ``default_rng([seed, e])``, so the same seed gives the same sequence of
+    epochs; without it, the given order. Groups are consecutive chunks of that order (the last
+    may be smaller); within a group the windows come in time order.
+    """
+
+    def __init__(self, scenarios: Sequence[ScenarioGraph], normalization: Normalization, window: int = 20,
+                 batch_size: int = 16, observe: str = "full", shuffle: bool = True, seed: int = 0):
+        if window < 1 or batch_size < 1:
+            raise ValueError(f"window and batch_size must be >= 1, got {window}, {batch_size}")
+        self.window = window
+        self.batch_size = batch_size
+        self.shuffle = shuffle
+        self.seed = seed
+        self.normalization = normalization
+        self.epoch = 0
+        self._prepared = _prepare(scenarios, observe)
+
+    def _groups(self, epoch: int) -> list[list[_Prepared]]:
+        order = np.arange(len(self._prepared))
+        if self.shuffle:
+            order = np.random.default_rng([self.seed, epoch]).permutation(len(self._prepared))
+        items = [self._prepared[i] for i in order]
+        return [items[i:i + self.batch_size] for i in range(0, len(items), self.batch_size)]
+
+    def __len__(self) -> int:
+        """Batches in the next epoch."""
+        return sum(-(-max(p.scenario.num_samples for p in g) // self.window) for g in self._groups(self.epoch))
+
+    def __iter__(self) -> Iterator[WindowBatch]:
+        groups = self._groups(self.epoch)
+        self.epoch += 1
+        for group in groups:
+            t_max = max(p.scenario.num_samples for p in group)
+            n_max = max(p.scenario.num_agents for p in group)
+            for t0 in range(0, t_max, self.window):
+                yield _window(group, self.normalization, t0, self.window, n_max, reset=t0 == 0)
+
+
+def stream(scenario: ScenarioGraph, normalization: Normalization, observe: str = "full") -> Iterator[WindowBatch]:
+    """One scenario sample by sample: WindowBatch with B = 1, L = 1, ``reset`` on the first."""
+    (prep,) = _prepare([scenario], observe)
+    for t in range(scenario.num_samples):
+        yield _window([prep], normalization, t, 1, scenario.num_agents, reset=t == 0)
