@@ -102,9 +102,58 @@ def main(
 
 # --- dataset stage: build-graphs ---------------------------------------------------------------
 
+
+@app.command("build-graphs")
+@cli_errors
+def build_graphs_command(
+    raw_dir: Annotated[Path, typer.Argument(help="Folder of raw trajectories (mrtgn parquet or published CSVs).")],
+    out: Annotated[Path, typer.Option("--out", help="Graph folder to write; run again to update it (unchanged sources are skipped).")],
+    source_format: Annotated[str, typer.Option("--format", help="Raw format: mrtgn (simulator parquet) or htid (published CSVs).")] = "mrtgn",
+    workers: Annotated[int, typer.Option("--workers", min=1, help="Processes building scenarios in parallel.")] = 1,
+    split_seed: Annotated[int, typer.Option("--split-seed", help="Seed of the 70/15/15 scenario-level split.")] = 0,
+) -> None:
+    """Build fully connected temporal interaction graphs, splits and normalisation statistics."""
+    from mrtgn.dataset.build import BuildConfig, build_graphs
+    from mrtgn.dataset.splits import SplitConfig
+
+    config = BuildConfig(source_format=source_format, workers=workers, splits=SplitConfig(seed=split_seed))
+    with progress_bar() as bar:
+        report = build_graphs(raw_dir, out, config, progress=RichBar(bar))
+    typer.echo(f"{report.scenarios} scenario(s), {report.edges} directed edges: {len(report.built)} built, "
+               f"{len(report.skipped)} unchanged, {report.seconds:.1f} s -> {out}")
+
+
 # --- model stage: train --------------------------------------------------------------------------
 
 # --- eval stage: evaluate, experiment --------------------------------------------------------------
+
+# experiment
+
+
+@app.command("experiment")
+@cli_errors
+def experiment_command(
+    spec: Annotated[Path, typer.Argument(help="Experiment spec (TOML), e.g. scenarios/experiments/small.toml.")],
+    out: Annotated[Path, typer.Option("--out", help="Study folder; run again into the same folder to resume.")],
+    epochs: Annotated[Optional[int], typer.Option("--epochs", help="Override [train] epochs (e.g. a short CPU run).")] = None,
+    device: Annotated[Optional[str], typer.Option("--device", help="Override [train] device (cpu, cuda).")] = None,
+) -> None:
+    """Run a whole study: train every model, ablation and K over the seeds, evaluate each run under
+    every protocol, write results.csv and REPORT.md. Finished jobs are never redone."""
+    import shlex
+
+    from mrtgn.eval.experiment import run_experiment
+
+    command = " ".join(["mrtgn experiment", shlex.quote(str(spec)), "--out", shlex.quote(str(out)),
+                        *([] if epochs is None else ["--epochs", str(epochs)]),
+                        *([] if device is None else ["--device", shlex.quote(device)])])
+    with progress_bar() as bar:
+        result = run_experiment(spec, out, epochs=epochs, device=device, command=command,
+                                progress=RichBar(bar), job_progress=RichBar(bar))
+    typer.echo(f"{len(result.ran)} job(s) run, {len(result.skipped)} already done")
+    typer.echo(f"report: {result.report}")
+    typer.echo(f"results: {result.results_csv}")
+
 
 # --- pipeline: the README's main job -------------------------------------------------------------
 
