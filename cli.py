@@ -127,6 +127,31 @@ def build_graphs_command(
 
 # --- eval stage: evaluate, experiment --------------------------------------------------------------
 
+# evaluate
+
+
+@app.command("evaluate")
+@cli_errors
+def evaluate_command(
+    run_dirs: Annotated[list[Path], typer.Argument(metavar="RUN_DIR...", help="Run folder(s) written by train; several are compared.")],
+    data: Annotated[Path, typer.Option("--data", help="Graph folder written by build-graphs.")],
+    split: Annotated[str, typer.Option("--split", help="Scenarios to score: train, val, test or all.")] = "test",
+    observe: Annotated[str, typer.Option("--observe", help="Observation protocol: full or from-phase-2.")] = "full",
+    out: Annotated[Optional[Path], typer.Option("--out", help="Output folder (default RUN_DIR/eval/<split>-<observe>/).")] = None,
+) -> None:
+    """Score runs: TA/IP accuracy overall and by phase, ECS / TTSS@3, roles; writes metrics.json,
+    predictions.parquet, plots and summary.md (plus one comparison table for several runs)."""
+    from mrtgn.eval.evaluate import evaluate_runs
+
+    with progress_bar() as bar:
+        result = evaluate_runs(run_dirs, data, split=split, observe=observe, out_dir=out, progress=RichBar(bar))
+    typer.echo(result.table, nl=False)
+    for folder in result.out_dirs:
+        typer.echo(f"results: {folder}")
+    if result.comparison_dir is not None:
+        typer.echo(f"comparison: {result.comparison_dir}")
+
+
 # experiment
 
 

@@ -1,0 +1,511 @@
+"""``mrtgn evaluate``: score trained runs on a graph folder's split and write the results.
+
+:func:`evaluate_run` predicts every scenario of the split with a run's best checkpoint
+(``Run.predict_scenario``, docs/architecture.md section 5), pairs the predictions with the
+ScenarioGraph labels (:class:`~mrtgn.eval.metrics.ScenarioResult`) and writes into ``out_dir``
+(default ``RUN_DIR/eval/<split>-<observe>/``)::
+
+    metrics.json          every score (keys documented in eval/README.md and evaluate_run)
+    predictions.parquet   one row per scenario x sample x active agent
+    summary.md            the headline, phase and early tables in markdown
+    confusion.png, accuracy_vs_samples.png, ecs_cumulative.png, ttss_heatmap.png,
+    role_usage.png        (the last only for models with role prototypes)
+    cache/<scenario>.npz  per-scenario predictions: a killed evaluation resumes from here
+
+Resuming: each scenario's predictions are cached atomically under a key made of the checkpoint's
+hash, the graph file's hash and the protocol; a rerun reuses matching entries and recomputes the
+rest, so nothing is lost or counted twice. The final files are written only after every scenario
+is scored, each atomically.
+
+:func:`compare_runs` evaluates several runs the same way and writes one comparison table
+(``comparison.md`` / ``comparison.json``) plus the per-model plots side by side.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import pandas as pd
+
+from mrtgn.errors import MrtgnError
+from mrtgn.eval import early, metrics, plots, roles
+from mrtgn.eval.metrics import ScenarioResult
+from mrtgn.io import atomic_path, atomic_write_json, atomic_write_text, file_hash
+from mrtgn.labels import INTENT_NAMES, ROLE_NAMES
+from mrtgn.model.runfolder import code_version
+from mrtgn.progress import NullProgress, Progress
+
+SPLITS: tuple[str, ...] = ("train", "val", "test", "all")
+EARLY_K = 3
+CACHE_VERSION = 1
+
+
+@dataclass(frozen=True)
+class EvalTarget:
+    """What to evaluate: split and observation protocol, validated up front."""
+
+    split: str = "test"
+    observe: str = "full"
+
+    def __post_init__(self) -> None:
+        from mrtgn.dataset.protocols import PROTOCOLS
+
+        if self.split not in SPLITS:
+            raise MrtgnError(f"unknown split {self.split!r} (known: {', '.join(SPLITS)})", field="split")
+        if self.observe not in PROTOCOLS:
+            raise MrtgnError(
+                f"unknown observation protocol {self.observe!r} (known: {', '.join(PROTOCOLS)})", field="observe"
+            )
+
+    @property
+    def name(self) -> str:
+        return f"{self.split}-{self.observe}"
+
+
+def default_out_dir(run_dir: str | Path, target: EvalTarget) -> Path:
+    return Path(run_dir) / "eval" / target.name
+
+
+# --- loading -------------------------------------------------------------------------------------
+
+
+def _load_run(run_dir: Path) -> Any:
+    from mrtgn.model import load_run
+
+    if not run_dir.is_dir():
+        raise MrtgnError("run folder not found", path=run_dir)
+    best = run_dir / "checkpoints" / "best.pt"
+    if not best.is_file():
+        raise MrtgnError("no checkpoint (checkpoints/best.pt missing): train the run first", path=run_dir,
+                         field="checkpoints/best.pt")
+    return load_run(run_dir)
+
+
+def _scenarios(graph_dir: Path, target: EvalTarget) -> list[Any]:
+    from mrtgn.dataset import load_graphs
+
+    dataset = load_graphs(graph_dir)
+    scenarios = list(dataset) if target.split == "all" else list(dataset.split(target.split))
+    if not scenarios:
+        raise MrtgnError(f"split {target.split!r} has no scenarios", path=graph_dir, field=target.split)
+    return scenarios
+
+
+def check_compatible(run: Any, scenario: Any, run_dir: Path) -> None:
+    """The data must carry the features (names and dims) and the intents the run was trained
+    on, as recorded in the run's dataset fingerprint (``run.json`` ``dataset``)."""
+    where = scenario.path or scenario.scenario_id
+    trained = run.info["dataset"]
+    if list(scenario.intent_names) != list(trained["intent_names"]):
+        raise MrtgnError(f"intent set {list(scenario.intent_names)} differs from the run's "
+                         f"{list(trained['intent_names'])} (run {run_dir})", path=where, field="intent_names")
+    for kind, names, dim in (("node", scenario.node_feature_names, scenario.node_features.shape[-1]),
+                             ("edge", scenario.edge_feature_names, scenario.edge_features.shape[-1])):
+        want = list(trained[f"{kind}_features"])
+        if list(names) != want or dim != len(want):
+            raise MrtgnError(f"{dim} {kind} features {list(names)} do not match the run's {len(want)} {want} "
+                             f"(run {run_dir})", path=where, field=f"{kind}_features")
+
+
+# --- predictions -> ScenarioResult, with a resumable cache -------------------------------------------
+
+
+_PRED_FIELDS = ("team_pred", "intent_pred", "intent_prob", "role_probs", "observed")
+
+
+def _predict_cached(run: Any, scenario: Any, observe: str, cache_dir: Path, key: str) -> dict[str, np.ndarray | None]:
+    path = cache_dir / f"{scenario.scenario_id}.npz"
+    if path.is_file():
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                if str(data["key"]) == key:
+                    return {f: (data[f] if f in data.files else None) for f in _PRED_FIELDS}
+        except (OSError, ValueError, KeyError):
+            pass  # a damaged cache entry is recomputed
+    pred = run.predict_scenario(scenario, observe=observe)
+    arrays = {f: getattr(pred, f) for f in _PRED_FIELDS}
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, key=np.array(key), **{f: np.asarray(v) for f, v in arrays.items() if v is not None})
+    return arrays
+
+
+def scenario_result(scenario: Any, pred: dict[str, np.ndarray | None], has_team_head: bool) -> ScenarioResult:
+    """Pair one scenario's labels with its predictions (observed = predicted-observed AND active)."""
+    observed = np.asarray(pred["observed"], dtype=bool) & scenario.active
+    return ScenarioResult(
+        scenario_id=scenario.scenario_id,
+        time=scenario.time,
+        agent_ids=scenario.agent_ids,
+        observed=observed,
+        team=scenario.team,
+        intent=scenario.intent,
+        phase=scenario.phase,
+        role=scenario.role,
+        intent_pred=np.asarray(pred["intent_pred"], dtype=np.int64),
+        team_pred=np.asarray(pred["team_pred"], dtype=np.int64) if has_team_head else None,
+        intent_prob=pred["intent_prob"],
+        role_probs=pred["role_probs"],
+    )
+
+
+def has_team_head(preds: Sequence[dict[str, np.ndarray | None]]) -> bool:
+    """Whether the model partitions agents into teams: the prediction contract gives team label
+    -1 to every agent of a model without a team head, and a label >= 0 to every observed agent
+    otherwise, so one labelled observed agent anywhere in the split decides it."""
+    return any(bool(((np.asarray(p["team_pred"]) >= 0) & np.asarray(p["observed"], dtype=bool)).any())
+               for p in preds)
+
+
+def predictions_table(results: Sequence[ScenarioResult], active: Sequence[np.ndarray]) -> pd.DataFrame:
+    """One row per scenario x sample x active agent: ids, time, ``observed``, ``obs_index`` (the
+    agent's observed-sample index, -1 when unobserved), true team / intent / phase / role,
+    predicted team / intent, one ``p_<intent>`` column per intent and the argmax role prototype."""
+    frames = []
+    intent_names = np.array(INTENT_NAMES + ("",), dtype=object)  # index -1 -> ""
+    role_names = np.array(ROLE_NAMES + ("",), dtype=object)
+    for r, act in zip(results, active):
+        t, n = np.nonzero(act)  # row-major: sorted by (t, agent column)
+        obs_index = np.cumsum(r.ip_mask, axis=0) - 1  # (T, N)
+        obs_index = np.where(r.ip_mask, obs_index, -1)
+        cols: dict[str, Any] = {
+            "scenario_id": np.full(t.size, r.scenario_id, dtype=object),
+            "t": t.astype(np.int64),
+            "time": r.time[t],
+            "agent_id": r.agent_ids[n].astype(np.int64),
+            "observed": r.observed[t, n],
+            "obs_index": obs_index[t, n].astype(np.int64),
+            "team": r.team[t, n],
+            "intent": intent_names[r.intent[t, n]],
+            "phase": r.phase[t, n],
+            "role": role_names[r.role[t, n]],
+            "team_pred": (r.team_pred[t, n] if r.team_pred is not None else np.full(t.size, -1)).astype(np.int64),
+            "intent_pred": intent_names[np.where(r.observed[t, n], r.intent_pred[t, n], -1)],
+        }
+        probs = r.intent_prob[t, n] if r.intent_prob is not None else np.full((t.size, len(INTENT_NAMES)), np.nan)
+        for i, name in enumerate(INTENT_NAMES):
+            cols[f"p_{name}"] = np.where(r.observed[t, n], probs[:, i], np.nan).astype(np.float32)
+        proto = r.role_probs[t, n].argmax(axis=-1) if r.role_probs is not None else np.full(t.size, -1)
+        cols["role_proto"] = np.where(r.observed[t, n], proto, -1).astype(np.int64)
+        frames.append(pd.DataFrame(cols))
+    return pd.concat(frames, ignore_index=True)
+
+
+# --- scoring ---------------------------------------------------------------------------------------
+
+
+def score(results: Sequence[ScenarioResult], k: int = EARLY_K) -> dict:
+    """Every metric over a list of scenario results (the body of ``metrics.json``)."""
+    ta = metrics.team_assignment(results)
+    ip = metrics.intent_prediction(results)
+    early_all = early.early_metrics(results, k=k, accuracy=ip["accuracy"])
+    n_agents = sum(int(r.ip_mask.any(axis=0).sum()) for r in results)
+    return {
+        "ta_accuracy": None if ta is None else ta["accuracy"],
+        "ip_accuracy": ip["accuracy"],
+        "ip_macro_f1": ip["macro_f1"],
+        "confusion": ip["confusion"],
+        "confusion_labels": list(INTENT_NAMES),
+        "ta": ta,
+        "ip": {key: v for key, v in ip.items() if key != "confusion"},
+        "by_phase": metrics.by_phase(results),
+        "early": early_all,
+        "accuracy_by_observed_index": early.accuracy_by_observed_index(results),
+        "roles": roles.role_metrics(results),
+        "counts": {
+            "scenarios": len(results),
+            "agents": n_agents,
+            "agent_samples": int(sum(r.ip_mask.sum() for r in results)),
+            "eligible_samples": None if ta is None else ta["samples"],
+            "pairs": None if ta is None else ta["pairs"],
+        },
+    }
+
+
+def _pct(v: float | None) -> str:
+    return "--" if v is None else f"{100 * v:.1f}"
+
+
+def _num(v: Any) -> str:
+    return "--" if v is None else (f"{v:.1f}" if isinstance(v, float) else str(v))
+
+
+def summary_markdown(m: dict, title: str) -> str:
+    """A short human-readable summary of one evaluation (percentages)."""
+    k = m["early"]["k"]
+    lines = [f"# {title}", "", f"split `{m['split']}`, observation `{m['observe']}`, "
+             f"{m['counts']['scenarios']} scenarios, {m['counts']['agents']} agents, "
+             f"{m['counts']['agent_samples']} agent-samples", "",
+             "| metric | value |", "|---|---|",
+             f"| TA accuracy (pairwise, pooled) | {_pct(m['ta_accuracy'])} |",
+             f"| IP accuracy | {_pct(m['ip_accuracy'])} |",
+             f"| IP macro-F1 | {_pct(m['ip_macro_f1'])} |"]
+    if m["ta"] is not None:
+        lines += [f"| TA same-team F1 | {_pct(m['ta']['f1'])} |",
+                  f"| TA exact partition match | {_pct(m['ta']['exact_match'])} |",
+                  f"| TA mean ARI | {_num(m['ta']['ari'])} |"]
+    lines += ["", "## By phase", "", "| phase | TA acc. | IP acc. | IP scored |", "|---|---|---|---|"]
+    for key, row in m["by_phase"].items():
+        lines.append(f"| {key} | {_pct(row['ta_accuracy'])} | {_pct(row['ip_accuracy'])} | {row['ip_scored']} |")
+    lines += ["", f"## Early prediction (samples from each agent's first observed sample; k = {k})", "",
+              "| metric | <5 | <10 | <15 | <20 | median | never | agents | earliness |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    for key in ("ecs", f"ttss@{k}"):
+        e = m["early"][key]
+        lines.append(f"| {key.upper()} | {e['within_5']} | {e['within_10']} | {e['within_15']} | {e['within_20']} | "
+                     f"{_num(e['median'])} | {e['never']} | {e['agents']} | {_num(e['earliness'])} |")
+    if m["roles"] is not None:
+        r = m["roles"]
+        lines += ["", f"## Roles (K = {r['k']})", "",
+                  f"effective prototypes {_num(r['effective_number'])} of {r['k']}, purity {_pct(r['purity'])}, "
+                  f"NMI vs true roles {_num(r['nmi'])}"]
+    return "\n".join(lines) + "\n"
+
+
+def _write_plots(m: dict, out_dir: Path, label: str) -> list[str]:
+    k = m["early"]["k"]
+    per = m["early"]["per_agent"]
+    written = [
+        plots.plot_confusion(m["confusion"], out_dir / "confusion.png", title=f"Intent confusion: {label}"),
+        plots.plot_accuracy_vs_samples({label: m["accuracy_by_observed_index"]}, out_dir / "accuracy_vs_samples.png"),
+        plots.plot_cumulative_ecs({label: [a["ecs"] for a in per]}, out_dir / "ecs_cumulative.png"),
+        plots.plot_ttss_heatmap({label: _ttss_by_agent(per, k)}, out_dir / "ttss_heatmap.png", k=k),
+    ]
+    if m["roles"] is not None:
+        written.append(plots.plot_role_usage(m["roles"]["contingency"], m["roles"]["role_names"],
+                                             out_dir / "role_usage.png", title=f"Role prototypes: {label}"))
+    return [p.name for p in written]
+
+
+def _ttss_by_agent(per_agent: Sequence[dict], k: int) -> dict[str, int | None]:
+    return {f"{a['scenario_id']}/{a['agent_id']}": a[f"ttss@{k}"] for a in per_agent}
+
+
+# --- public API --------------------------------------------------------------------------------------
+
+
+def evaluate_run(
+    run_dir: str | Path,
+    graph_dir: str | Path,
+    split: str = "test",
+    observe: str = "full",
+    out_dir: str | Path | None = None,
+    progress: Progress = NullProgress(),
+) -> dict:
+    """Evaluate one run on ``split`` under protocol ``observe``; return the ``metrics.json`` dict.
+
+    Top-level keys: ``ta_accuracy`` (pooled pairwise same-team accuracy; null without a team
+    head), ``ip_accuracy``, ``ip_macro_f1``, ``confusion`` (5 x 5, rows true, columns predicted,
+    ``confusion_labels`` order), ``by_phase`` {"1", "2", "3", "NM"}, ``early`` {"ecs", "ttss@3",
+    "decision", "per_agent"}, ``ta`` / ``ip`` / ``roles`` detail, ``accuracy_by_observed_index``,
+    ``counts``, ``run``, ``data``, ``split``, ``observe``. Accuracies are fractions in [0, 1].
+    Metric definitions: :mod:`mrtgn.eval.metrics`, :mod:`mrtgn.eval.early`, :mod:`mrtgn.eval.roles`.
+    """
+    target = EvalTarget(split=split, observe=observe)
+    run_dir, graph_dir = Path(run_dir), Path(graph_dir)
+    out = Path(out_dir) if out_dir is not None else default_out_dir(run_dir, target)
+    run = _load_run(run_dir)
+    scenarios = _scenarios(graph_dir, target)
+    for sc in scenarios:
+        check_compatible(run, sc, run_dir)
+
+    ckpt_hash = file_hash(run_dir / "checkpoints" / "best.pt")
+    progress.start(len(scenarios), f"evaluate {run_dir.name} ({target.name})")
+    preds = []
+    for sc in scenarios:
+        src = file_hash(sc.path) if sc.path is not None else sc.scenario_id
+        key = f"v{CACHE_VERSION}:{ckpt_hash}:{src}:{target.observe}"
+        preds.append(_predict_cached(run, sc, target.observe, out / "cache", key))
+        progress.advance(1)
+    team_head = has_team_head(preds)
+    results = [scenario_result(sc, p, team_head) for sc, p in zip(scenarios, preds)]
+    active = [sc.active for sc in scenarios]
+
+    m = score(results)
+    m.update(
+        split=target.split,
+        observe=target.observe,
+        run=run_info(run, run_dir, ckpt_hash),
+        evaluated_with=code_version(),
+        data={"dir": str(graph_dir), "scenarios": [r.scenario_id for r in results]},
+    )
+    table = predictions_table(results, active)
+    with atomic_path(out / "predictions.parquet") as tmp:
+        table.to_parquet(tmp, index=False)
+    m["plots"] = _write_plots(m, out, run_dir.name)
+    atomic_write_text(out / "summary.md", summary_markdown(m, f"Evaluation of {run_dir.name}"))
+    atomic_write_json(out / "metrics.json", m)  # last: its presence means the evaluation is complete
+    progress.log(f"{run_dir.name}: wrote {out}")
+    return m
+
+
+def run_info(run: Any, run_dir: Path, checkpoint_hash: str) -> dict:
+    """Run metadata for metrics.json: folder, model, seed, code version, checkpoint epoch."""
+    info = {"dir": str(run_dir), "name": run_dir.name, "model": run.model_name, "epoch": run.epoch,
+            "checkpoint": "checkpoints/best.pt", "checkpoint_hash": checkpoint_hash}
+    info.update({key: run.info[key] for key in ("seed", "code_version") if key in run.info})
+    return info
+
+
+def run_labels(run_dirs: Sequence[Path]) -> list[str]:
+    """Short unique labels: the folder name, or parent/name where names repeat."""
+    names = [p.name for p in run_dirs]
+    return [f"{p.parent.name}/{p.name}" if names.count(p.name) > 1 else p.name for p in run_dirs]
+
+
+COMPARISON_COLUMNS: tuple[tuple[str, tuple[str, ...], str], ...] = (
+    ("TA", ("ta_accuracy",), "pct"),
+    ("IP", ("ip_accuracy",), "pct"),
+    ("IP F1", ("ip_macro_f1",), "pct"),
+    *((f"TA p{p}", ("by_phase", p, "ta_accuracy"), "pct") for p in ("1", "2", "3")),
+    *((f"IP p{p}", ("by_phase", p, "ip_accuracy"), "pct") for p in ("1", "2", "3", "NM")),
+    *((f"ECS<{t}", ("early", "ecs", f"within_{t}"), "int") for t in (5, 10, 15, 20)),
+    ("ECS never", ("early", "ecs", "never"), "int"),
+    *((f"TTSS@3<{t}", ("early", "ttss@3", f"within_{t}"), "int") for t in (5, 10, 20)),
+    ("TTSS@3 never", ("early", "ttss@3", "never"), "int"),
+    ("agents", ("early", "ecs", "agents"), "int"),
+)
+"""(header, path into metrics.json, format) of the comparison table's columns."""
+
+
+def _lookup(m: dict, path: tuple[str, ...]) -> Any:
+    for key in path:
+        if not isinstance(m, dict) or m.get(key) is None:
+            return None
+        m = m[key]
+    return m
+
+
+def comparison_rows(results: dict[str, dict]) -> list[dict[str, Any]]:
+    return [{"run": name, **{h: _lookup(m, path) for h, path, _ in COMPARISON_COLUMNS}} for name, m in results.items()]
+
+
+def comparison_markdown(results: dict[str, dict]) -> str:
+    """One markdown table, one row per run; accuracies in percent, counts as numbers."""
+    fmt = {"pct": _pct, "int": _num}
+    head = ["run", *(h for h, _, _ in COMPARISON_COLUMNS)]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for name, m in results.items():
+        cells = [fmt[f](_lookup(m, path)) for _, path, f in COMPARISON_COLUMNS]
+        lines.append("| " + " | ".join([name, *cells]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def compare_runs(
+    run_dirs: Sequence[str | Path],
+    graph_dir: str | Path,
+    split: str = "test",
+    observe: str = "full",
+    out_dir: str | Path | None = None,
+    progress: Progress = NullProgress(),
+) -> dict:
+    """Evaluate several runs (each as :func:`evaluate_run`) and compare them.
+
+    With ``out_dir`` each run's results go to ``out_dir/<label>/`` and the comparison to
+    ``out_dir``; without it each run keeps its default folder and the comparison goes to
+    ``<common parent of the runs>/comparison/<split>-<observe>/``. Writes ``comparison.md``,
+    ``comparison.json`` (rows of the table plus each run's metrics.json path) and the plots
+    ``ecs_cumulative.png``, ``ttss_heatmap.png``, ``accuracy_vs_samples.png`` with one
+    series per run. Returns ``{"table": markdown, "rows": [...], "runs": {label: metrics},
+    "out_dir": comparison folder, "run_out_dirs": {label: folder}}``.
+    """
+    target = EvalTarget(split=split, observe=observe)
+    dirs = [Path(p) for p in run_dirs]
+    if not dirs:
+        raise MrtgnError("no run folders given", field="RUN_DIR")
+    for d in dirs:  # fail before any work on a bad folder
+        if not (d / "checkpoints" / "best.pt").is_file():
+            raise MrtgnError("no checkpoint (checkpoints/best.pt missing): train the run first", path=d,
+                             field="checkpoints/best.pt")
+    labels = run_labels(dirs)
+    if out_dir is not None:
+        cmp_dir = Path(out_dir)
+        run_out = {lab: cmp_dir / lab.replace("/", "_") for lab in labels}
+    else:
+        parent = Path(*_common_parts([d.resolve() for d in dirs]))
+        cmp_dir = parent / "comparison" / target.name
+        run_out = {lab: default_out_dir(d, target) for lab, d in zip(labels, dirs)}
+    results = {}
+    for lab, d in zip(labels, dirs):
+        results[lab] = evaluate_run(d, graph_dir, split=split, observe=observe, out_dir=run_out[lab], progress=progress)
+    table = comparison_markdown(results)
+    rows = comparison_rows(results)
+    k = EARLY_K
+    plots.plot_cumulative_ecs({lab: [a["ecs"] for a in m["early"]["per_agent"]] for lab, m in results.items()},
+                              cmp_dir / "ecs_cumulative.png")
+    plots.plot_ttss_heatmap({lab: _ttss_by_agent(m["early"]["per_agent"], k) for lab, m in results.items()},
+                            cmp_dir / "ttss_heatmap.png", k=k)
+    plots.plot_accuracy_vs_samples({lab: m["accuracy_by_observed_index"] for lab, m in results.items()},
+                                   cmp_dir / "accuracy_vs_samples.png")
+    header = f"# Comparison: split `{target.split}`, observation `{target.observe}`\n\n"
+    atomic_write_text(cmp_dir / "comparison.md", header + table)
+    atomic_write_json(cmp_dir / "comparison.json", {
+        "split": target.split, "observe": target.observe, "rows": rows,
+        "metrics": {lab: str(run_out[lab] / "metrics.json") for lab in labels},
+    })
+    return {"table": table, "rows": rows, "runs": results, "out_dir": str(cmp_dir),
+            "run_out_dirs": {lab: str(run_out[lab]) for lab in labels}}
+
+
+def _common_parts(paths: Sequence[Path]) -> tuple[str, ...]:
+    parts = [p.parent.parts for p in paths]
+    common: list[str] = []
+    for items in zip(*parts):
+        if len(set(items)) != 1:
+            break
+        common.append(items[0])
+    return tuple(common) or ("/",)
+
+
+def validation_curve(run_dir: str | Path, column: str) -> tuple[list[float], list[float]]:
+    """(epochs, values) of one ``metrics.csv`` column of a run, for
+    :func:`mrtgn.eval.plots.plot_validation_curves`; epochs without a value are skipped."""
+    import math
+
+    from mrtgn.model.runfolder import read_metrics_csv
+
+    path = Path(run_dir) / "metrics.csv"
+    if not path.is_file():
+        raise MrtgnError("metrics.csv missing", path=run_dir, field="metrics.csv")
+    rows = read_metrics_csv(path)
+    if rows and column not in rows[0]:
+        raise MrtgnError(f"no column {column!r} (have: {', '.join(rows[0])})", path=path, field=column)
+    pts = [(r.get("epoch", i + 1), r[column]) for i, r in enumerate(rows) if not math.isnan(r[column])]
+    return [p[0] for p in pts], [p[1] for p in pts]
+
+
+@dataclass(frozen=True)
+class EvaluateResult:
+    """What ``mrtgn evaluate`` prints: a table and where everything was written."""
+
+    table: str
+    out_dirs: tuple[str, ...]
+    comparison_dir: str | None
+
+
+def headline_markdown(label: str, m: dict) -> str:
+    """The comparison table with one row (what a single-run evaluate prints)."""
+    return comparison_markdown({label: m})
+
+
+def evaluate_runs(
+    run_dirs: Sequence[str | Path],
+    graph_dir: str | Path,
+    split: str = "test",
+    observe: str = "full",
+    out_dir: str | Path | None = None,
+    progress: Progress = NullProgress(),
+) -> EvaluateResult:
+    """``mrtgn evaluate``: one run -> :func:`evaluate_run` into ``out_dir`` (or its default
+    folder); several -> :func:`compare_runs`. Returns the table to print and the folders."""
+    dirs = [Path(p) for p in run_dirs]
+    if len(dirs) == 1:
+        target = EvalTarget(split=split, observe=observe)
+        out = Path(out_dir) if out_dir is not None else default_out_dir(dirs[0], target)
+        m = evaluate_run(dirs[0], graph_dir, split=split, observe=observe, out_dir=out, progress=progress)
+        return EvaluateResult(headline_markdown(dirs[0].name, m), (str(out),), None)
+    res = compare_runs(dirs, graph_dir, split=split, observe=observe, out_dir=out_dir, progress=progress)
+    return EvaluateResult(res["table"], tuple(res["run_out_dirs"].values()), res["out_dir"])
