@@ -15,6 +15,7 @@ read against 0.28 us for ``get_property_value``), the autopilot runs once per co
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import jsbsim
@@ -29,8 +30,35 @@ MAX_SPEED_MPS = 1000.0
 MAX_BODY_RATE_RAD_S = 20.0
 STALL_SPEED_FRACTION = 0.5  # of the airframe's minimum speed
 
-# JSBSim prints a banner and trim reports at debug level >= 1; it is a process-wide static.
+
+
+class _QuietLogger(jsbsim.FGLogger):
+    """Keeps JSBSim's log records (e.g. "wdot doesn't appear to be trimmable") off the console;
+    the last few are kept so a trim failure can say why."""
+
+    def __init__(self, keep: int = 8):
+        super().__init__()
+        self.records: deque[str] = deque(maxlen=keep)
+        self._parts: list[str] = []
+
+    def set_level(self, level) -> None:
+        self._parts = []
+
+    def message(self, message: str) -> None:
+        self._parts.append(message)
+
+    def flush(self) -> None:
+        text = "".join(self._parts).strip()
+        if text:
+            self.records.append(" ".join(text.split()))
+        self._parts = []
+
+
+# JSBSim prints a banner and trim reports at debug level >= 1 (a process-wide static) and routes
+# every other record to a process-wide logger; both are silenced once, at import.
 jsbsim.FGJSBBase().debug_lvl = 0
+_LOG = _QuietLogger()
+jsbsim.set_logger(_LOG)
 
 
 class FlightDiverged(Exception):
@@ -164,12 +192,14 @@ class Aircraft:
         if not fdm.run_ic():
             raise FlightDiverged(f"JSBSim rejected the initial condition of {self.spec.name}")
         fdm["propulsion/set-running"] = -1  # trim needs the engines running
+        _LOG.records.clear()
         try:
             fdm["simulation/do_simple_trim"] = 1  # full trim
         except jsbsim.TrimFailureError as exc:
+            why = "; ".join(_LOG.records) or str(exc)
             raise FlightDiverged(
                 f"trim failed for {self.spec.name} at {alt_m:.0f} m, {init.speed_mps:.0f} m/s: "
-                f"{exc}"
+                f"{why}"
             ) from None
         self.fdm = fdm
         self._run = fdm.run
