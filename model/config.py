@@ -1,0 +1,156 @@
+"""``ModelConfig``: every architecture hyper-parameter and design switch of the model stage.
+
+Defaults are the paper's hyper-parameter table (embedding and memory dimension 32, 4 attention
+heads, dropout 0.3, K = 8 role prototypes, temporal window 20). Ablations of MR-TGN are the four
+``use_*`` switches; the registry (``model/registry.py``) forces the switches that a baseline does
+not have (e.g. ``gat`` has no node memory), so a resolved config always tells the truth about
+the model it built.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, Literal
+
+from mrtgn.errors import MrtgnError
+
+FuseKind = Literal["concat", "sum", "gate"]
+EdgeEncoderKind = Literal["linear", "mlp"]
+SimilarityKind = Literal["cosine", "dot"]
+TeamScoreKind = Literal["distance", "bilinear"]
+TeamDecoderKind = Literal["components", "average-linkage"]
+IntentPoolingKind = Literal["soft", "teacher", "mix"]
+BehaviourDescriptorKind = Literal["mean-diff", "mean-abs-diff", "both"]
+
+_CHOICES: dict[str, tuple[str, ...]] = {
+    "fuse": ("concat", "sum", "gate"),
+    "edge_encoder": ("linear", "mlp"),
+    "role_similarity": ("cosine", "dot"),
+    "team_score": ("distance", "bilinear"),
+    "team_decoder": ("components", "average-linkage"),
+    "intent_pooling": ("soft", "teacher", "mix"),
+    "behaviour_descriptor": ("mean-diff", "mean-abs-diff", "both"),
+}
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Hyper-parameters and design switches shared by every registered model."""
+
+    # --- sizes (paper table) -------------------------------------------------------------------
+    embed_dim: int = 32
+    """Node embedding dimension d (z_i and h_i); split evenly over the attention heads."""
+    memory_dim: int = 32
+    """TGN node memory dimension (s_i)."""
+    message_dim: int = 32
+    """Raw message dimension (output and hidden width of MLP_m)."""
+    edge_embed_dim: int = 32
+    """Width of the learned edge encoding g_ij = f_e(e_ij) (used when ``edge_encoder = "mlp"``;
+    with ``"linear"`` f_e is folded into the key/value maps)."""
+    num_heads: int = 4
+    """Attention heads (paper: 4); ``embed_dim`` must be divisible by it."""
+    dropout: float = 0.3
+    """Dropout on the embeddings fed to the team and intent heads (paper: 0.3). Not applied
+    inside the recurrence, so memory and messages are deterministic given the inputs."""
+    num_prototypes: int = 8
+    """K, the number of global role prototypes (paper: 8)."""
+    window: int = 20
+    """Temporal window length in samples (paper: 20): the training window (TBPTT) and the past
+    window [t-window+1, t] seen by the windowed baselines (GNN+BiLSTM, DySAT)."""
+
+    # --- ablations of MR-TGN ---------------------------------------------------------------------
+    use_role_memory: bool = True
+    """Global meta-role module; False gives h = z ("w/o global role memory", = TGN)."""
+    use_node_memory: bool = True
+    """TGN memory + raw message store; False gives c_i = x_i ("w/o node memory")."""
+    use_attention: bool = True
+    """Multi-head temporal attention; False averages the same value projections over the
+    neighbours ("w/o attention")."""
+    use_team_head: bool = True
+    """Team-assignment head; False: no team loss, each agent's intent from its own h, no
+    partition at decode (team_pred = -1) ("w/o team head")."""
+
+    # --- design switches -----------------------------------------------------------------------
+    edge_encoder: EdgeEncoderKind = "linear"
+    """f_e: ``linear`` (g = W_e e + b, folded into W_K and W_V so no (B, N, N, d) tensor is
+    built: the fast default) or ``mlp`` (two ReLU layers, materialised)."""
+    behaviour_window: int = 20
+    """L, the behavioural observation horizon of the role module, in samples (the paper does not
+    give L; the temporal window length is used)."""
+    behaviour_descriptor: BehaviourDescriptorKind = "mean-diff"
+    """Pool(Delta X): ``mean-diff`` = mean of the consecutive differences (the paper's
+    definition), ``mean-abs-diff`` = mean of their absolute values (sign-free activity), ``both``
+    concatenates the two."""
+    role_similarity: SimilarityKind = "cosine"
+    """sim(b_i, r_k) in the soft role assignment."""
+    role_temperature: float = 0.1
+    """tau in alpha_ik = softmax_k(sim(b_i, r_k) / tau)."""
+    fuse: FuseKind = "concat"
+    """Fuse(z, r): ``concat`` = ReLU(W [z || r] + b), ``sum`` = z + r, ``gate`` =
+    a * z + (1 - a) * r with a = sigmoid(W [z || r] + b)."""
+    team_score: TeamScoreKind = "distance"
+    """Pairwise same-team logit from z: ``distance`` = beta - ||P z_i - P z_j||^2 (clusters are
+    balls, close to transitive), ``bilinear`` = (P z_i) . (P z_j) / sqrt(d) + beta."""
+    team_dim: int = 16
+    """Width of the team projection P."""
+    team_decoder: TeamDecoderKind = "components"
+    """Hard partition at inference: ``components`` = connected components of the graph
+    {P_ij > team_threshold}; ``average-linkage`` = agglomerative clustering on 1 - P, cut at
+    1 - team_threshold. Either way the number of teams is inferred."""
+    team_threshold: float = 0.5
+    """Same-team probability threshold of the team decoder."""
+    intent_pooling: IntentPoolingKind = "soft"
+    """Team pooling used for the intent head while training: ``soft`` u_i = sum_j P_ij h_j /
+    sum_j P_ij with the predicted P; ``teacher`` with the true same-team matrix; ``mix`` the mean
+    of the two. In eval mode the forward pass always pools with the predicted P."""
+    pool_grad_to_team: bool = True
+    """Let the intent loss back-propagate into the team head through the soft pooling weights."""
+    temporal_kernel: int = 3
+    """STGCN causal temporal convolution kernel size (samples)."""
+    gat_layers: int = 2
+    """Stacked graph-attention layers of the GAT baseline."""
+
+    # --- losses --------------------------------------------------------------------------------
+    intent_loss_weight: float = 1.0
+    """Weight of the intent cross-entropy."""
+    team_loss_weight: float = 1.0
+    """Weight of the class-balanced pairwise same-team BCE."""
+    role_balance_weight: float = 0.1
+    """Weight of the prototype-usage regulariser log K - H(mean_i alpha_i) (0 disables it)."""
+
+    def __post_init__(self) -> None:
+        for name in ("embed_dim", "memory_dim", "message_dim", "edge_embed_dim", "num_heads",
+                     "num_prototypes", "window", "behaviour_window", "team_dim", "temporal_kernel",
+                     "gat_layers"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise MrtgnError(f"must be a positive integer, got {value!r}", field=name)
+        if self.embed_dim % self.num_heads:
+            raise MrtgnError(f"embed_dim {self.embed_dim} is not divisible by num_heads "
+                             f"{self.num_heads}", field="embed_dim")
+        if not 0.0 <= self.dropout < 1.0:
+            raise MrtgnError(f"must be in [0, 1), got {self.dropout!r}", field="dropout")
+        if not self.role_temperature > 0.0:
+            raise MrtgnError(f"must be > 0, got {self.role_temperature!r}", field="role_temperature")
+        if not 0.0 < self.team_threshold < 1.0:
+            raise MrtgnError(f"must be in (0, 1), got {self.team_threshold!r}", field="team_threshold")
+        for name in ("intent_loss_weight", "team_loss_weight", "role_balance_weight"):
+            if getattr(self, name) < 0.0:
+                raise MrtgnError(f"must be >= 0, got {getattr(self, name)!r}", field=name)
+        for name, allowed in _CHOICES.items():
+            if getattr(self, name) not in allowed:
+                raise MrtgnError(f"unknown value {getattr(self, name)!r} (allowed: "
+                                 f"{', '.join(allowed)})", field=name)
+
+    @property
+    def head_dim(self) -> int:
+        """d_k, the per-head query/key/value width."""
+        return self.embed_dim // self.num_heads
+
+    def replace(self, **changes: Any) -> "ModelConfig":
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)

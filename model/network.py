@@ -1,0 +1,113 @@
+"""``TeamIntentModel``: an encoder plus the sequential multi-task decoder (team head, team
+pooling, intent head), with the interface of docs/architecture.md section 4.
+
+Decoder design (the partition is not differentiable):
+- Step 1, team assignment: pairwise same-team logits from z (``TeamHead``), trained with the
+  class-balanced pairwise BCE. At inference ``decode`` partitions the observed agents by
+  threshold + connected components (or average linkage): the number of teams is inferred.
+- Step 2, intent: while training, each agent's intent comes from its *soft* team pool
+  u_i = sum_j P_ij h_j / sum_j P_ij with P = sigmoid(team logits) (``intent_pooling = "soft"``,
+  the default), which approximates pooling over the predicted team, keeps training and
+  inference consistent (the intent head learns to live with the team head's mistakes) and lets
+  the intent loss shape the team head end to end. ``teacher`` pools over the true teams (exact
+  team context, but a train/test mismatch), ``mix`` uses the mean of both. ``decode`` pools h over
+  the predicted hard teams, so every member of a team gets the same intent distribution.
+- Without a team head (the ablation, Attention-LSTM) each agent's intent is f_intent(h_i) and
+  ``decode`` returns team_pred = -1 everywhere (the evaluator reports TA as null).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+from torch import Tensor, nn
+
+from mrtgn.model.config import ModelConfig
+from mrtgn.model.decode import PARTITIONERS, same_team_matrix
+from mrtgn.model.encoders import Encoder
+from mrtgn.model.losses import label_mask, role_balance_penalty, same_team_targets, total_loss
+from mrtgn.model.parts import IntentHead, TeamHead, team_pool
+from mrtgn.model.state import RecurrentState
+
+
+@dataclass
+class ModelOutput:
+    """What a forward pass over one window returns."""
+
+    team_logits: Tensor | None
+    """(B, L, N, N) pairwise same-team logits (symmetric), or None without a team head."""
+    intent_logits: Tensor
+    """(B, L, N, I) per-agent intent logits (from the team-pooled embedding while training)."""
+    role_probs: Tensor | None
+    """(B, L, N, K) soft role assignments, or None without a role module."""
+    aux_loss: Tensor
+    """Scalar, already weighted: the prototype-usage regulariser (0 without a role module)."""
+    embeddings: Tensor
+    """(B, L, N, D) h, the embeddings the intent head pools (used by ``decode``)."""
+
+
+class TeamIntentModel(nn.Module):
+    """Encoder + team head + team pooling + intent head."""
+
+    def __init__(self, name: str, config: ModelConfig, encoder: Encoder, num_intents: int = 5):
+        super().__init__()
+        self.name, self.config, self.num_intents = name, config, num_intents
+        self.encoder = encoder
+        self.dropout = nn.Dropout(config.dropout)
+        self.team_head = TeamHead(config.embed_dim, config.team_dim, config.team_score) if config.use_team_head else None
+        self.intent_head = IntentHead(config.embed_dim, num_intents)
+
+    def initial_state(self, batch_size: int, num_agents: int, device: torch.device | str = "cpu") -> RecurrentState:
+        return RecurrentState.zeros(self.encoder.state_specs(), batch_size, num_agents, device)
+
+    def _pool_weights(self, team_logits: Tensor, window: Any, mask: Tensor) -> Tensor:
+        p = torch.sigmoid(team_logits)
+        if not self.config.pool_grad_to_team:
+            p = p.detach()
+        if not self.training or self.config.intent_pooling == "soft":
+            return p
+        true, _ = same_team_targets(window.team, mask)
+        return true if self.config.intent_pooling == "teacher" else 0.5 * (p + true)
+
+    def forward(self, window: Any, state: RecurrentState) -> tuple[ModelOutput, RecurrentState]:
+        """One window (a ``WindowBatch`` or any object with its fields) -> outputs, new state."""
+        state = state.reset(window.reset)
+        observed = label_mask(window)
+        enc, state = self.encoder(window.node_features, window.edge_features, observed, state)
+        z, h = self.dropout(enc.z), self.dropout(enc.h)
+        team_logits = None
+        u = h
+        if self.team_head is not None:
+            team_logits = self.team_head(z)                                   # (B, L, N, N)
+            u = team_pool(h, self._pool_weights(team_logits, window, observed), observed)
+        intent_logits = self.intent_head(u)
+        aux = h.new_zeros(())
+        if enc.role_probs is not None and self.config.role_balance_weight > 0:
+            aux = self.config.role_balance_weight * role_balance_penalty(enc.role_probs, observed)
+        return ModelOutput(team_logits, intent_logits, enc.role_probs, aux, h), state
+
+    def loss(self, out: ModelOutput, window: Any) -> tuple[Tensor, dict[str, Tensor]]:
+        """Total loss and its named parts (see ``losses.total_loss``)."""
+        return total_loss(self.config, out, window)
+
+    @torch.no_grad()
+    def decode(self, out: ModelOutput, observed: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """Hard partition and per-team intents.
+
+        Returns team_pred (B, L, N) long (0..M-1 per sample, -1 unobserved or no team head),
+        intent_pred (B, L, N) long (-1 unobserved) and intent_prob (B, L, N, I): with a team
+        head, the intent head applied to the mean of h over each predicted team.
+        """
+        observed = observed.bool()
+        if out.team_logits is None:
+            team_pred = torch.full(observed.shape, -1, dtype=torch.long, device=observed.device)
+            logits = out.intent_logits
+        else:
+            prob = torch.sigmoid(out.team_logits)
+            team_pred = PARTITIONERS[self.config.team_decoder](prob, observed, self.config.team_threshold)
+            logits = self.intent_head(team_pool(out.embeddings, same_team_matrix(team_pred), observed))
+        intent_prob = torch.softmax(logits, dim=-1)
+        intent_pred = torch.where(observed, intent_prob.argmax(-1), torch.full_like(team_pred, -1))
+        return team_pred, intent_pred, intent_prob

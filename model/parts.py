@@ -1,0 +1,399 @@
+"""Small swappable modules that every encoder is composed of.
+
+Shapes: B batch, N agents, E edge features, F node features, H heads, d_k head width.
+Edge features are stored as ``e[b, i, j]`` = edge i -> j. Agent i attends over its neighbours j
+with the key/value built from c_j and its *own* view of the pair, g_ij = f_e(e[b, i, j]); a
+receiver i aggregates the messages m_{u->i} built from e[b, u, i].
+
+Speed: every linear map of a concatenation is split into its parts (W [c_j || g_ij] =
+W_c c_j + W_g g_ij); node parts are computed once per node, and with a linear edge encoder the
+edge part is contracted in the small edge space, so attention never builds a (B, N, N, d) tensor.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from mrtgn.model.state import RecurrentState, StateSpec
+
+NEG_INF = -1e9
+"""Score of a masked pair: large and finite, so a row without neighbours gives no NaN."""
+
+
+def pair_mask(observed: Tensor) -> Tensor:
+    """(..., N) bool -> (..., N, N): both ends observed and i != j."""
+    n = observed.shape[-1]
+    eye = torch.eye(n, dtype=torch.bool, device=observed.device)
+    return observed[..., :, None] & observed[..., None, :] & ~eye
+
+
+class EdgeEncoder(nn.Module):
+    """g_ij = f_e(e_ij), the learned edge encoding.
+
+    ``linear``: g = W_e e + b_e. Every later use of g is linear (W_K g, W_V g), so
+    :meth:`compose` folds W_e into those maps and attention contracts in the E-dimensional raw
+    edge space: exact, and no (B, N, N, d) tensor. ``mlp``: g = ReLU(W_2 ReLU(W_1 e)), built
+    explicitly (more expressive, ~3x slower attention).
+    """
+
+    def __init__(self, edge_dim: int, embed_dim: int, kind: str):
+        super().__init__()
+        self.kind = kind
+        self.embed_dim = embed_dim
+        if kind == "linear":
+            self.net = nn.Linear(edge_dim, embed_dim)
+            self.feature_dim = edge_dim
+        else:
+            self.net = nn.Sequential(nn.Linear(edge_dim, embed_dim), nn.ReLU(),
+                                     nn.Linear(embed_dim, embed_dim), nn.ReLU())
+            self.feature_dim = embed_dim
+
+    def features(self, e: Tensor) -> Tensor:
+        """What attention contracts against: e itself (linear) or g (mlp). (..., feature_dim)"""
+        return e if self.kind == "linear" else self.net(e)
+
+    def compose(self, weight: Tensor) -> tuple[Tensor, Tensor | None]:
+        """For a map y = weight @ g, return (W, b) with y = W @ features(e) + b."""
+        if self.kind == "linear":
+            return weight @ self.net.weight, weight @ self.net.bias
+        return weight, None
+
+    def forward(self, e: Tensor) -> Tensor:
+        """g_ij itself (explicit; used by tests and by models that need g)."""
+        return self.net(e) if self.kind == "linear" else self.features(e)
+
+
+class NeighbourAggregator(nn.Module):
+    """Shared body of TemporalAttention and MeanAggregation.
+
+    Per head k: q_i = W_Q c_i, v_ij = W_V [c_j || g_ij]; z_i^(k) = sum_j a_ij v_ij + q_i with
+    weights a over the active neighbours (sum to 1; all zero for a node without neighbours, so
+    z_i = q_i); heads concatenated. Subclasses define the weights.
+    """
+
+    def __init__(self, node_dim: int, edge_encoder: EdgeEncoder, embed_dim: int, num_heads: int):
+        super().__init__()
+        self.edge_encoder = edge_encoder
+        self.embed_dim, self.num_heads = embed_dim, num_heads
+        self.head_dim = embed_dim // num_heads
+        self.query = nn.Linear(node_dim, embed_dim)
+        self.value_node = nn.Linear(node_dim, embed_dim)
+        self.value_edge = nn.Parameter(torch.empty(embed_dim, edge_encoder.embed_dim))
+        nn.init.xavier_uniform_(self.value_edge)
+
+    def weights(self, q: Tensor, c: Tensor, g: Tensor, mask: Tensor) -> Tensor:
+        """(B, N, N, H) aggregation weights, zero where ``mask`` is False."""
+        raise NotImplementedError
+
+    def forward(self, c: Tensor, e: Tensor, mask: Tensor) -> Tensor:
+        """c (B, N, Dc) node contexts, e (B, N, N, E) edges, mask (B, N, N) -> z (B, N, D)."""
+        b, n, _ = c.shape
+        h, dk = self.num_heads, self.head_dim
+        g = self.edge_encoder.features(e)                                      # (B, N, N, G)
+        q = self.query(c).view(b, n, h, dk)                                    # (B, N, H, dk)
+        alpha = self.weights(q, c, g, mask)                                    # (B, N, N, H)
+        vc = self.value_node(c).view(b, n, h, dk)                              # (B, N, H, dk)
+        agg_node = torch.einsum("bijh,bjhd->bihd", alpha, vc)
+        w_v, b_v = self.edge_encoder.compose(self.value_edge)                  # (D, G), (D,)
+        agg_g = torch.matmul(alpha.reshape(b * n, n, h).transpose(1, 2),       # (B*N, H, G)
+                             g.reshape(b * n, n, -1))
+        agg_edge = torch.einsum("xhg,hdg->xhd", agg_g, w_v.view(h, dk, -1)).view(b, n, h, dk)
+        if b_v is not None:
+            agg_edge = agg_edge + alpha.sum(2)[..., None] * b_v.view(h, dk)
+        return (agg_node + agg_edge + q).reshape(b, n, h * dk)
+
+
+class TemporalAttention(NeighbourAggregator):
+    """Multi-head scaled dot-product attention (paper eqs. key/value, score, softmax, head sum).
+
+    k_ij = W_K [c_j || g_ij] (separate from W_V), psi_ij = q_i . k_ij / sqrt(d_k), alpha =
+    softmax over the active neighbours j (masked with a large negative, then zeroed, so a node
+    without neighbours gets alpha = 0 and z_i = q_i, never NaN). The key bias would add
+    q_i . b_K, constant over j, which softmax cancels: the key maps have no bias.
+    """
+
+    def __init__(self, node_dim: int, edge_encoder: EdgeEncoder, embed_dim: int, num_heads: int):
+        super().__init__(node_dim, edge_encoder, embed_dim, num_heads)
+        self.key_node = nn.Linear(node_dim, embed_dim, bias=False)
+        self.key_edge = nn.Parameter(torch.empty(embed_dim, edge_encoder.embed_dim))
+        nn.init.xavier_uniform_(self.key_edge)
+
+    def weights(self, q: Tensor, c: Tensor, g: Tensor, mask: Tensor) -> Tensor:
+        b, n, h, dk = q.shape
+        kc = self.key_node(c).view(b, n, h, dk)
+        score_node = torch.einsum("bihd,bjhd->bijh", q, kc)                    # (B, N, N, H)
+        w_k, _ = self.edge_encoder.compose(self.key_edge)                     # bias cancels
+        qg = torch.einsum("bihd,hdg->bihg", q, w_k.view(h, dk, -1))           # (B, N, H, G)
+        score_edge = torch.matmul(g.reshape(b * n, n, -1),                    # (B*N, N, H)
+                                  qg.reshape(b * n, h, -1).transpose(1, 2)).view(b, n, n, h)
+        score = (score_node + score_edge) * (1.0 / math.sqrt(dk))
+        m = mask[..., None]
+        alpha = torch.softmax(score.masked_fill(~m, NEG_INF), dim=2)
+        return alpha * m
+
+
+class MeanAggregation(NeighbourAggregator):
+    """The "w/o attention" ablation (and the GNN layer of GNN+BiLSTM / STGCN): uniform weights
+    1 / |N(i)| over the active neighbours, same query and value projections."""
+
+    def weights(self, q: Tensor, c: Tensor, g: Tensor, mask: Tensor) -> Tensor:
+        m = mask.to(q.dtype)
+        w = m / m.sum(2, keepdim=True).clamp(min=1.0)
+        return w[..., None].expand(-1, -1, -1, q.shape[2])
+
+
+AGGREGATORS: dict[bool, type[NeighbourAggregator]] = {True: TemporalAttention, False: MeanAggregation}
+"""``use_attention`` -> aggregator class."""
+
+
+class MessageFunction(nn.Module):
+    """Raw messages m_{u->i} = MLP_m(z_u, z_i, e_ui) = W_2 ReLU(W_s z_u + W_r z_i + W_e e_ui + b_1)
+    + b_2, and their mean over the senders u active with i: m_bar_i = (1/|N(i)|) sum_u m_{u->i}.
+
+    W_2 is linear, so it is applied after the mean (exact, N times cheaper). Returns
+    (m_bar (B, N, Dm), has_message (B, N)): a node with no active neighbour receives nothing.
+    """
+
+    def __init__(self, embed_dim: int, edge_dim: int, message_dim: int):
+        super().__init__()
+        self.sender = nn.Linear(embed_dim, message_dim)
+        self.receiver = nn.Linear(embed_dim, message_dim, bias=False)
+        self.edge = nn.Linear(edge_dim, message_dim, bias=False)
+        self.out = nn.Linear(message_dim, message_dim)
+
+    def forward(self, z: Tensor, e: Tensor, mask: Tensor) -> tuple[Tensor, Tensor]:
+        """z (B, N, D), e (B, N, N, E) with e[b, u, i] = edge u -> i, mask (B, N, N)."""
+        hidden = torch.relu(self.edge(e) + self.sender(z)[:, :, None, :]      # (B, U, I, Dm)
+                            + self.receiver(z)[:, None, :, :])
+        m = mask.to(z.dtype)
+        count = m.sum(1)                                                      # (B, I)
+        w = m / count.clamp(min=1.0)[:, None, :]
+        mean_hidden = (hidden * w[..., None]).sum(1)                          # (B, I, Dm)
+        return self.out(mean_hidden), count > 0
+
+
+class NodeMemory(nn.Module):
+    """TGN memory updater: s_i <- GRU(m_bar_i, s_i) for the nodes that are observed now and hold
+    pending messages from an earlier sample; every other memory row is left untouched."""
+
+    def __init__(self, message_dim: int, memory_dim: int):
+        super().__init__()
+        self.gru = nn.GRUCell(message_dim, memory_dim)
+
+    def forward(self, memory: Tensor, pending: Tensor, pending_mask: Tensor, observed: Tensor) -> Tensor:
+        b, n, d = memory.shape
+        updated = self.gru(pending.reshape(b * n, -1), memory.reshape(b * n, d)).view(b, n, d)
+        return torch.where((pending_mask & observed)[..., None], updated, memory)
+
+
+def behaviour_descriptor(diffs: Tensor, valid: Tensor, kind: str) -> Tensor:
+    """Pool(Delta X) over a window: diffs (..., L, F) consecutive differences, valid (..., L).
+
+    ``mean-diff``: mean of the valid differences (the paper's definition; it telescopes to
+    (x_t - x_{t-L}) / L when the agent is seen throughout); ``mean-abs-diff``: mean of |diffs|;
+    ``both``: the two concatenated. Zero when no difference is valid.
+    """
+    w = valid.to(diffs.dtype)[..., None]
+    count = w.sum(-2).clamp(min=1.0)
+    parts = []
+    if kind in ("mean-diff", "both"):
+        parts.append((diffs * w).sum(-2) / count)
+    if kind in ("mean-abs-diff", "both"):
+        parts.append((diffs.abs() * w).sum(-2) / count)
+    return parts[0] if len(parts) == 1 else torch.cat(parts, dim=-1)
+
+
+class Fuse(nn.Module):
+    """h = Fuse(z, r): ``concat`` ReLU(W [z || r] + b); ``sum`` z + r; ``gate`` a z + (1 - a) r,
+    a = sigmoid(W [z || r] + b). Concat is the default: it lets the model weigh role against
+    coordination per dimension and costs one small matmul."""
+
+    def __init__(self, dim: int, kind: str):
+        super().__init__()
+        self.kind = kind
+        self.linear = None if kind == "sum" else nn.Linear(2 * dim, dim)
+
+    def forward(self, z: Tensor, r: Tensor) -> Tensor:
+        if self.kind == "sum":
+            return z + r
+        y = self.linear(torch.cat([z, r], dim=-1))
+        if self.kind == "concat":
+            return torch.relu(y)
+        a = torch.sigmoid(y)
+        return a * z + (1.0 - a) * r
+
+
+class MetaRoleModule(nn.Module):
+    """Global meta-role module (paper section "Global Meta-Role Module").
+
+    d_i = Pool(Delta X_i) over the last L samples of the agent's node features (its behaviour
+    window, carried in the state so it spans window boundaries); h_beh = phi_beh(d_i) (two
+    layers); gate g_i = sigmoid(W_b h_beh + b_b); b_i = z_i * g_i; alpha_ik = softmax_k(sim(b_i,
+    r_k) / tau) over K learnable global prototypes; r_i = sum_k alpha_ik r_k; h_i = Fuse(z_i, r_i).
+    All samples of a window are processed at once (the descriptor is a sliding mean).
+    """
+
+    def __init__(self, node_dim: int, embed_dim: int, num_prototypes: int, window: int,
+                 descriptor: str, similarity: str, temperature: float, fuse: str):
+        super().__init__()
+        self.window, self.descriptor = window, descriptor
+        self.similarity, self.temperature = similarity, temperature
+        desc_dim = node_dim * (2 if descriptor == "both" else 1)
+        self.phi_beh = nn.Sequential(nn.Linear(desc_dim, embed_dim), nn.ReLU(), nn.Linear(embed_dim, embed_dim))
+        self.gate = nn.Linear(embed_dim, embed_dim)
+        self.prototypes = nn.Parameter(torch.randn(num_prototypes, embed_dim) / math.sqrt(embed_dim))
+        self.fuse = Fuse(embed_dim, fuse)
+
+    def descriptors(self, x: Tensor, observed: Tensor, last_x: Tensor, last_obs: Tensor,
+                    hist: Tensor, hist_valid: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+        """Behaviour descriptors for every sample of a window, and the carried behaviour state.
+
+        x (B, L, N, F), observed (B, L, N); state: last_x (B, N, F) / last_obs (B, N) = the
+        previous sample, hist (B, N, W, F) / hist_valid (B, N, W) = the last W differences.
+        Returns d (B, L, N, Fd) and the new (last_x, last_obs, hist, hist_valid).
+        """
+        xs = torch.cat([last_x[:, None], x], dim=1)                            # (B, L+1, N, F)
+        os_ = torch.cat([last_obs[:, None], observed], dim=1)
+        valid = os_[:, 1:] & os_[:, :-1]                                       # (B, L, N)
+        diffs = (xs[:, 1:] - xs[:, :-1]) * valid[..., None]
+        seq = torch.cat([hist, diffs.transpose(1, 2)], dim=2)                  # (B, N, W+L, F)
+        seq_valid = torch.cat([hist_valid, valid.transpose(1, 2)], dim=2)
+        w = self.window
+        win = seq[:, :, 1:].unfold(2, w, 1)                                    # (B, N, L, F, W)
+        win_valid = seq_valid[:, :, 1:].unfold(2, w, 1)                        # (B, N, L, W)
+        d = behaviour_descriptor(win.transpose(-1, -2), win_valid, self.descriptor)
+        return (d.transpose(1, 2), x[:, -1], observed[:, -1],
+                seq[:, :, -w:], seq_valid[:, :, -w:])
+
+    @staticmethod
+    def state_specs(node_dim: int, window: int) -> dict[str, StateSpec]:
+        return {"beh_last_x": StateSpec((node_dim,)), "beh_last_obs": StateSpec((), torch.bool),
+                "beh_hist": StateSpec((window, node_dim)), "beh_hist_valid": StateSpec((window,), torch.bool)}
+
+    def run(self, z: Tensor, x: Tensor, observed: Tensor, state: RecurrentState
+            ) -> tuple[Tensor, Tensor, RecurrentState]:
+        """A whole window: z (B, L, N, D), x (B, L, N, F) -> h, alpha (B, L, N, K), new state."""
+        d, last_x, last_obs, hist, hist_valid = self.descriptors(
+            x, observed, state["beh_last_x"], state["beh_last_obs"], state["beh_hist"], state["beh_hist_valid"])
+        h, alpha = self(z, d)
+        return h, alpha, state.replace(beh_last_x=last_x, beh_last_obs=last_obs, beh_hist=hist,
+                                       beh_hist_valid=hist_valid)
+
+    def forward(self, z: Tensor, d: Tensor) -> tuple[Tensor, Tensor]:
+        """z (..., D), d (..., Fd) -> (h (..., D), alpha (..., K))."""
+        gate = torch.sigmoid(self.gate(self.phi_beh(d)))
+        b = z * gate
+        protos = self.prototypes
+        if self.similarity == "cosine":
+            sim = F.normalize(b, dim=-1) @ F.normalize(protos, dim=-1).T
+        else:
+            sim = b @ protos.T / math.sqrt(b.shape[-1])
+        alpha = torch.softmax(sim / self.temperature, dim=-1)
+        r = alpha @ protos
+        return self.fuse(z, r), alpha
+
+
+class TeamHead(nn.Module):
+    """Pairwise same-team logits from z, symmetric by construction.
+
+    ``distance``: l_ij = beta - ||P z_i - P z_j||^2; ``bilinear``: l_ij = (P z_i).(P z_j)/sqrt(d)
+    + beta. Both are one (B, N, d) x (B, d, N) matmul.
+    """
+
+    def __init__(self, embed_dim: int, team_dim: int, kind: str):
+        super().__init__()
+        self.kind = kind
+        self.proj = nn.Linear(embed_dim, team_dim)
+        self.beta = nn.Parameter(torch.tensor(1.0))
+
+    def forward(self, z: Tensor) -> Tensor:
+        """z (..., N, D) -> logits (..., N, N)."""
+        a = self.proj(z)
+        gram = a @ a.transpose(-1, -2)
+        if self.kind == "bilinear":
+            return gram / math.sqrt(a.shape[-1]) + self.beta
+        sq = (a * a).sum(-1)
+        return self.beta - (sq[..., :, None] + sq[..., None, :] - 2.0 * gram)
+
+
+def team_pool(h: Tensor, weights: Tensor, observed: Tensor) -> Tensor:
+    """u_i = sum_j P_ij h_j / sum_j P_ij over the observed j, with P_ii = 1.
+
+    h (..., N, D), weights (..., N, N) same-team probabilities (soft) or a 0/1 partition (hard:
+    then u_i is the mean of h over i's team), observed (..., N).
+    """
+    n = h.shape[-2]
+    eye = torch.eye(n, dtype=h.dtype, device=h.device)
+    p = weights * observed[..., None, :].to(h.dtype)
+    p = p * (1.0 - eye) + eye
+    return (p @ h) / p.sum(-1, keepdim=True)
+
+
+class IntentHead(nn.Module):
+    """f_intent: two-layer MLP from a (pooled) embedding to logits over the intents."""
+
+    def __init__(self, embed_dim: int, num_intents: int):
+        super().__init__()
+        self.net = nn.Sequential(nn.Linear(embed_dim, embed_dim), nn.ReLU(), nn.Linear(embed_dim, num_intents))
+
+    def forward(self, u: Tensor) -> Tensor:
+        return self.net(u)
+
+
+def band_mask(num_queries: int, seq_len: int, window: int, device: torch.device | str) -> Tensor:
+    """(L, S) bool: query l (= sequence position S - L + l) sees positions [p - window + 1, p]."""
+    pos = torch.arange(seq_len, device=device)
+    p = pos[seq_len - num_queries:, None]
+    return (pos[None, :] <= p) & (pos[None, :] > p - window)
+
+
+class CausalWindowAttention(nn.Module):
+    """Per-agent multi-head self-attention of each sample t over its own valid samples in the
+    past window [t - W + 1, t] (never the future): the temporal half of DySAT and of
+    Attention-LSTM. Optional learned relative-age key embeddings (age 0..W-1) give order.
+
+    Input: seq (B, N, S, D) = the carried W-1 past samples followed by the L new ones, valid
+    (B, N, S); output (B, N, L, D) = W_o(attention) + x_t (residual).
+    """
+
+    def __init__(self, dim: int, num_heads: int, window: int, positional: bool):
+        super().__init__()
+        self.num_heads, self.window = num_heads, window
+        self.qkv = nn.Linear(dim, 3 * dim)
+        self.out = nn.Linear(dim, dim)
+        self.age_keys = nn.Parameter(torch.randn(window, dim) * 0.02) if positional else None
+
+    def forward(self, seq: Tensor, valid: Tensor, num_queries: int) -> Tensor:
+        b, n, s, d = seq.shape
+        h, dk, lq = self.num_heads, d // self.num_heads, num_queries
+        q, k, v = self.qkv(seq).view(b, n, s, 3, h, dk).unbind(3)             # (B, N, S, H, dk)
+        q = q[:, :, s - lq:]
+        score = torch.einsum("bnlhd,bnshd->bnhls", q, k)                      # (B, N, H, L, S)
+        if self.age_keys is not None:
+            age = torch.einsum("bnlhd,ahd->bnhla", q, self.age_keys.view(self.window, h, dk))
+            # query l sits at position s - lq + l; a key at age a sits at s - lq + l - a
+            cols = (s - lq + torch.arange(lq, device=seq.device)[:, None]
+                    - torch.arange(self.window, device=seq.device)[None, :])  # (L, W)
+            ok = cols >= 0
+            idx = cols.clamp(min=0).expand(b, n, h, lq, self.window)
+            score = score + torch.zeros_like(score).scatter_add(-1, idx, age * ok)
+        allowed = band_mask(lq, s, self.window, seq.device)[None, None, None] & valid[:, :, None, None, :]
+        alpha = torch.softmax(score.masked_fill(~allowed, NEG_INF) / math.sqrt(dk), dim=-1) * allowed
+        ctx = torch.einsum("bnhls,bnshd->bnlhd", alpha, v).reshape(b, n, lq, d)
+        return self.out(ctx) + seq[:, :, s - lq:]
+
+
+def causal_conv_window(conv: nn.Conv1d, hist: Tensor, x: Tensor) -> tuple[Tensor, Tensor]:
+    """Causal temporal convolution over a window with carried history.
+
+    hist (B, N, k-1, C) the last k-1 inputs, x (B, N, L, C) the new ones -> (B, N, L, C_out) and
+    the new history; equal to convolving the whole scenario with k-1 zeros in front.
+    """
+    b, n, lq, c = x.shape
+    seq = torch.cat([hist, x], dim=2)                                         # (B, N, k-1+L, C)
+    y = conv(seq.reshape(b * n, -1, c).transpose(1, 2)).transpose(1, 2)      # (B*N, L, C_out)
+    return y.reshape(b, n, lq, -1), seq[:, :, seq.shape[2] - hist.shape[2]:]
