@@ -123,7 +123,7 @@ def densify(
 def encode_names(values: np.ndarray, vocab: dict[str, int], path: Path, column: str) -> np.ndarray:
     """Map label names to ids; an unknown name is an error naming it."""
     uniq, inv = np.unique(values.astype(str), return_inverse=True)
-    unknown = [u for u in uniq if u not in vocab]
+    unknown = [str(u) for u in uniq if u not in vocab]
     if unknown:
         raise MrtgnError(f"unknown {column} {unknown[0]!r} (known: {', '.join(vocab)})", path=path, field=column)
     return np.array([vocab[u] for u in uniq], dtype=np.int64)[inv]
