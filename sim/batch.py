@@ -1,0 +1,188 @@
+"""``mrtgn simulate``: a batch of scenarios flown in a process pool, with a resumable manifest.
+
+Design:
+- Everything is validated first (:func:`mrtgn.sim.recipe.load_spec` expands a recipe into
+  explicit scenarios and validates each); only then is the output folder touched.
+- Each scenario is a pure function of its explicit spec (seed included), so results are the
+  same whatever ``workers`` is; the pool only changes *when* a scenario finishes, and the
+  manifest is written in scenario order.
+- ``DIR/scenarios/<id>.toml`` holds each explicit scenario (re-runnable alone).
+- Resume: a scenario is skipped when the manifest has it with the same spec hash (ok or
+  failed) and, for ok, its trajectory file exists; a trajectory file whose embedded spec hash
+  matches but which the manifest misses (killed between the two writes) is adopted. Every file
+  is written atomically, the manifest after every finished scenario.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable
+
+from mrtgn.errors import MrtgnError
+from mrtgn.io import atomic_write_json, atomic_write_text, spec_hash
+from mrtgn.progress import NullProgress, Progress
+from mrtgn.sim.recorder import events_path, read_metadata, trajectory_path
+from mrtgn.sim.scenario import Scenario, scenario_from_dict, scenario_to_toml
+
+MANIFEST_NAME = "manifest.json"
+SCENARIO_DIR = "scenarios"
+
+
+@dataclass(frozen=True)
+class SimulateSummary:
+    out_dir: Path
+    total: int
+    ran: int
+    skipped: int
+    failed: int
+    rows: int
+
+
+def scenario_hash(scenario: Scenario) -> str:
+    """Spec hash of an explicit scenario: what a resumed run compares."""
+    return spec_hash(scenario.to_dict())
+
+
+def simulate(
+    spec_path: str | Path,
+    out_dir: str | Path,
+    *,
+    count: int | None = None,
+    seed: int | None = None,
+    workers: int = 1,
+    progress: Progress = NullProgress(),
+) -> SimulateSummary:
+    """Fly every scenario of ``spec_path`` (a recipe or an explicit scenario) into ``out_dir``."""
+    from mrtgn.sim.recipe import load_spec
+
+    if workers < 1:
+        raise MrtgnError(f"must be >= 1, got {workers}", field="--workers")
+    scenarios = load_spec(spec_path, count=count, seed=seed)
+    return simulate_scenarios(scenarios, out_dir, workers=workers, progress=progress)
+
+
+def simulate_scenarios(
+    scenarios: list[Scenario], out_dir: str | Path, *, workers: int = 1, progress: Progress = NullProgress()
+) -> SimulateSummary:
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise MrtgnError("output path exists and is not a folder", path=out)
+    manifest_file = out / MANIFEST_NAME
+    entries = _read_manifest(manifest_file)
+    hashes = {s.id: scenario_hash(s) for s in scenarios}
+
+    out.mkdir(parents=True, exist_ok=True)
+    for s in scenarios:
+        text = scenario_to_toml(s)
+        toml_path = out / SCENARIO_DIR / f"{s.id}.toml"
+        if not toml_path.exists() or toml_path.read_text() != text:
+            atomic_write_text(toml_path, text)
+
+    todo: list[Scenario] = []
+    for s in scenarios:
+        recovered = _finished_entry(out, s, hashes[s.id], entries.get(s.id))
+        if recovered is None:
+            todo.append(s)
+        else:
+            entries[s.id] = recovered
+    skipped = len(scenarios) - len(todo)
+    _write_manifest(manifest_file, entries)
+
+    progress.start(len(scenarios), "simulate")
+    if skipped:
+        progress.advance(skipped, skipped=skipped)
+    rows = 0
+    for entry in _run_all(todo, out, hashes, workers):
+        entries[entry["scenario_id"]] = entry
+        _write_manifest(manifest_file, entries)
+        rows += entry["rows"]
+        progress.advance(1, scenario=entry["scenario_id"], status=entry["status"])
+    failed = sum(entries[s.id]["status"] == "failed" for s in scenarios)
+    return SimulateSummary(out_dir=out, total=len(scenarios), ran=len(todo), skipped=skipped, failed=failed, rows=rows)
+
+
+def _run_all(todo: list[Scenario], out: Path, hashes: dict[str, str], workers: int) -> Iterable[dict[str, Any]]:
+    if workers == 1 or len(todo) <= 1:
+        for s in todo:
+            yield run_one(s.to_dict(), str(out), hashes[s.id])
+        return
+    # spawn: the parent may hold threads (the progress bar); forking those is unsafe.
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx) as pool:
+        futures = [pool.submit(run_one, s.to_dict(), str(out), hashes[s.id]) for s in todo]
+        for fut in as_completed(futures):
+            yield fut.result()
+
+
+def run_one(scenario_doc: dict[str, Any], out_dir: str, hash_: str) -> dict[str, Any]:
+    """Worker entry point: fly one scenario, write its files, return its manifest entry."""
+    from mrtgn.sim.recorder import write_tables
+    from mrtgn.sim.world import run_scenario
+
+    scenario = scenario_from_dict(scenario_doc, f"<scenario {scenario_doc['scenario']['id']}>")
+    outcome = run_scenario(scenario, spec_hash=hash_)
+    entry: dict[str, Any] = {
+        "scenario_id": scenario.id,
+        "spec_hash": hash_,
+        "attempts": outcome.attempts,
+    }
+    if outcome.status == "ok":
+        write_tables(out_dir, scenario.id, outcome.trajectory, outcome.events)
+        entry.update(
+            status="ok",
+            reason="",
+            rows=outcome.trajectory.num_rows,
+            agents=outcome.num_agents,
+            samples=scenario.num_samples,
+            events=outcome.events.num_rows,
+            file=trajectory_path(out_dir, scenario.id).name,
+        )
+    else:
+        # never leave a trajectory of an older spec under the name of a failed one
+        for stale in (trajectory_path(out_dir, scenario.id), events_path(out_dir, scenario.id)):
+            stale.unlink(missing_ok=True)
+        entry.update(status="failed", reason=outcome.reason, rows=0, agents=outcome.num_agents,
+                     samples=0, events=0, file=None)
+    return entry
+
+
+def _finished_entry(out: Path, s: Scenario, hash_: str, entry: dict[str, Any] | None) -> dict[str, Any] | None:
+    """The manifest entry if ``s`` is already done with this spec hash, else None."""
+    traj = trajectory_path(out, s.id)
+    if entry is not None and entry.get("spec_hash") == hash_:
+        if entry.get("status") == "failed":
+            return entry
+        if entry.get("status") == "ok" and traj.exists():
+            return entry
+    if traj.exists():
+        meta = read_metadata(traj)
+        if meta.get("spec_hash") == hash_ and "summary" in meta:
+            return {"scenario_id": s.id, "spec_hash": hash_, "status": "ok", "reason": "",
+                    "file": traj.name, **meta["summary"]}
+    return None
+
+
+def _read_manifest(path: Path) -> dict[str, dict[str, Any]]:
+    if not path.exists():
+        return {}
+    try:
+        doc = json.loads(path.read_text())
+        return {e["scenario_id"]: e for e in doc["scenarios"]}
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise MrtgnError(f"unreadable manifest ({err}); delete it to start over", path=path) from None
+
+
+def _write_manifest(path: Path, entries: dict[str, dict[str, Any]]) -> None:
+    atomic_write_json(path, {"scenarios": [entries[k] for k in sorted(entries)]})
+
+
+def read_manifest(out_dir: str | Path) -> list[dict[str, Any]]:
+    """The manifest entries of a simulate output folder, in scenario order."""
+    path = Path(out_dir) / MANIFEST_NAME
+    if not path.exists():
+        raise MrtgnError("no manifest.json here: not a simulate output folder", path=out_dir)
+    return list(_read_manifest(path).values())
