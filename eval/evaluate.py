@@ -5,7 +5,7 @@
 ScenarioGraph labels (:class:`~mrtgn.eval.metrics.ScenarioResult`) and writes into ``out_dir``
 (default ``RUN_DIR/eval/<split>-<observe>/``)::
 
-    metrics.json          every score (keys documented in eval/README.md and evaluate_run)
+    metrics.json          every score (keys listed in evaluate_run)
     predictions.parquet   one row per scenario x sample x active agent
     summary.md            the headline, phase and early tables in markdown
     confusion.png, accuracy_vs_samples.png, ecs_cumulative.png, ttss_heatmap.png,
@@ -73,7 +73,7 @@ def default_out_dir(run_dir: str | Path, target: EvalTarget) -> Path:
 
 
 def _load_run(run_dir: Path) -> Any:
-    from mrtgn.model import load_run
+    from mrtgn.model.run import load_run
 
     if not run_dir.is_dir():
         raise MrtgnError("run folder not found", path=run_dir)

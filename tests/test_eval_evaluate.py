@@ -1,0 +1,230 @@
+"""``evaluate`` wiring on the toy dataset with scripted predictors (no training needed).
+
+An *oracle* run that predicts the truth must score exactly 1 everywhere, a run that is always
+wrong exactly 0 with every agent in ``never``: this pins the pairing of predictions with labels
+(agent order, time alignment, masks) that a tiny trained run could not. The end-to-end test
+with a real trained run is in ``test_eval_evaluate_e2e.py``.
+"""
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+import mrtgn.model.run as model_run
+from mrtgn.cli import app
+from mrtgn.dataset import EDGE_FEATURE_NAMES, NODE_FEATURE_NAMES, load_graphs, observation_mask, write_toy_dataset
+from mrtgn.errors import MrtgnError
+from mrtgn.eval import evaluate as ev
+from mrtgn.labels import INTENT_NAMES, ROLE_NAMES
+
+FINGERPRINT = {"node_features": list(NODE_FEATURE_NAMES), "edge_features": list(EDGE_FEATURE_NAMES),
+               "intent_names": list(INTENT_NAMES)}
+
+
+@dataclass
+class Pred:
+    scenario_id: str
+    team_pred: np.ndarray
+    intent_pred: np.ndarray
+    intent_prob: np.ndarray
+    role_probs: np.ndarray | None
+    observed: np.ndarray
+
+
+class ScriptedRun:
+    """Stands in for mrtgn.model.run.Run: ``mode`` oracle / wrong / no-team."""
+
+    def __init__(self, root: Path, mode: str):
+        self.root, self.mode = root, mode
+        self.model_name, self.epoch = f"scripted-{mode}", 1
+        self.info = {"model": self.model_name, "seed": 0, "dataset": dict(FINGERPRINT)}
+        self.calls = 0
+
+    def predict_scenario(self, sc, observe="full"):
+        self.calls += 1
+        obs = observation_mask(sc, observe)
+        intent = np.where(obs, sc.intent, -1)
+        if self.mode == "wrong":
+            intent = np.where(obs, (sc.intent + 1) % len(INTENT_NAMES), -1)
+        team = np.where(obs, sc.team + 7, -1) if self.mode != "no-team" else np.full(obs.shape, -1)
+        prob = np.eye(len(INTENT_NAMES), dtype=np.float32)[np.maximum(intent, 0)]
+        roles = np.eye(len(ROLE_NAMES), dtype=np.float32)[np.maximum(sc.role, 0)]
+        return Pred(sc.scenario_id, team.astype(np.int64), intent.astype(np.int64), prob, roles, obs)
+
+
+@pytest.fixture(scope="module")
+def graphs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("toy")
+    write_toy_dataset(root / "raw", root / "graphs", scenarios=6, samples=40, seed=3)
+    return root / "graphs"
+
+
+@pytest.fixture
+def scripted(tmp_path, monkeypatch):
+    runs = {}
+
+    def make(name, mode):
+        root = tmp_path / name
+        (root / "checkpoints").mkdir(parents=True)
+        (root / "checkpoints" / "best.pt").write_bytes(mode.encode())
+        runs[str(root)] = ScriptedRun(root, mode)
+        return root
+
+    monkeypatch.setattr(model_run, "load_run", lambda d: runs[str(Path(d))])
+    make.runs = runs
+    return make
+
+
+def test_oracle_scores_one_everywhere(graphs, scripted, tmp_path):
+    run = scripted("oracle", "oracle")
+    m = ev.evaluate_run(run, graphs, split="all")
+    out = run / "eval" / "all-full"
+    assert m["ta_accuracy"] == 1.0 and m["ip_accuracy"] == 1.0 and m["ip_macro_f1"] == 1.0
+    assert m["ta"]["exact_match"] == 1.0 and m["ta"]["ari"] == 1.0 and m["ta"]["f1"] == 1.0
+    for key in ("1", "2", "3", "NM"):
+        assert m["by_phase"][key]["ip_accuracy"] == 1.0
+    assert m["by_phase"]["1"]["ta_accuracy"] == 1.0
+    for key in ("ecs", "ttss@3"):
+        e = m["early"][key]
+        assert e["within_5"] == e["agents"] == m["counts"]["agents"] and e["never"] == 0 and e["median"] == 0
+    conf = np.array(m["confusion"])
+    assert conf.trace() == conf.sum() == m["counts"]["agent_samples"]
+    assert m["roles"]["purity"] == 1.0 and m["roles"]["nmi"] == pytest.approx(1.0)
+    ds = load_graphs(graphs)
+    assert m["counts"]["scenarios"] == len(ds)
+    assert m["counts"]["agent_samples"] == sum(int(sc.active.sum()) for sc in ds)
+
+    saved = json.loads((out / "metrics.json").read_text())
+    for key in ("ta_accuracy", "ip_accuracy", "ip_macro_f1", "by_phase", "early", "confusion", "split", "observe"):
+        assert key in saved
+    assert saved["split"] == "all" and saved["run"]["model"] == "scripted-oracle"
+    table = pd.read_parquet(out / "predictions.parquet")
+    assert len(table) == m["counts"]["agent_samples"]  # full protocol: every active agent-sample
+    assert (table["intent"] == table["intent_pred"]).all() and table["observed"].all()
+    assert set(table.columns) >= {"scenario_id", "t", "time", "agent_id", "observed", "team", "intent", "phase",
+                                  "role", "team_pred", "intent_pred", *(f"p_{n}" for n in INTENT_NAMES)}
+    for name in ("confusion", "accuracy_vs_samples", "ecs_cumulative", "ttss_heatmap", "role_usage"):
+        assert (out / f"{name}.png").stat().st_size > 1000
+    assert "IP accuracy | 100.0" in (out / "summary.md").read_text()
+
+
+def test_always_wrong_is_never_correct(graphs, scripted):
+    m = ev.evaluate_run(scripted("wrong", "wrong"), graphs, split="test")
+    assert m["ip_accuracy"] == 0.0 and m["ta_accuracy"] == 1.0
+    assert m["early"]["ecs"]["never"] == m["early"]["ecs"]["agents"] > 0
+    assert m["early"]["ecs"]["within_20"] == 0 and m["early"]["ecs"]["median"] is None
+    assert m["early"]["ecs"]["earliness"] == 1.0
+    assert np.trace(np.array(m["confusion"])) == 0
+
+
+def test_from_phase_2_counts_from_first_observed_sample(graphs, scripted):
+    m = ev.evaluate_run(scripted("p2", "oracle"), graphs, split="all", observe="from-phase-2")
+    assert m["observe"] == "from-phase-2"
+    assert m["by_phase"]["1"]["ip_scored"] == 0 and m["by_phase"]["1"]["ip_accuracy"] is None
+    assert m["early"]["ecs"]["median"] == 0  # first sample seen under the protocol is index 0
+    ds = load_graphs(graphs)
+    assert m["counts"]["agent_samples"] == sum(int(observation_mask(sc, "from-phase-2").sum()) for sc in ds)
+    table = pd.read_parquet(Path(m["run"]["dir"]) / "eval" / "all-from-phase-2" / "predictions.parquet")
+    assert (~table["observed"]).any()  # unobserved active rows are kept, flagged
+    assert (table.loc[~table["observed"], "obs_index"] == -1).all()
+    assert (table.loc[~table["observed"], "intent_pred"] == "").all()
+
+
+def test_model_without_team_head_has_null_ta(graphs, scripted):
+    m = ev.evaluate_run(scripted("nt", "no-team"), graphs, split="val")
+    assert m["ta_accuracy"] is None and m["ta"] is None
+    assert all(row["ta_accuracy"] is None for row in m["by_phase"].values())
+    assert m["ip_accuracy"] == 1.0
+
+
+def test_resume_reuses_cached_predictions(graphs, scripted, tmp_path):
+    run = scripted("res", "oracle")
+    first = ev.evaluate_run(run, graphs, split="all", out_dir=tmp_path / "o")
+    fake = scripted.runs[str(run)]
+    assert fake.calls == first["counts"]["scenarios"]
+    (tmp_path / "o" / "metrics.json").unlink()  # as if killed before the end
+    cached = sorted((tmp_path / "o" / "cache").glob("*.npz"))
+    cached[0].unlink()  # ... and before the last scenarios were cached
+    again = ev.evaluate_run(run, graphs, split="all", out_dir=tmp_path / "o")
+    assert fake.calls == first["counts"]["scenarios"] + 1  # only the missing scenario was predicted
+    assert again["ip_accuracy"] == first["ip_accuracy"] and again["counts"] == first["counts"]
+    # a new checkpoint invalidates the cache
+    (run / "checkpoints" / "best.pt").write_bytes(b"retrained")
+    ev.evaluate_run(run, graphs, split="all", out_dir=tmp_path / "o")
+    assert fake.calls == 2 * first["counts"]["scenarios"] + 1
+
+
+def test_compare_runs_writes_one_table(graphs, scripted, tmp_path):
+    a, b = scripted("a", "oracle"), scripted("b", "wrong")
+    res = CliRunner().invoke(app, ["evaluate", str(a), str(b), "--data", str(graphs), "--out", str(tmp_path / "cmp")])
+    assert res.exit_code == 0, res.output
+    assert "| a | 100.0 | 100.0 |" in res.stdout and "| b | 100.0 | 0.0 |" in res.stdout
+    text = (tmp_path / "cmp" / "comparison.md").read_text()
+    assert text.count("\n| a |") == 1 and text.count("\n| b |") == 1
+    rows = json.loads((tmp_path / "cmp" / "comparison.json").read_text())["rows"]
+    assert [r["run"] for r in rows] == ["a", "b"] and rows[1]["IP"] == 0.0
+    for name in ("ecs_cumulative", "ttss_heatmap", "accuracy_vs_samples"):
+        assert (tmp_path / "cmp" / f"{name}.png").stat().st_size > 1000
+    assert (tmp_path / "cmp" / "a" / "metrics.json").is_file() and (tmp_path / "cmp" / "b" / "metrics.json").is_file()
+
+
+def test_default_comparison_folder_and_labels(tmp_path):
+    dirs = [tmp_path / "x" / "seed-0", tmp_path / "y" / "seed-0", tmp_path / "y" / "other"]
+    assert ev.run_labels(dirs) == ["x/seed-0", "y/seed-0", "other"]
+    assert Path(*ev._common_parts(dirs)) == tmp_path
+
+
+# --- bad input ---------------------------------------------------------------------------------
+
+
+def _one_line_exit_2(res):
+    assert res.exit_code == 2, res.output
+    assert len(res.output.strip().splitlines()) == 1, res.output
+    return res.output
+
+
+def test_unknown_split_and_protocol(graphs, scripted):
+    run = scripted("ok", "oracle")
+    runner = CliRunner()
+    out = _one_line_exit_2(runner.invoke(app, ["evaluate", str(run), "--data", str(graphs), "--split", "dev"]))
+    assert "split" in out and "dev" in out
+    out = _one_line_exit_2(runner.invoke(app, ["evaluate", str(run), "--data", str(graphs), "--observe", "half"]))
+    assert "observe" in out and "half" in out
+    assert not (run / "eval").exists()  # nothing written
+
+
+def test_run_without_checkpoint(graphs, tmp_path):
+    (tmp_path / "empty").mkdir()
+    out = _one_line_exit_2(CliRunner().invoke(app, ["evaluate", str(tmp_path / "empty"), "--data", str(graphs)]))
+    assert "checkpoints/best.pt" in out and "empty" in out
+    out = _one_line_exit_2(CliRunner().invoke(app, ["evaluate", str(tmp_path / "nope"), "--data", str(graphs)]))
+    assert "not found" in out
+
+
+def test_mismatched_features_or_intents(graphs, scripted):
+    run = scripted("fp", "oracle")
+    fake = scripted.runs[str(run)]
+    fake.info["dataset"]["node_features"] = list(NODE_FEATURE_NAMES)[:-1]
+    with pytest.raises(MrtgnError, match="node_features"):
+        ev.evaluate_run(run, graphs)
+    fake.info["dataset"] = dict(FINGERPRINT, intent_names=["SSS", "EPS", "ASS", "Recon"])
+    out = _one_line_exit_2(CliRunner().invoke(app, ["evaluate", str(run), "--data", str(graphs)]))
+    assert "intent_names" in out
+    assert not (run / "eval").exists()
+
+
+def test_not_a_graph_folder(scripted, tmp_path):
+    run = scripted("g", "oracle")
+    out = _one_line_exit_2(CliRunner().invoke(app, ["evaluate", str(run), "--data", str(tmp_path / "nothing")]))
+    assert "nothing" in out
+
+
+def test_eval_target_validation():
+    with pytest.raises(MrtgnError, match="split"):
+        ev.EvalTarget(split="validation")
+    assert ev.EvalTarget("val", "from-phase-2").name == "val-from-phase-2"
