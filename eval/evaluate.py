@@ -460,9 +460,10 @@ def _common_parts(paths: Sequence[Path]) -> tuple[str, ...]:
     return tuple(common) or ("/",)
 
 
-def validation_curve(run_dir: str | Path, column: str) -> tuple[list[float], list[float]]:
-    """(epochs, values) of one ``metrics.csv`` column of a run, for
-    :func:`mrtgn.eval.plots.plot_validation_curves`; epochs without a value are skipped."""
+def validation_curve(run_dir: str | Path, column: str = "val/ip_accuracy") -> tuple[list[float], list[float]]:
+    """(epochs, values) of one ``metrics.csv`` column of a run (default the validation intent
+    accuracy, ``val/ta_accuracy`` for TA), for :func:`mrtgn.eval.plots.plot_validation_curves`;
+    epochs without a value (NaN) are skipped."""
     import math
 
     from mrtgn.model.runfolder import read_metrics_csv

@@ -113,7 +113,10 @@ def pair_counts(
         valid &= pair_mask
     same_true = team[:, :, None] == team[:, None, :]  # (T, N, N)
     same_pred = team_pred[:, :, None] == team_pred[:, None, :]
-    count = lambda m: (valid & m).sum(axis=(1, 2)).astype(np.int64)  # noqa: E731
+
+    def count(m: np.ndarray) -> np.ndarray:
+        return (valid & m).sum(axis=(1, 2)).astype(np.int64)  # (T,)
+
     return PairCounts(
         tp=count(same_true & same_pred),
         fp=count(~same_true & same_pred),

@@ -228,3 +228,18 @@ def test_eval_target_validation():
     with pytest.raises(MrtgnError, match="split"):
         ev.EvalTarget(split="validation")
     assert ev.EvalTarget("val", "from-phase-2").name == "val-from-phase-2"
+
+
+def test_validation_curve_reads_metrics_csv(tmp_path):
+    from mrtgn.model.runfolder import write_metrics_csv
+
+    write_metrics_csv(tmp_path / "metrics.csv", [
+        {"epoch": 1.0, "train/loss": 1.0, "val/ip_accuracy": 0.5},
+        {"epoch": 2.0, "train/loss": 0.8, "val/ip_accuracy": float("nan")},
+        {"epoch": 3.0, "train/loss": 0.6, "val/ip_accuracy": 0.75},
+    ])
+    assert ev.validation_curve(tmp_path) == ([1.0, 3.0], [0.5, 0.75])
+    with pytest.raises(MrtgnError, match="val/nope"):
+        ev.validation_curve(tmp_path, "val/nope")
+    with pytest.raises(MrtgnError, match="metrics.csv"):
+        ev.validation_curve(tmp_path / "missing")
