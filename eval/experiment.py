@@ -1,0 +1,856 @@
+"""A whole study from one TOML spec: train every model / ablation / K value over several seeds,
+evaluate each run under every observation protocol, then write REPORT.md.
+
+Design:
+
+- :class:`ExperimentSpec` is loaded from TOML with strict validation: an unknown key, a wrong type
+  or an unknown model, ablation, protocol or split raises :class:`MrtgnError` naming the file and
+  the key. ``[train]`` and ``[model]`` tables are checked against the fields of the model stage's
+  ``TrainConfig`` and ``ModelConfig``.
+- :func:`plan_study` expands a spec into an ordered list of :class:`Job` (data -> train ->
+  evaluate). Each job has its own folder under the study directory and a content hash of its
+  parameters and of the jobs it depends on, so a changed spec re-runs exactly what changed.
+- :func:`run_study` runs the jobs in order. A job counts as done only when its outputs are all
+  written *and* the journal (``journal.json``, rewritten atomically after each job) records it
+  with the same hash; a killed study re-run into the same folder skips finished jobs and restarts
+  unfinished ones from a clean folder. The aggregate table ``results.csv`` and ``REPORT.md`` are
+  rebuilt from the finished jobs' ``metrics.json`` files each time, so rows are never duplicated.
+- Variants that resolve to the same model configuration (the K sweep's ``K = 8`` and the full
+  MR-TGN) are trained once and shared between the report's tables.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+import platform
+import shutil
+import subprocess
+import time
+import tomllib
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+from mrtgn.errors import MrtgnError
+from mrtgn.eval.report import MODEL_LABELS, ReportContext, ResultRow, metric_value, write_report
+from mrtgn.io import atomic_write_json, atomic_write_text, file_hash, spec_hash
+from mrtgn.progress import NullProgress, Progress
+
+BASE_MODEL = "mr-tgn"
+"""The model the ablations and the K sweep modify (the paper's proposed model)."""
+
+PROTOCOLS: tuple[str, ...] = ("full", "from-phase-2")
+SPLITS: tuple[str, ...] = ("train", "val", "test", "all")
+
+
+@dataclass(frozen=True)
+class Ablation:
+    """One row of the paper's ablation table: a label and the ModelConfig switches it flips."""
+
+    label: str
+    switches: Mapping[str, Any]
+
+
+ABLATIONS: dict[str, Ablation] = {
+    "no-role-memory": Ablation("w/o Global Role Memory", {"use_role_memory": False}),
+    "no-node-memory": Ablation("w/o Node Memory", {"use_node_memory": False}),
+    "no-attention": Ablation("w/o Attention", {"use_attention": False}),
+    "no-team-head": Ablation("w/o Team Assignment Head", {"use_team_head": False}),
+}
+"""Ablations of :data:`BASE_MODEL`, in the paper's table order."""
+
+
+# ----------------------------------------------------------------------------------------------
+# spec
+
+
+@dataclass(frozen=True)
+class DataSpec:
+    """Where the study's graphs come from: an existing graph folder, or a simulation recipe that
+    the study simulates and builds into ``DIR/data/`` first (both steps are jobs, resumable)."""
+
+    graphs: Path | None = None
+    recipe: Path | None = None
+    count: int | None = None  # scenarios to simulate; None = the recipe's own count
+    sim_seed: int | None = None  # None = the recipe's own seed
+    workers: int = 1  # simulation / graph-building processes
+    split_seed: int | None = None  # scenario-level split seed; None = the dataset stage default
+
+
+@dataclass(frozen=True)
+class OutputSpec:
+    report: str = "REPORT.md"  # file name inside the study folder
+    plots: bool = True  # draw the report's figures (PNG, ``DIR/plots/``)
+
+
+@dataclass(frozen=True)
+class ExperimentSpec:
+    """A study: every model and ablation over several seeds, the K sweep, both protocols."""
+
+    name: str
+    path: Path  # the TOML file (relative paths inside it resolve against its folder)
+    data: DataSpec
+    models: tuple[str, ...]
+    ablations: tuple[str, ...] = ()
+    seeds: tuple[int, ...] = (0,)
+    k_sweep: tuple[int, ...] = ()
+    protocols: tuple[str, ...] = PROTOCOLS
+    splits: tuple[str, ...] = ("test",)
+    train: Mapping[str, Any] = field(default_factory=dict)  # TrainConfig overrides
+    model: Mapping[str, Any] = field(default_factory=dict)  # ModelConfig overrides, every variant
+    output: OutputSpec = OutputSpec()
+
+    def with_train_overrides(self, **overrides: Any) -> "ExperimentSpec":
+        """A copy with ``[train]`` fields replaced (the CLI's ``--epochs``); ``None`` values are
+        ignored. Checked like the file's own ``[train]`` table."""
+        given = {k: v for k, v in overrides.items() if v is not None}
+        if not given:
+            return self
+        merged = {**self.train, **given}
+        _check_config_table(merged, _train_config_class(), self.path, "train")
+        return dataclasses.replace(self, train=merged)
+
+
+def _fail(path: Path, key: str, message: str) -> MrtgnError:
+    return MrtgnError(message, path=path, field=key)
+
+
+_TOP_KEYS = ("name", "models", "ablations", "seeds", "k_sweep", "protocols", "splits", "data",
+             "train", "model", "output")
+_STUDY_OWNED: dict[str, dict[str, str]] = {
+    "train": {"seed": "set by the study: use the top-level 'seeds' list"},
+    "model": {},
+}
+"""Config fields the study itself sets for each job (a [train] / [model] value would be ignored)."""
+_DATA_KEYS = tuple(f.name for f in dataclasses.fields(DataSpec))
+_OUTPUT_KEYS = tuple(f.name for f in dataclasses.fields(OutputSpec))
+
+
+def _unknown(table: Mapping[str, Any], known: Sequence[str], path: Path, prefix: str) -> None:
+    for key in table:
+        if key not in known:
+            raise _fail(path, f"{prefix}{key}", f"unknown key (known: {', '.join(known)})")
+
+
+def _typed(value: Any, kind: type, path: Path, key: str) -> Any:
+    """Check one scalar TOML value; ints are accepted where floats are expected."""
+    ok = isinstance(value, kind) and not (kind is not bool and isinstance(value, bool))
+    if kind is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if not ok:
+        raise _fail(path, key, f"expected {kind.__name__}, got {type(value).__name__} {value!r}")
+    return value
+
+
+def _typed_list(value: Any, kind: type, path: Path, key: str, allowed: Sequence[Any] | None = None,
+                nonempty: bool = True) -> tuple[Any, ...]:
+    if not isinstance(value, list):
+        raise _fail(path, key, f"expected a list of {kind.__name__}, got {type(value).__name__}")
+    items = tuple(_typed(v, kind, path, f"{key}[{i}]") for i, v in enumerate(value))
+    if nonempty and not items:
+        raise _fail(path, key, "must not be empty")
+    if len(set(items)) != len(items):
+        raise _fail(path, key, "contains duplicates")
+    if allowed is not None:
+        for item in items:
+            if item not in allowed:
+                raise _fail(path, key, f"unknown value {item!r} (known: {', '.join(map(str, allowed))})")
+    return items
+
+
+def _resolve_path(base: Path, value: str) -> Path:
+    p = Path(value).expanduser()
+    return p if p.is_absolute() else (base / p).resolve()
+
+
+def _load_data(table: Any, path: Path) -> DataSpec:
+    if not isinstance(table, dict):
+        raise _fail(path, "data", "expected a table [data]")
+    _unknown(table, _DATA_KEYS, path, "data.")
+    base = path.parent
+    kw: dict[str, Any] = {}
+    for key in ("graphs", "recipe"):
+        if key in table:
+            kw[key] = _resolve_path(base, _typed(table[key], str, path, f"data.{key}"))
+    for key in ("count", "sim_seed", "workers", "split_seed"):
+        if key in table:
+            kw[key] = _typed(table[key], int, path, f"data.{key}")
+    if ("graphs" in kw) == ("recipe" in kw):
+        raise _fail(path, "data", "give exactly one of 'graphs' (a graph folder) or 'recipe' (a simulation recipe)")
+    if "graphs" in kw:
+        for key in ("count", "sim_seed", "split_seed"):
+            if key in kw:
+                raise _fail(path, f"data.{key}", "only applies with 'recipe' (the graphs already exist)")
+    if kw.get("count", 1) < 1 or kw.get("workers", 1) < 1:
+        raise _fail(path, "data", "count and workers must be >= 1")
+    return DataSpec(**kw)
+
+
+def _load_output(table: Any, path: Path) -> OutputSpec:
+    if not isinstance(table, dict):
+        raise _fail(path, "output", "expected a table [output]")
+    _unknown(table, _OUTPUT_KEYS, path, "output.")
+    kw: dict[str, Any] = {}
+    if "report" in table:
+        name = _typed(table["report"], str, path, "output.report")
+        if not name or Path(name).name != name:
+            raise _fail(path, "output.report", "must be a plain file name")
+        kw["report"] = name
+    if "plots" in table:
+        kw["plots"] = _typed(table["plots"], bool, path, "output.plots")
+    return OutputSpec(**kw)
+
+
+def load_spec(path: str | Path) -> ExperimentSpec:
+    """Read and validate an experiment spec (see ``scenarios/experiments/README.md``)."""
+    path = Path(path)
+    if not path.is_file():
+        raise MrtgnError("experiment spec not found", path=path)
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as err:
+        raise MrtgnError(f"not valid TOML: {err}", path=path) from None
+    except UnicodeDecodeError:
+        raise MrtgnError("not a UTF-8 text file", path=path) from None
+    _unknown(raw, _TOP_KEYS, path, "")
+    for key in ("name", "models", "data"):
+        if key not in raw:
+            raise _fail(path, key, "missing required key")
+    models = _typed_list(raw["models"], str, path, "models", _model_names())
+    kw: dict[str, Any] = {
+        "name": _typed(raw["name"], str, path, "name"),
+        "path": path,
+        "data": _load_data(raw["data"], path),
+        "models": models,
+    }
+    if "ablations" in raw:
+        kw["ablations"] = _typed_list(raw["ablations"], str, path, "ablations", tuple(ABLATIONS), nonempty=False)
+    if "seeds" in raw:
+        kw["seeds"] = _typed_list(raw["seeds"], int, path, "seeds")
+    if "k_sweep" in raw:
+        ks = _typed_list(raw["k_sweep"], int, path, "k_sweep", nonempty=False)
+        if any(k < 1 for k in ks):
+            raise _fail(path, "k_sweep", "every K must be >= 1")
+        kw["k_sweep"] = ks
+    if "protocols" in raw:
+        kw["protocols"] = _typed_list(raw["protocols"], str, path, "protocols", PROTOCOLS)
+    if "splits" in raw:
+        kw["splits"] = _typed_list(raw["splits"], str, path, "splits", SPLITS)
+    for key, cls_getter in (("train", _train_config_class), ("model", _model_config_class)):
+        if key in raw:
+            table = raw[key]
+            if not isinstance(table, dict):
+                raise _fail(path, key, f"expected a table [{key}]")
+            for owned in _STUDY_OWNED[key]:
+                if owned in table:
+                    raise _fail(path, f"{key}.{owned}", _STUDY_OWNED[key][owned])
+            kw[key] = _check_config_table(table, cls_getter(), path, key)
+    if "output" in raw:
+        kw["output"] = _load_output(raw["output"], path)
+    spec = ExperimentSpec(**kw)
+    if (spec.ablations or spec.k_sweep) and not _has_role_memory_switches():
+        raise _fail(path, "ablations", f"the model stage offers no ablation switches for {BASE_MODEL}")
+    return spec
+
+
+# ----------------------------------------------------------------------------------------------
+# model-stage configuration classes (imported lazily: loading a spec must not need torch)
+
+
+def _model_names() -> tuple[str, ...]:
+    from mrtgn.model.registry import MODELS
+
+    return tuple(MODELS)
+
+
+def _train_config_class() -> type:
+    from mrtgn.model.train import TrainConfig
+
+    return TrainConfig
+
+
+def _model_config_class() -> type:
+    from mrtgn.model.config import ModelConfig
+
+    return ModelConfig
+
+
+def _has_role_memory_switches() -> bool:
+    names = {f.name for f in dataclasses.fields(_model_config_class())}
+    needed = {"num_prototypes"} | {k for a in ABLATIONS.values() for k in a.switches}
+    return needed <= names
+
+
+def _check_config_table(table: Mapping[str, Any], cls: type, path: Path, section: str) -> dict[str, Any]:
+    """Validate ``[section]`` against the fields of dataclass ``cls`` with the model stage's own
+    TOML rules (unknown keys and wrong types raise, naming ``section.key``; the dataclass's own
+    checks run too); returns the given keys with their converted values (list -> tuple, ...)."""
+    from mrtgn.model.tomlconfig import dataclass_from_table
+
+    obj = dataclass_from_table(cls, dict(table), path=path, section=section)
+    return {key: getattr(obj, key) for key in table}
+
+
+# ----------------------------------------------------------------------------------------------
+# plan
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One trained configuration: a model name plus ModelConfig overrides.
+
+    ``tables`` says which report tables use it: ``"models"`` (model comparison), ``"ablations"``
+    (with ``ablation`` = an :data:`ABLATIONS` key, or ``"full"`` for the unablated model) and
+    ``"k_sweep"`` (``k`` = its number of prototypes).
+    """
+
+    name: str
+    model: str
+    overrides: Mapping[str, Any]
+    tables: frozenset[str]
+    ablation: str | None = None
+    k: int | None = None
+
+
+@dataclass(frozen=True)
+class Job:
+    """One unit of resumable work with its own output folder (relative to the study folder)."""
+
+    job_id: str
+    kind: str  # key into JOB_KINDS
+    folder: str
+    params: Mapping[str, Any]
+    depends: tuple[str, ...] = ()
+    hash: str = ""
+
+
+@dataclass(frozen=True)
+class StudyPlan:
+    spec: ExperimentSpec
+    variants: tuple[Variant, ...]
+    jobs: tuple[Job, ...]
+    graph_dir: Path  # absolute
+
+    def job(self, job_id: str) -> Job:
+        return next(j for j in self.jobs if j.job_id == job_id)
+
+    def eval_jobs(self) -> list[Job]:
+        return [j for j in self.jobs if j.kind == "evaluate"]
+
+    def train_jobs(self) -> list[Job]:
+        return [j for j in self.jobs if j.kind == "train"]
+
+
+def _resolved_model_config(spec: ExperimentSpec, overrides: Mapping[str, Any]) -> dict[str, Any]:
+    cls = _model_config_class()
+    return dataclasses.asdict(cls(**{**spec.model, **overrides}))
+
+
+def plan_variants(spec: ExperimentSpec) -> tuple[Variant, ...]:
+    """Models, then ablations of :data:`BASE_MODEL`, then its K sweep; variants whose resolved
+    ModelConfig is identical are merged (trained once, used by several tables)."""
+    wanted: list[tuple[str, str, dict[str, Any], str, str | None, int | None]] = []
+    for model in spec.models:
+        wanted.append((model, model, {}, "models", None, None))
+    if spec.ablations:
+        wanted.append((BASE_MODEL, BASE_MODEL, {}, "ablations", "full", None))
+        for name in spec.ablations:
+            wanted.append((f"{BASE_MODEL}-{name}", BASE_MODEL, dict(ABLATIONS[name].switches), "ablations", name, None))
+    for k in spec.k_sweep:
+        wanted.append((f"{BASE_MODEL}-k{k}", BASE_MODEL, {"num_prototypes": k}, "k_sweep", None, k))
+
+    def config_key(model: str, overrides: Mapping[str, Any]) -> str:
+        return spec_hash({"model": model, "config": _resolved_model_config(spec, overrides)})
+
+    base_key = config_key(BASE_MODEL, {})
+    merged: dict[str, dict[str, Any]] = {}  # resolved-config hash -> variant fields
+    for name, model, overrides, table, ablation, k in wanted:
+        key = config_key(model, overrides)
+        if key == base_key:  # the unmodified base model keeps its plain name in every table
+            name, overrides = BASE_MODEL, {}
+        if key not in merged:
+            merged[key] = {"name": name, "model": model, "overrides": overrides, "tables": set(),
+                           "ablation": None, "k": None}
+        entry = merged[key]
+        entry["tables"].add(table)
+        entry["ablation"] = entry["ablation"] or ablation
+        entry["k"] = entry["k"] if k is None else k
+    variants = []
+    for entry in merged.values():
+        k = entry["k"]
+        if k is None and entry["model"] == BASE_MODEL:
+            k = _resolved_model_config(spec, entry["overrides"])["num_prototypes"]
+        variants.append(Variant(entry["name"], entry["model"], dict(entry["overrides"]),
+                                frozenset(entry["tables"]), entry["ablation"], k))
+    return tuple(variants)
+
+
+def _with_hash(job: Job, hashes: Mapping[str, str]) -> Job:
+    h = spec_hash({"kind": job.kind, "params": job.params, "depends": [hashes[d] for d in job.depends]})
+    return dataclasses.replace(job, hash=h)
+
+
+GRAPH_FOLDER_FILES = ("manifest.json", "splits.json", "normalization.json")
+
+
+def graph_fingerprint(graph_dir: Path, spec_path: Path) -> str:
+    """Content hash of a graph folder's manifest, splits and statistics: a rebuilt dataset at
+    the same path changes every training job's hash, so the study retrains on it."""
+    for name in GRAPH_FOLDER_FILES:
+        if not (graph_dir / name).is_file():
+            raise MrtgnError(f"not a graph folder ({name} missing in {graph_dir})", path=spec_path, field="data.graphs")
+    return spec_hash([file_hash(graph_dir / name) for name in GRAPH_FOLDER_FILES])
+
+
+def plan_study(spec: ExperimentSpec) -> StudyPlan:
+    """Expand a spec into its jobs, in run order (data, then every training, then every
+    evaluation, so a partial study already has comparable runs of every model)."""
+    jobs: list[Job] = []
+    data_dep: tuple[str, ...] = ()
+    if spec.data.recipe is not None:
+        d = spec.data
+        jobs.append(Job("data/simulate", "simulate", "data/raw",
+                        {"recipe": str(d.recipe), "count": d.count, "seed": d.sim_seed, "workers": d.workers}))
+        jobs.append(Job("data/graphs", "build-graphs", "data/graphs",
+                        {"split_seed": d.split_seed, "workers": d.workers}, depends=("data/simulate",)))
+        data_dep = ("data/graphs",)
+        graph_dir = Path("data/graphs")
+    else:
+        graph_dir = spec.data.graphs  # type: ignore[assignment]
+        data_fingerprint = graph_fingerprint(graph_dir, spec.path)
+    variants = plan_variants(spec)
+    for v in variants:
+        for seed in spec.seeds:
+            jobs.append(Job(f"train/{v.name}/seed-{seed}", "train", f"runs/{v.name}/seed-{seed}",
+                            {"model": v.model, "model_config": {**spec.model, **v.overrides},
+                             "train_config": dict(spec.train), "seed": seed,
+                             "graphs": None if data_dep else {"dir": str(graph_dir), "fingerprint": data_fingerprint}},
+                            depends=data_dep))
+    for v in variants:
+        for seed in spec.seeds:
+            for split in spec.splits:
+                for protocol in spec.protocols:
+                    train_id = f"train/{v.name}/seed-{seed}"
+                    jobs.append(Job(f"eval/{v.name}/seed-{seed}/{split}-{protocol}", "evaluate",
+                                    f"runs/{v.name}/seed-{seed}/eval/{split}-{protocol}",
+                                    {"variant": v.name, "seed": seed, "split": split, "observe": protocol},
+                                    depends=(train_id, *data_dep)))
+    hashes: dict[str, str] = {}
+    hashed = []
+    for job in jobs:
+        job = _with_hash(job, hashes)
+        hashes[job.job_id] = job.hash
+        hashed.append(job)
+    return StudyPlan(spec, variants, tuple(hashed), Path(graph_dir))
+
+
+# ----------------------------------------------------------------------------------------------
+# journal
+
+
+JOURNAL = "journal.json"
+
+
+class Journal:
+    """``journal.json``: job id -> {hash, status, outputs, started, finished, wall_s}.
+
+    A job is recorded ``started`` before it runs (so a resumable kind knows the folder holds its
+    own partial work) and ``done`` after every output file exists. The file is rewritten
+    atomically after each change: a kill never leaves it half-written.
+    """
+
+    def __init__(self, study_dir: Path):
+        self.path = study_dir / JOURNAL
+        self.study_dir = study_dir
+        self.entries: dict[str, dict[str, Any]] = {}
+        if self.path.exists():
+            try:
+                data = json.loads(self.path.read_text(encoding="utf-8"))
+                self.entries = dict(data["jobs"])
+            except (ValueError, KeyError, TypeError) as err:
+                raise MrtgnError(f"not a study journal ({err.__class__.__name__})", path=self.path) from None
+
+    def _save(self) -> None:
+        atomic_write_json(self.path, {"jobs": self.entries})
+
+    def is_done(self, job: Job) -> bool:
+        entry = self.entries.get(job.job_id)
+        if not entry or entry.get("status") != "done" or entry.get("hash") != job.hash:
+            return False
+        folder = self.study_dir / job.folder
+        return all((folder / name).is_file() for name in entry.get("outputs", ()))
+
+    def started_here(self, job: Job) -> bool:
+        """The job's folder holds partial work of this very job (same hash)."""
+        entry = self.entries.get(job.job_id)
+        return bool(entry) and entry.get("status") == "started" and entry.get("hash") == job.hash
+
+    def mark_started(self, job: Job) -> None:
+        self.entries[job.job_id] = {"hash": job.hash, "status": "started", "started": _now()}
+        self._save()
+
+    def mark_done(self, job: Job, outputs: Sequence[str], wall_s: float) -> None:
+        entry = self.entries[job.job_id]
+        entry.update(status="done", outputs=list(outputs), finished=_now(), wall_s=round(wall_s, 3))
+        self._save()
+
+
+def _now() -> str:
+    return datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+# ----------------------------------------------------------------------------------------------
+# job kinds: each calls one library function of another stage and names the files that prove
+# it finished (relative to the job's folder)
+
+
+@dataclass
+class JobContext:
+    study_dir: Path
+    plan: StudyPlan
+    progress: Progress  # the job's own progress (the study's bar reports over jobs)
+    resume: bool  # the folder holds this job's own partial work (journal says "started")
+
+    def folder(self, job: Job) -> Path:
+        return self.study_dir / job.folder
+
+    def graph_dir(self) -> Path:
+        return self.plan.graph_dir if self.plan.graph_dir.is_absolute() else self.study_dir / self.plan.graph_dir
+
+
+JobKind = Callable[[Job, JobContext], Sequence[str]]
+
+
+def _kind_simulate(job: Job, ctx: JobContext) -> Sequence[str]:
+    from mrtgn.sim import simulate
+
+    p = job.params
+    simulate(Path(p["recipe"]), ctx.folder(job), count=p["count"], seed=p["seed"], workers=p["workers"],
+             progress=ctx.progress)
+    return ("manifest.json",)
+
+
+def _kind_build_graphs(job: Job, ctx: JobContext) -> Sequence[str]:
+    from mrtgn.dataset.build import BuildConfig, build_graphs
+    from mrtgn.dataset.splits import SplitConfig
+
+    p = job.params
+    raw_dir = ctx.study_dir / ctx.plan.job(job.depends[0]).folder
+    splits = SplitConfig() if p["split_seed"] is None else SplitConfig(seed=p["split_seed"])
+    build_graphs(raw_dir, ctx.folder(job), BuildConfig(workers=p["workers"], splits=splits), progress=ctx.progress)
+    return GRAPH_FOLDER_FILES
+
+
+def _kind_train(job: Job, ctx: JobContext) -> Sequence[str]:
+    from mrtgn.model.train import train
+
+    p = job.params
+    model_config = _model_config_class()(**p["model_config"])
+    train_config = dataclasses.replace(_train_config_class()(**p["train_config"]), seed=p["seed"])
+    train(ctx.graph_dir(), ctx.folder(job), model_name=p["model"], model_config=model_config,
+          train_config=train_config, resume=ctx.resume, progress=ctx.progress)
+    return ("config.toml", "run.json", "metrics.csv", "checkpoints/best.pt", "checkpoints/last.pt")
+
+
+def _kind_evaluate(job: Job, ctx: JobContext) -> Sequence[str]:
+    from mrtgn.eval.evaluate import evaluate_run
+
+    p = job.params
+    run_dir = ctx.study_dir / ctx.plan.job(job.depends[0]).folder
+    evaluate_run(run_dir, ctx.graph_dir(), split=p["split"], observe=p["observe"], out_dir=ctx.folder(job),
+                 progress=ctx.progress)
+    return ("metrics.json",)
+
+
+JOB_KINDS: dict[str, JobKind] = {
+    "simulate": _kind_simulate,
+    "build-graphs": _kind_build_graphs,
+    "train": _kind_train,
+    "evaluate": _kind_evaluate,
+}
+RESUMABLE_KINDS = frozenset({"simulate", "build-graphs", "train"})
+"""Kinds whose library function continues its own partial output (manifest / last checkpoint);
+other kinds restart from an empty folder."""
+
+
+# ----------------------------------------------------------------------------------------------
+# running
+
+
+@dataclass(frozen=True)
+class StudyResult:
+    study_dir: Path
+    report: Path
+    results_csv: Path
+    ran: tuple[str, ...]  # job ids run by this call
+    skipped: tuple[str, ...]  # job ids already done
+
+
+def _clear(folder: Path, study_dir: Path) -> None:
+    """Remove a job folder's stale partial output (only ever inside the study folder)."""
+    folder = folder.resolve()
+    if study_dir.resolve() not in folder.parents:
+        raise MrtgnError("refusing to clear a folder outside the study", path=folder)
+    if folder.exists():
+        shutil.rmtree(folder)
+
+
+def run_study(spec: ExperimentSpec, study_dir: str | Path, *, command: str = "",
+              progress: Progress = NullProgress(), job_progress: Progress = NullProgress()) -> StudyResult:
+    """Run (or resume) every job of ``spec`` into ``study_dir``, then write results and report.
+
+    ``progress`` gets one step per job; ``job_progress`` is handed to each job's library call.
+    Jobs already finished with the same parameters (journal + outputs) are skipped.
+    """
+    study_dir = Path(study_dir).resolve()
+    study_dir.mkdir(parents=True, exist_ok=True)
+    plan = plan_study(spec)
+    _write_study_files(plan, study_dir)
+    journal = Journal(study_dir)
+    progress.start(len(plan.jobs), f"study {spec.name}")
+    ran, skipped = [], []
+    for job in plan.jobs:
+        if journal.is_done(job):
+            skipped.append(job.job_id)
+            progress.advance(1, job=job.job_id, status="done earlier")
+            continue
+        resume = job.kind in RESUMABLE_KINDS and journal.started_here(job)
+        if not resume:
+            _clear(study_dir / job.folder, study_dir)
+        journal.mark_started(job)
+        progress.log(f"{'resuming' if resume else 'running'} {job.job_id}")
+        t0 = time.perf_counter()
+        ctx = JobContext(study_dir, plan, job_progress, resume)
+        outputs = JOB_KINDS[job.kind](job, ctx)
+        missing = [name for name in outputs if not (study_dir / job.folder / name).is_file()]
+        if missing:
+            raise MrtgnError(f"job {job.job_id} finished without writing {', '.join(missing)}",
+                             path=study_dir / job.folder)
+        journal.mark_done(job, outputs, time.perf_counter() - t0)
+        ran.append(job.job_id)
+        progress.advance(1, job=job.job_id, status="done")
+    report, results_csv = write_study_report(plan, study_dir, command=command)
+    return StudyResult(study_dir, report, results_csv, tuple(ran), tuple(skipped))
+
+
+def run_experiment(spec_path: str | Path, out_dir: str | Path, *, epochs: int | None = None,
+                   device: str | None = None, command: str = "", progress: Progress = NullProgress(),
+                   job_progress: Progress = NullProgress()) -> StudyResult:
+    """``mrtgn experiment SPEC --out DIR``: load the spec, apply the command-line overrides of
+    ``[train]`` (``epochs``, ``device``), run or resume the study."""
+    spec = load_spec(spec_path).with_train_overrides(epochs=epochs, device=device)
+    return run_study(spec, out_dir, command=command, progress=progress, job_progress=job_progress)
+
+
+def _write_study_files(plan: StudyPlan, study_dir: Path) -> None:
+    """``study.json``: the resolved spec and the job list, for people and for the report."""
+    spec = plan.spec
+    atomic_write_json(study_dir / "study.json", {
+        "name": spec.name,
+        "spec_file": str(spec.path),
+        "spec": _spec_to_json(spec),
+        "variants": [{"name": v.name, "model": v.model, "overrides": dict(v.overrides),
+                      "tables": sorted(v.tables), "ablation": v.ablation, "k": v.k} for v in plan.variants],
+        "jobs": [{"id": j.job_id, "kind": j.kind, "folder": j.folder, "hash": j.hash,
+                  "depends": list(j.depends)} for j in plan.jobs],
+    })
+
+
+def _spec_to_json(spec: ExperimentSpec) -> dict[str, Any]:
+    out = dataclasses.asdict(spec)
+    out["path"] = str(spec.path)
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# results and report
+
+
+RESULT_COLUMNS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("ta_accuracy", ("ta_accuracy",)),
+    ("ip_accuracy", ("ip_accuracy",)),
+    ("ip_macro_f1", ("ip_macro_f1",)),
+    *((f"{p}/{m}", ("by_phase", p, m)) for p in ("1", "2", "3", "NM") for m in ("ta_accuracy", "ip_accuracy")),
+    *((f"{e}/{c}", ("early", e, c)) for e in ("ecs", "ttss@3")
+      for c in ("within_5", "within_10", "within_15", "within_20", "median", "never", "agents")),
+)
+"""Flattened metrics.json columns of ``results.csv`` (one row per finished evaluation job)."""
+
+
+def collect_results(plan: StudyPlan, study_dir: Path, journal: Journal) -> list[ResultRow]:
+    """One row per *finished* evaluation job, read from its metrics.json (so re-running a study
+    never duplicates or loses a row: the set of rows is a function of the journal)."""
+    by_name = {v.name: v for v in plan.variants}
+    rows = []
+    for job in plan.eval_jobs():
+        if not journal.is_done(job):
+            continue
+        metrics = _read_json(study_dir / job.folder / "metrics.json")
+        v = by_name[job.params["variant"]]
+        rows.append(ResultRow(variant=v.name, model=v.model, seed=job.params["seed"], split=job.params["split"],
+                              observe=job.params["observe"], metrics=metrics, tables=v.tables,
+                              ablation=v.ablation, k=v.k))
+    return rows
+
+
+def results_csv_text(rows: Sequence[ResultRow]) -> str:
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(["variant", "model", "ablation", "k", "seed", "split", "observe",
+                     *(name for name, _ in RESULT_COLUMNS)])
+    for r in rows:
+        values = [metric_value(r.metrics, path) for _, path in RESULT_COLUMNS]
+        writer.writerow([r.variant, r.model, r.ablation or "", "" if r.k is None else r.k, r.seed, r.split,
+                         r.observe, *("" if v is None else repr(v) for v in values)])
+    return buf.getvalue()
+
+
+def _read_json(path: Path) -> Any:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as err:
+        raise MrtgnError(f"cannot read JSON ({err.__class__.__name__})", path=path) from None
+
+
+def _finished_runs(plan: StudyPlan, study_dir: Path, journal: Journal) -> dict[tuple[str, int], Path]:
+    """(variant, seed) -> run folder of every finished training job."""
+    runs = {}
+    for job in plan.train_jobs():
+        if journal.is_done(job):
+            variant = job.job_id.split("/")[1]
+            runs[(variant, job.params["seed"])] = study_dir / job.folder
+    return runs
+
+
+def _epochs_trained(runs: Mapping[tuple[str, int], Path]) -> dict[str, list[int]]:
+    """Epochs each finished run actually trained (rows of its metrics.csv), by variant."""
+    from mrtgn.model.runfolder import read_metrics_csv
+
+    out: dict[str, list[int]] = {}
+    for (variant, _seed), run_dir in sorted(runs.items()):
+        out.setdefault(variant, []).append(len(read_metrics_csv(run_dir / "metrics.csv")))
+    return out
+
+
+def describe_device(device: str) -> str:
+    """Plain words for the device the runs trained on (CPU runs say so)."""
+    import torch
+
+    dev = torch.device(device)
+    if dev.type == "cuda" and torch.cuda.is_available():
+        return f"GPU: {torch.cuda.get_device_name(dev)} (torch {torch.__version__}, `{device}`)"
+    threads = torch.get_num_threads()
+    cpu = platform.processor() or platform.machine()
+    return f"CPU ({cpu}, {threads} torch thread(s), torch {torch.__version__}); no GPU was used"
+
+
+def _data_description(plan: StudyPlan, study_dir: Path, split: str) -> str:
+    graph_dir = plan.graph_dir if plan.graph_dir.is_absolute() else study_dir / plan.graph_dir
+    where = f"graphs `{graph_dir}`"
+    if plan.spec.data.recipe is not None:
+        where = f"simulated from `{plan.spec.data.recipe}` into `{graph_dir}`"
+    splits_file = graph_dir / "splits.json"
+    if splits_file.is_file():
+        splits = _read_json(splits_file)
+        counts = ", ".join(f"{len(splits.get(name, []))} {name}" for name in ("train", "val", "test"))
+        where += f" ({counts} scenarios)"
+    return where
+
+
+def _per_agent(row: ResultRow) -> list[Mapping[str, Any]]:
+    early = row.metrics.get("early")
+    per = early.get("per_agent") if isinstance(early, Mapping) else None
+    return list(per) if isinstance(per, list) else []
+
+
+def _study_plots(plan: StudyPlan, study_dir: Path, rows: Sequence[ResultRow],
+                 runs: Mapping[tuple[str, int], Path], split: str) -> list[tuple[str, str]]:
+    """Draw the report's figures into ``DIR/plots``; returns (caption, path relative to DIR).
+
+    Validation curves and per-agent figures use the first seed (one curve / one cell per agent);
+    the K-sweep scatter pools every seed's agents. A figure whose inputs are not finished yet is
+    left out (the report lists the pending jobs).
+    """
+    from mrtgn.eval import plots  # matplotlib only when figures are drawn
+    from mrtgn.eval.evaluate import validation_curve
+
+    out_dir = study_dir / "plots"
+    spec = plan.spec
+    seed0 = spec.seeds[0]
+    observe = "full" if "full" in spec.protocols else spec.protocols[0]
+    figures: list[tuple[str, str]] = []
+
+    def label(v: Variant) -> str:
+        return MODEL_LABELS.get(v.model, v.model) if v.name == v.model else v.name
+
+    models = [v for v in plan.variants if "models" in v.tables]
+    curves = {}
+    for v in models:
+        run_dir = runs.get((v.name, seed0))
+        if run_dir is not None:
+            curves[label(v)] = validation_curve(run_dir, "val/ip_accuracy")
+    if curves:
+        plots.plot_validation_curves(curves, out_dir / "validation_accuracy.png")
+        figures.append((f"Validation intent accuracy per epoch (seed {seed0})", "plots/validation_accuracy.png"))
+
+    by_variant = {(r.variant, r.seed): r for r in rows if r.split == split and r.observe == observe}
+    ecs_values, ttss_values = {}, {}
+    for v in models:
+        row = by_variant.get((v.name, seed0))
+        agents = _per_agent(row) if row else []
+        if agents:
+            ecs_values[label(v)] = [a["ecs"] for a in agents]
+            ttss_values[label(v)] = {f"{a['scenario_id']}:{a['agent_id']}": a["ttss@3"] for a in agents}
+    if ecs_values:
+        plots.plot_cumulative_ecs(ecs_values, out_dir / "cumulative_ecs.png")
+        figures.append((f"Cumulative ECS per model ({split}, {observe}, seed {seed0})", "plots/cumulative_ecs.png"))
+        plots.plot_ttss_heatmap(ttss_values, out_dir / "ttss3_heatmap.png")
+        figures.append((f"TTSS@3 per agent and model ({split}, {observe}, seed {seed0})", "plots/ttss3_heatmap.png"))
+
+    points = {}
+    for v in sorted((v for v in plan.variants if "k_sweep" in v.tables), key=lambda v: v.k or 0):
+        pts = [(a["ecs"], a["ttss@3"]) for seed in spec.seeds
+               for a in (_per_agent(by_variant[(v.name, seed)]) if (v.name, seed) in by_variant else [])]
+        if pts:
+            points[f"K={v.k}"] = pts
+    if points:
+        plots.plot_ecs_vs_ttss(points, out_dir / "k_sweep_ecs_ttss.png")
+        figures.append((f"ECS vs TTSS@3 per agent for each K ({split}, {observe}, all seeds)",
+                        "plots/k_sweep_ecs_ttss.png"))
+    return figures
+
+
+def write_study_report(plan: StudyPlan, study_dir: str | Path, *, command: str = "") -> tuple[Path, Path]:
+    """Rebuild ``results.csv``, the figures and the report from the study's finished jobs."""
+    from mrtgn.model.runfolder import code_version
+
+    study_dir = Path(study_dir)
+    journal = Journal(study_dir)
+    rows = collect_results(plan, study_dir, journal)
+    results_csv = study_dir / "results.csv"
+    atomic_write_text(results_csv, results_csv_text(rows))
+    spec = plan.spec
+    split = "test" if "test" in spec.splits else spec.splits[0]
+    runs = _finished_runs(plan, study_dir, journal)
+    figures = _study_plots(plan, study_dir, rows, runs, split) if spec.output.plots else []
+    train_config = _train_config_class()(**spec.train)
+    ctx = ReportContext(
+        title=f"{spec.name}: results",
+        command=command or f"mrtgn experiment {spec.path} --out {study_dir}",
+        code_version=code_version(),
+        date=_now(),
+        device=describe_device(train_config.device),
+        epochs=_epochs_trained(runs),
+        configured_epochs=train_config.epochs,
+        seeds=spec.seeds,
+        data=_data_description(plan, study_dir, split),
+        split=split,
+        plots=figures,
+        pending_jobs=sum(not journal.is_done(j) for j in plan.jobs),
+    )
+    report = write_report(study_dir / spec.output.report, rows, ctx)
+    return report, results_csv

@@ -1,0 +1,478 @@
+"""REPORT.md for a study: the paper's result tables, filled with this study's numbers.
+
+Every cell is the mean +- sample standard deviation (``ddof = 1``) over the study's seeds of one
+metric from the runs' ``metrics.json`` files, in percent for accuracies; with a single seed the
+cell is the bare value (a standard deviation needs two). The paper's own figure follows in
+parentheses where the paper reports one (copied from its tables; "Results and Discussion").
+Tables: phase-wise TA / IP accuracy under full history and from phase 2, the ablation, the K
+sensitivity, early-prediction counts; then the plain statement of which targets of the
+evaluation issue are met; then the figures.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+from mrtgn.io import atomic_write_text
+
+# ----------------------------------------------------------------------------------------------
+# the paper's figures (facts, in percent; None = not applicable, "--" in the paper)
+
+MODEL_LABELS: dict[str, str] = {
+    "gat": "GAT",
+    "attn-lstm": "Attention-LSTM",
+    "gnn-bilstm": "GNN+LSTM",
+    "stgcn": "STGNN",
+    "dysat": "DySAT",
+    "tgn": "TGN",
+    "mr-tgn": "MR-TGN",
+}
+"""Display names, as the paper's tables spell them."""
+
+PhasePair = tuple[float | None, float | None]  # (TA, IP) in percent
+
+PAPER_FULL_HISTORY: dict[str, dict[str, PhasePair]] = {
+    "gat": {"1": (95.0, 70.1), "2": (89.2, 81.5), "3": (82.7, 85.6), "overall": (89.0, 79.1)},
+    "attn-lstm": {"1": (None, 69.4), "2": (None, 85.3), "3": (None, 90.8), "overall": (None, 81.8)},
+    "gnn-bilstm": {"1": (93.1, 70.8), "2": (90.8, 86.9), "3": (89.5, 91.7), "overall": (91.1, 83.1)},
+    "stgcn": {"1": (94.8, 73.6), "2": (92.5, 88.4), "3": (91.8, 94.1), "overall": (93.0, 84.8)},
+    "dysat": {"1": (91.7, 74.2), "2": (93.0, 90.6), "3": (93.5, 95.2), "overall": (92.8, 89.3)},
+    "tgn": {"1": (95.2, 75.6), "2": (95.1, 92.8), "3": (95.5, 96.2), "overall": (95.3, 91.5)},
+    "mr-tgn": {"1": (96.3, 78.9), "2": (96.8, 94.7), "3": (97.1, 97.4), "overall": (96.7, 92.7)},
+}
+"""Paper, table "Phase-wise TA and IP accuracy ... under the full-history observation setting"."""
+
+PAPER_FROM_PHASE_2: dict[str, dict[str, PhasePair]] = {
+    "gat": {"2": (84.1, 76.2), "3": (79.5, 82.8), "overall": (81.8, 79.5)},
+    "attn-lstm": {"2": (None, 77.8), "3": (None, 83.9), "overall": (None, 80.8)},
+    "gnn-bilstm": {"2": (86.2, 81.3), "3": (86.9, 88.1), "overall": (86.6, 84.7)},
+    "stgcn": {"2": (87.4, 82.6), "3": (87.8, 88.9), "overall": (87.6, 85.8)},
+    "dysat": {"2": (88.1, 84.4), "3": (90.2, 92.3), "overall": (89.2, 88.4)},
+    "tgn": {"2": (90.8, 87.5), "3": (93.1, 94.0), "overall": (92.0, 90.8)},
+    "mr-tgn": {"2": (93.5, 90.6), "3": (95.4, 93.1), "overall": (94.5, 91.4)},
+}
+"""Paper, table "Phase-wise TA and IP accuracy ... when observation begins from Phase 2"."""
+
+PAPER_ABLATION: dict[str, tuple[float, float]] = {
+    "full": (92.73, 0.37),
+    "no-role-memory": (90.72, 0.51),
+    "no-node-memory": (82.36, 0.83),
+    "no-attention": (87.91, 0.64),
+    "no-team-head": (89.43, 0.56),
+}
+"""Paper, table "Ablation study results": intent accuracy (%) mean +- std."""
+
+ABLATION_LABELS: dict[str, str] = {
+    "full": "MR-TGN (Full)",
+    "no-role-memory": "w/o Global Role Memory",
+    "no-node-memory": "w/o Node Memory",
+    "no-attention": "w/o Attention",
+    "no-team-head": "w/o Team Assignment Head",
+}
+
+PAPER_ECS_COUNTS: dict[str, dict[str, int]] = {
+    "mr-tgn": {"within_5": 8, "within_10": 11, "within_15": 12, "within_20": 13},
+    "tgn": {"within_5": 6, "within_10": 9},
+    "gat": {"within_5": 0},
+}
+"""Paper, text on the cumulative-ECS figure: agents (of 13) whose intent is first correct within
+5 / 10 / 15 / 20 samples. The paper gives no other counts."""
+
+PAPER_ECS_AGENTS = 13
+PAPER_K = 8
+"""The paper selects K = 8 from its sensitivity figure (no table of numbers)."""
+
+PAPER_EPOCHS = 100
+
+PHASE_COLUMNS_FULL: tuple[tuple[str, str], ...] = (("1", "Phase 1"), ("2", "Phase 2"), ("3", "Phase 3"),
+                                                    ("NM", "NM"), ("overall", "Overall"))
+PHASE_COLUMNS_P2: tuple[tuple[str, str], ...] = (("2", "Phase 2"), ("3", "Phase 3"), ("NM", "NM"),
+                                                  ("overall", "Overall"))
+EARLY_COLUMNS: tuple[str, ...] = ("within_5", "within_10", "within_15", "within_20", "median", "never", "agents")
+
+
+@dataclass(frozen=True)
+class Target:
+    """A claim the evaluation issue asks the study to show, checked on the report split."""
+
+    description: str
+    check: Callable[["ResultTable"], tuple[bool | None, str]]  # (met, evidence); None = not evaluated
+
+
+# ----------------------------------------------------------------------------------------------
+# results
+
+
+@dataclass(frozen=True)
+class ResultRow:
+    """One evaluation job's metrics: a variant (model / ablation / K), a seed, split, protocol."""
+
+    variant: str
+    model: str
+    seed: int
+    split: str
+    observe: str
+    metrics: Mapping[str, Any]
+    tables: frozenset[str] = frozenset({"models"})
+    ablation: str | None = None
+    k: int | None = None
+
+
+def metric_value(metrics: Mapping[str, Any], path: Sequence[str]) -> float | None:
+    """``metrics[path[0]][path[1]]...``; None where a key is absent or the value is null."""
+    node: Any = metrics
+    for key in path:
+        if not isinstance(node, Mapping) or key not in node:
+            return None
+        node = node[key]
+    if node is None or isinstance(node, bool):
+        return None
+    value = float(node)
+    return None if math.isnan(value) else value
+
+
+def phase_path(phase: str, metric: str) -> tuple[str, ...]:
+    """Where a phase-wise metric lives in metrics.json ("overall" = the top-level figure)."""
+    return (metric,) if phase == "overall" else ("by_phase", phase, metric)
+
+
+@dataclass(frozen=True)
+class Stat:
+    """Mean and sample standard deviation over seeds (``std`` None with one value)."""
+
+    mean: float
+    std: float | None
+    n: int
+
+
+def seed_stat(values: Sequence[float | None]) -> Stat | None:
+    present = [v for v in values if v is not None]
+    if not present:
+        return None
+    std = statistics.stdev(present) if len(present) > 1 else None
+    return Stat(statistics.fmean(present), std, len(present))
+
+
+class ResultTable:
+    """The rows of one split, queried by variant and protocol."""
+
+    def __init__(self, rows: Sequence[ResultRow], split: str):
+        self.split = split
+        self.rows = [r for r in rows if r.split == split]
+
+    def select(self, *, observe: str, variant: str | None = None, model: str | None = None,
+               table: str | None = None, ablation: str | None = None) -> list[ResultRow]:
+        out = []
+        for r in self.rows:
+            if r.observe != observe or (variant is not None and r.variant != variant):
+                continue
+            if model is not None and r.model != model:
+                continue
+            if table is not None and table not in r.tables:
+                continue
+            if ablation is not None and r.ablation != ablation:
+                continue
+            out.append(r)
+        return sorted(out, key=lambda r: r.seed)
+
+    def stat(self, rows: Sequence[ResultRow], path: Sequence[str], scale: float = 1.0) -> Stat | None:
+        values = [metric_value(r.metrics, path) for r in rows]
+        return seed_stat([None if v is None else v * scale for v in values])
+
+    def variants(self, table: str) -> list[ResultRow]:
+        """One representative row per variant used by ``table``, in first-seen order."""
+        seen: dict[str, ResultRow] = {}
+        for r in self.rows:
+            if table in r.tables and r.variant not in seen:
+                seen[r.variant] = r
+        return list(seen.values())
+
+
+# ----------------------------------------------------------------------------------------------
+# formatting
+
+
+def fmt_stat(stat: Stat | None, digits: int = 1) -> str:
+    if stat is None:
+        return "--"
+    if stat.std is None:
+        return f"{stat.mean:.{digits}f}"
+    return f"{stat.mean:.{digits}f} ± {stat.std:.{digits}f}"
+
+
+def fmt_count(stat: Stat | None) -> str:
+    """A count that is a property of the data (agents scored): the bare number when every seed
+    agrees (the usual case), else mean +- std."""
+    if stat is not None and not stat.std:
+        return f"{stat.mean:.0f}"
+    return fmt_stat(stat)
+
+
+def fmt_paper(value: float | None) -> str:
+    return "" if value is None else f" ({value:.1f})"
+
+
+def md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] * len(header)) + "|"]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def model_label(row: ResultRow) -> str:
+    return MODEL_LABELS.get(row.model, row.model) if row.variant == row.model else row.variant
+
+
+# ----------------------------------------------------------------------------------------------
+# tables
+
+
+def phase_table(table: ResultTable, observe: str, columns: Sequence[tuple[str, str]],
+                paper: Mapping[str, Mapping[str, PhasePair]]) -> str:
+    header = ["Model"] + [f"{label} {m}" for _, label in columns for m in ("TA", "IP")]
+    body = []
+    for rep in table.variants("models"):
+        rows = table.select(observe=observe, variant=rep.variant)
+        ref = paper.get(rep.model, {}) if rep.variant == rep.model else {}
+        cells = [model_label(rep)]
+        for phase, _ in columns:
+            ta_ref, ip_ref = ref.get(phase, (None, None))
+            for metric, p in (("ta_accuracy", ta_ref), ("ip_accuracy", ip_ref)):
+                cells.append(fmt_stat(table.stat(rows, phase_path(phase, metric), 100.0)) + fmt_paper(p))
+        body.append(cells)
+    return md_table(header, body)
+
+
+def ablation_table(table: ResultTable, observe: str) -> str:
+    header = ["Variant", "Intent accuracy (%)", "Paper (%)", "TA accuracy (%)", "Intent macro-F1 (%)"]
+    body = []
+    for rep in table.variants("ablations"):
+        rows = table.select(observe=observe, variant=rep.variant)
+        key = rep.ablation or rep.variant
+        ref = PAPER_ABLATION.get(key)
+        body.append([
+            ABLATION_LABELS.get(key, rep.variant),
+            fmt_stat(table.stat(rows, ("ip_accuracy",), 100.0), 2),
+            "--" if ref is None else f"{ref[0]:.2f} ± {ref[1]:.2f}",
+            fmt_stat(table.stat(rows, ("ta_accuracy",), 100.0), 2),
+            fmt_stat(table.stat(rows, ("ip_macro_f1",), 100.0), 2),
+        ])
+    return md_table(header, body)
+
+
+def k_table(table: ResultTable, observe: str) -> str:
+    header = ["K", "Intent accuracy (%)", "TA accuracy (%)", "ECS median", "TTSS@3 median",
+              "ECS within 5", "TTSS@3 within 5", "ECS never", "TTSS@3 never", "agents"]
+    body = []
+    for rep in sorted(table.variants("k_sweep"), key=lambda r: r.k or 0):
+        rows = table.select(observe=observe, variant=rep.variant)
+        k = f"{rep.k}" + (" (paper's choice)" if rep.k == PAPER_K else "")
+        body.append([
+            k,
+            fmt_stat(table.stat(rows, ("ip_accuracy",), 100.0)),
+            fmt_stat(table.stat(rows, ("ta_accuracy",), 100.0)),
+            fmt_stat(table.stat(rows, ("early", "ecs", "median"))),
+            fmt_stat(table.stat(rows, ("early", "ttss@3", "median"))),
+            fmt_stat(table.stat(rows, ("early", "ecs", "within_5"))),
+            fmt_stat(table.stat(rows, ("early", "ttss@3", "within_5"))),
+            fmt_stat(table.stat(rows, ("early", "ecs", "never"))),
+            fmt_stat(table.stat(rows, ("early", "ttss@3", "never"))),
+            fmt_count(table.stat(rows, ("early", "ecs", "agents"))),
+        ])
+    return md_table(header, body)
+
+
+def early_table(table: ResultTable, observe: str, metric: str) -> str:
+    header = ["Model", "within 5", "within 10", "within 15", "within 20", "median", "never", "agents"]
+    body = []
+    for rep in table.variants("models"):
+        rows = table.select(observe=observe, variant=rep.variant)
+        ref = PAPER_ECS_COUNTS.get(rep.model, {}) if metric == "ecs" and rep.variant == rep.model else {}
+        cells = [model_label(rep)]
+        for col in EARLY_COLUMNS:
+            stat = table.stat(rows, ("early", metric, col))
+            cell = fmt_count(stat) if col == "agents" else fmt_stat(stat)
+            if col in ref:
+                cell += f" ({ref[col]}/{PAPER_ECS_AGENTS})"
+            cells.append(cell)
+        body.append(cells)
+    return md_table(header, body)
+
+
+# ----------------------------------------------------------------------------------------------
+# targets (from the evaluation issue; checked on the held-out split, never tuned on it)
+
+
+def _mean(table: ResultTable, observe: str, variant: str, metric: str) -> Stat | None:
+    return table.stat(table.select(observe=observe, variant=variant), (metric,), 100.0)
+
+
+def _base_variant(table: ResultTable) -> str | None:
+    for r in table.rows:
+        if r.model == "mr-tgn" and r.ablation in (None, "full") and r.variant == "mr-tgn":
+            return r.variant
+    return None
+
+
+def _threshold(metric: str, observe: str, at_least_pct: float) -> Callable[[ResultTable], tuple[bool | None, str]]:
+    def check(table: ResultTable) -> tuple[bool | None, str]:
+        base = _base_variant(table)
+        stat = None if base is None else _mean(table, observe, base, metric)
+        if stat is None:
+            return None, "not evaluated"
+        return stat.mean >= at_least_pct, f"{fmt_stat(stat, 2)} % (mean over {stat.n} seed(s))"
+
+    return check
+
+
+def _ahead_of_tgn(table: ResultTable) -> tuple[bool | None, str]:
+    base = _base_variant(table)
+    observes = sorted({r.observe for r in table.rows})
+    parts, verdicts = [], []
+    for observe in observes:
+        for metric, name in (("ip_accuracy", "IP"), ("ta_accuracy", "TA")):
+            ours = None if base is None else _mean(table, observe, base, metric)
+            tgn = _mean(table, observe, "tgn", metric)
+            if ours is None or tgn is None:
+                continue
+            verdicts.append(ours.mean > tgn.mean)
+            parts.append(f"{name} {observe}: MR-TGN {ours.mean:.2f} vs TGN {tgn.mean:.2f}")
+    if not verdicts:
+        return None, "not evaluated (needs mr-tgn and tgn)"
+    return all(verdicts), "; ".join(parts)
+
+
+def _ablations_below(table: ResultTable) -> tuple[bool | None, str]:
+    observe = "full" if any(r.observe == "full" for r in table.rows) else None
+    if observe is None:
+        return None, "not evaluated (needs the full protocol)"
+    full_rows = [r for r in table.variants("ablations") if r.ablation == "full"]
+    others = [r for r in table.variants("ablations") if r.ablation not in (None, "full")]
+    if not full_rows or not others:
+        return None, "not evaluated (needs ablations)"
+    full = _mean(table, observe, full_rows[0].variant, "ip_accuracy")
+    if full is None:
+        return None, "not evaluated"
+    parts, verdicts = [], []
+    for r in others:
+        stat = _mean(table, observe, r.variant, "ip_accuracy")
+        if stat is None:
+            continue
+        verdicts.append(stat.mean < full.mean)
+        parts.append(f"{ABLATION_LABELS.get(r.ablation or '', r.variant)} {stat.mean:.2f}")
+    return all(verdicts), f"full {full.mean:.2f} vs " + ", ".join(parts)
+
+
+TARGETS: tuple[Target, ...] = (
+    Target("MR-TGN intent accuracy >= 95 % (full history)", _threshold("ip_accuracy", "full", 95.0)),
+    Target("MR-TGN intent accuracy >= 93 % (from phase 2)", _threshold("ip_accuracy", "from-phase-2", 93.0)),
+    Target("MR-TGN team-assignment accuracy >= 98 % (full history)", _threshold("ta_accuracy", "full", 98.0)),
+    Target("MR-TGN ahead of TGN (IP and TA accuracy, every protocol)", _ahead_of_tgn),
+    Target("every ablation below the full model (intent accuracy, full history)", _ablations_below),
+)
+
+
+def targets_section(table: ResultTable) -> str:
+    lines = []
+    for target in TARGETS:
+        met, evidence = target.check(table)
+        verdict = {True: "**met**", False: "**missed**", None: "not evaluated"}[met]
+        lines.append(f"- {verdict}: {target.description}: {evidence}")
+    return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------------------------
+# the document
+
+
+@dataclass(frozen=True)
+class ReportContext:
+    """Provenance printed at the top of the report."""
+
+    title: str
+    command: str
+    code_version: str
+    date: str
+    device: str
+    epochs: Mapping[str, Sequence[int]]  # variant -> epochs actually trained, one per seed
+    configured_epochs: int | None
+    seeds: Sequence[int]
+    data: str
+    split: str
+    plots: Sequence[tuple[str, str]] = ()  # (caption, path relative to the report)
+    notes: Sequence[str] = field(default_factory=tuple)
+    pending_jobs: int = 0
+
+
+def _epochs_line(ctx: ReportContext) -> str:
+    used = sorted({e for per_seed in ctx.epochs.values() for e in per_seed})
+    if not used:
+        return "no finished training run"
+    if len(used) == 1:
+        text = f"{used[0]} for every run"
+    else:
+        text = "; ".join(f"{v}: {', '.join(map(str, es))}" for v, es in ctx.epochs.items())
+    configured = "" if ctx.configured_epochs is None else f" (configured {ctx.configured_epochs})"
+    return f"{text}{configured}; the paper trains {PAPER_EPOCHS}"
+
+
+def render_report(rows: Sequence[ResultRow], ctx: ReportContext) -> str:
+    table = ResultTable(rows, ctx.split)
+    observes = {r.observe for r in table.rows}
+    out = [f"# {ctx.title}", ""]
+    out += [md_table(["", ""], [
+        ["Command", f"`{ctx.command}`"],
+        ["Code version", f"`{ctx.code_version}`"],
+        ["Date (UTC)", ctx.date],
+        ["Device", ctx.device],
+        ["Epochs actually trained", _epochs_line(ctx)],
+        ["Seeds", ", ".join(map(str, ctx.seeds))],
+        ["Data", ctx.data],
+        ["Split scored", f"`{ctx.split}` (held out; nothing was tuned on it)"],
+    ]), ""]
+    if ctx.pending_jobs:
+        out += [f"**Incomplete study: {ctx.pending_jobs} job(s) not finished; the tables show the "
+                "finished ones only.**", ""]
+    for note in ctx.notes:
+        out += [note, ""]
+    out += ["Cells: mean ± sample standard deviation over seeds (a bare number: one seed); "
+            "accuracies in percent; the paper's figure in parentheses where it reports one. "
+            "NM aircraft are shown on their own and are included in Overall.", ""]
+    out += ["## Targets", "", targets_section(table), ""]
+    if "full" in observes:
+        out += ["## Phase-wise TA and IP accuracy, full history", "",
+                phase_table(table, "full", PHASE_COLUMNS_FULL, PAPER_FULL_HISTORY), ""]
+    if "from-phase-2" in observes:
+        out += ["## Phase-wise TA and IP accuracy, observation from phase 2", "",
+                phase_table(table, "from-phase-2", PHASE_COLUMNS_P2, PAPER_FROM_PHASE_2), ""]
+    primary = "full" if "full" in observes else next(iter(sorted(observes)), "full")
+    if table.variants("ablations"):
+        out += [f"## Ablation ({primary})", "", ablation_table(table, primary), ""]
+    if table.variants("k_sweep"):
+        out += [f"## Sensitivity to the number of role prototypes K ({primary})", "",
+                "The paper shows this as a figure only (no numbers); it selects K = 8. ECS / TTSS@3 in "
+                "samples from each agent's first observed sample; medians over agents that get there.",
+                "", k_table(table, primary), ""]
+    if table.variants("models"):
+        out += [f"## Early prediction ({primary})", "",
+                "Agents whose intent is first correct (ECS) / first stably correct for 3 samples "
+                "(TTSS@3) within 5, 10, 15, 20 samples of their first observed sample; `never` agents "
+                f"are counted, not dropped. Paper counts are out of its {PAPER_ECS_AGENTS} agents.", "",
+                "### ECS", "", early_table(table, primary, "ecs"), "",
+                "### TTSS@3", "", early_table(table, primary, "ttss@3"), ""]
+    if ctx.plots:
+        out += ["## Figures", ""]
+        for caption, path in ctx.plots:
+            out += [f"### {caption}", "", f"![{caption}]({path})", ""]
+    out += ["Every run's numbers: `results.csv` beside this report (one row per run, seed, split and "
+            "protocol).", ""]
+    return "\n".join(out)
+
+
+def write_report(path: str | Path, rows: Sequence[ResultRow], ctx: ReportContext) -> Path:
+    path = Path(path)
+    atomic_write_text(path, render_report(rows, ctx))
+    return path

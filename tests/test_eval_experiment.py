@@ -1,0 +1,348 @@
+"""`mrtgn experiment`: spec validation, study planning, a toy study end to end, resume after an
+interrupted run, and REPORT.md's mean +- std cells against values worked out by hand."""
+
+from __future__ import annotations
+
+import csv
+import json
+import re
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from mrtgn.cli import app
+from mrtgn.errors import MrtgnError
+from mrtgn.eval import experiment as ex
+from mrtgn.eval.report import ResultRow, ResultTable, fmt_stat, render_report, seed_stat
+
+TOY_SPEC = """
+name = "toy"
+models = ["tgn", "mr-tgn"]
+seeds = [0]
+k_sweep = [4, 8]
+protocols = ["full", "from-phase-2"]
+
+[data]
+graphs = "{graphs}"
+
+[train]
+epochs = 1
+batch_size = 4
+
+[model]
+embed_dim = 8
+memory_dim = 8
+message_dim = 8
+edge_embed_dim = 8
+num_heads = 2
+team_dim = 4
+"""
+
+
+@pytest.fixture(scope="module")
+def toy_graphs(tmp_path_factory) -> Path:
+    from mrtgn.dataset.synthetic import write_toy_dataset
+
+    root = tmp_path_factory.mktemp("toy")
+    write_toy_dataset(root / "raw", root / "graphs", scenarios=8, seed=0, samples=40)
+    return root / "graphs"
+
+
+def write_spec(folder: Path, text: str, name: str = "spec.toml") -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / name
+    path.write_text(text)
+    return path
+
+
+@pytest.fixture(scope="module")
+def toy_study(toy_graphs, tmp_path_factory):
+    """The toy study run once, uninterrupted, through the CLI."""
+    root = tmp_path_factory.mktemp("study")
+    spec = write_spec(root, TOY_SPEC.format(graphs=toy_graphs))
+    res = CliRunner().invoke(app, ["experiment", str(spec), "--out", str(root / "out")])
+    assert res.exit_code == 0, res.output
+    return spec, root / "out", res
+
+
+# --- spec validation ----------------------------------------------------------------------------
+
+
+BAD_SPECS = [
+    ("colour = 1\n", "colour"),  # unknown top-level key
+    ("[train]\nepochz = 1\n", "train.epochz"),  # unknown [train] key
+    ("[train]\nepochs = \"3\"\n", "train.epochs"),  # wrong type
+    ("[train]\nepochs = 0\n", "train.epochs"),  # TrainConfig's own check
+    ("[train]\nseed = 1\n", "train.seed"),  # owned by the study's seeds list
+    ("[model]\nuse_attention = 1\n", "model.use_attention"),  # int for a bool
+    ("[output]\nformat = \"html\"\n", "output.format"),
+]
+
+
+@pytest.mark.parametrize("extra, key", BAD_SPECS)
+def test_bad_spec_keys_exit_2_naming_file_and_key(tmp_path, toy_graphs, extra, key):
+    base = f'name = "x"\nmodels = ["tgn"]\n'
+    tables = f'[data]\ngraphs = "{toy_graphs}"\n'
+    text = base + extra + tables if not extra.startswith("[") else base + tables + extra
+    spec = write_spec(tmp_path, text)
+    res = CliRunner().invoke(app, ["experiment", str(spec), "--out", str(tmp_path / "out")])
+    assert res.exit_code == 2, res.output
+    line = res.output.strip()
+    assert "\n" not in line and str(spec) in line and key in line
+    assert not (tmp_path / "out").exists()  # nothing written before the spec is valid
+
+
+@pytest.mark.parametrize("body, key", [
+    ('models = ["tgn", "transformer"]', "models"),  # unknown model name
+    ('models = ["tgn"]\nablations = ["no-legs"]', "ablations"),
+    ('models = ["tgn"]\nprotocols = ["half"]', "protocols"),
+    ('models = ["tgn"]\nsplits = ["holdout"]', "splits"),
+    ('models = ["tgn"]\nseeds = [0, 0]', "seeds"),
+    ('models = ["tgn"]\nseeds = "0"', "seeds"),
+    ('models = ["tgn"]\nk_sweep = [0]', "k_sweep"),
+    ('models = []', "models"),
+])
+def test_bad_spec_values(tmp_path, toy_graphs, body, key):
+    spec = write_spec(tmp_path, f'name = "x"\n{body}\n[data]\ngraphs = "{toy_graphs}"\n')
+    with pytest.raises(MrtgnError) as err:
+        ex.load_spec(spec)
+    assert err.value.field == key or err.value.field.startswith(key + "[")
+    assert err.value.path == str(spec)
+
+
+def test_bad_data_table(tmp_path, toy_graphs):
+    for body, key in [("", "data"), (f'graphs = "{toy_graphs}"\nrecipe = "a.toml"', "data"),
+                      (f'graphs = "{toy_graphs}"\ncount = 3', "data.count"), ("graphs = 3", "data.graphs")]:
+        spec = write_spec(tmp_path, f'name = "x"\nmodels = ["tgn"]\n[data]\n{body}\n')
+        with pytest.raises(MrtgnError) as err:
+            ex.load_spec(spec)
+        assert err.value.field == key, body
+    spec = write_spec(tmp_path, 'name = "x"\nmodels = ["tgn"]\n')
+    with pytest.raises(MrtgnError, match="missing"):
+        ex.load_spec(spec)
+    not_graphs = tmp_path / "empty"
+    not_graphs.mkdir()
+    spec = write_spec(tmp_path, f'name = "x"\nmodels = ["tgn"]\n[data]\ngraphs = "{not_graphs}"\n')
+    with pytest.raises(MrtgnError, match="not a graph folder"):
+        ex.plan_study(ex.load_spec(spec))
+
+
+def test_cli_bad_spec_file_and_bad_override(tmp_path, toy_graphs):
+    runner = CliRunner()
+    res = runner.invoke(app, ["experiment", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2 and "not found" in res.output
+    broken = write_spec(tmp_path, "name = [\n")
+    res = runner.invoke(app, ["experiment", str(broken), "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2 and "TOML" in res.output
+    spec = write_spec(tmp_path, TOY_SPEC.format(graphs=toy_graphs), "ok.toml")
+    res = runner.invoke(app, ["experiment", str(spec), "--out", str(tmp_path / "o"), "--epochs", "0"])
+    assert res.exit_code == 2 and "train.epochs" in res.output
+
+
+def test_shipped_specs_load():
+    root = Path(__file__).resolve().parent.parent / "scenarios" / "experiments"
+    paper = ex.load_spec(root / "paper.toml")
+    assert paper.models == ("gat", "attn-lstm", "gnn-bilstm", "stgcn", "dysat", "tgn", "mr-tgn")
+    assert paper.ablations == tuple(ex.ABLATIONS) and paper.seeds == (0, 1, 2)
+    assert paper.k_sweep == (2, 4, 6, 8, 10, 12) and paper.protocols == ("full", "from-phase-2")
+    assert paper.train["epochs"] == 100
+    variants = ex.plan_variants(paper)
+    assert len(variants) == 7 + 4 + 5  # K = 8 is the full MR-TGN
+    small = ex.load_spec(root / "small.toml")
+    assert len(small.models) == 2 and len(small.ablations) == 1 and len(small.k_sweep) == 2
+    assert small.data.count is not None and small.train["epochs"] <= 3
+    assert paper.with_train_overrides(epochs=3).train["epochs"] == 3
+
+
+# --- planning -----------------------------------------------------------------------------------
+
+
+def test_plan_merges_identical_variants_and_orders_jobs(tmp_path, toy_graphs):
+    text = TOY_SPEC.format(graphs=toy_graphs).replace('seeds = [0]', 'seeds = [0, 1]\nablations = ["no-attention"]')
+    plan = ex.plan_study(ex.load_spec(write_spec(tmp_path, text)))
+    names = [v.name for v in plan.variants]
+    assert names == ["tgn", "mr-tgn", "mr-tgn-no-attention", "mr-tgn-k4"]
+    full = plan.variants[1]
+    assert full.tables == {"models", "ablations", "k_sweep"} and full.k == 8 and full.ablation == "full"
+    assert plan.variants[3].overrides == {"num_prototypes": 4}
+    kinds = [j.kind for j in plan.jobs]
+    assert kinds == ["train"] * 8 + ["evaluate"] * 16  # 4 variants x 2 seeds, x 2 protocols
+    assert len({j.folder for j in plan.jobs}) == len(plan.jobs)  # one folder per job
+    assert len({j.hash for j in plan.jobs}) == len(plan.jobs)
+    # a changed [train] table changes every job's hash (training and, through it, evaluation)
+    other = ex.plan_study(ex.load_spec(write_spec(tmp_path, text.replace("epochs = 1", "epochs = 2"), "b.toml")))
+    assert all(a.hash != b.hash for a, b in zip(plan.jobs, other.jobs))
+    assert [a.job_id for a in plan.jobs] == [b.job_id for b in other.jobs]
+
+
+# --- a toy study end to end ---------------------------------------------------------------------
+
+
+def read_results(out: Path) -> list[dict[str, str]]:
+    with open(out / "results.csv", newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_toy_study_end_to_end(toy_study):
+    _spec, out, res = toy_study
+    assert "9 job(s) run, 0 already done" in res.output  # 3 trainings, 6 evaluations
+    rows = read_results(out)
+    assert sorted((r["variant"], r["observe"]) for r in rows) == sorted(
+        (v, o) for v in ("tgn", "mr-tgn", "mr-tgn-k4") for o in ("full", "from-phase-2"))
+    for r in rows:
+        assert 0.0 <= float(r["ip_accuracy"]) <= 1.0
+        metrics = json.loads((out / "runs" / r["variant"] / "seed-0" / "eval" / f"test-{r['observe']}"
+                              / "metrics.json").read_text())
+        assert float(r["ip_accuracy"]) == metrics["ip_accuracy"]
+    journal = json.loads((out / "journal.json").read_text())["jobs"]
+    assert len(journal) == 9 and all(e["status"] == "done" for e in journal.values())
+    report = (out / "REPORT.md").read_text()
+    for heading in ("## Targets", "## Phase-wise TA and IP accuracy, full history",
+                    "## Phase-wise TA and IP accuracy, observation from phase 2",
+                    "## Sensitivity to the number of role prototypes K", "### ECS", "### TTSS@3"):
+        assert heading in report
+    assert "mrtgn experiment" in report and "1 for every run" in report and "CPU" in report
+    for png in ("validation_accuracy", "cumulative_ecs", "ttss3_heatmap", "k_sweep_ecs_ttss"):
+        path = out / "plots" / f"{png}.png"
+        assert path.stat().st_size > 1000 and f"(plots/{png}.png)" in report
+
+
+def test_rerun_of_finished_study_does_nothing(toy_study):
+    spec, out, _ = toy_study
+    before = {p: p.stat().st_mtime_ns for p in out.rglob("metrics.json")}
+    res = CliRunner().invoke(app, ["experiment", str(spec), "--out", str(out)])
+    assert res.exit_code == 0 and "0 job(s) run, 9 already done" in res.output
+    assert {p: p.stat().st_mtime_ns for p in out.rglob("metrics.json")} == before
+
+
+def test_resume_after_interrupted_study(toy_graphs, toy_study, tmp_path, monkeypatch):
+    """A job raising midway leaves finished jobs alone; the re-run trains nothing twice and ends
+    with exactly the rows of an uninterrupted study (training is deterministic on CPU)."""
+    calls: list[str] = []
+    real = dict(ex.JOB_KINDS)
+
+    def counting(kind):
+        def run(job, ctx):
+            calls.append(job.job_id)
+            if job.job_id == "eval/mr-tgn/seed-0/test-full" and kind == "evaluate" and failing[0]:
+                raise RuntimeError("killed")
+            return real[kind](job, ctx)
+        return run
+
+    failing = [True]
+    for kind in ("train", "evaluate"):
+        monkeypatch.setitem(ex.JOB_KINDS, kind, counting(kind))
+    spec = ex.load_spec(write_spec(tmp_path, TOY_SPEC.format(graphs=toy_graphs)))
+    out = tmp_path / "out"
+    with pytest.raises(RuntimeError, match="killed"):
+        ex.run_study(spec, out)
+    first = list(calls)
+    assert first[:3] == ["train/tgn/seed-0", "train/mr-tgn/seed-0", "train/mr-tgn-k4/seed-0"]
+    assert first[-1] == "eval/mr-tgn/seed-0/test-full"
+    assert not (out / "runs/mr-tgn/seed-0/eval/test-full/metrics.json").exists()
+    done_eval = out / "runs/tgn/seed-0/eval/test-full/metrics.json"
+    stamp = done_eval.stat().st_mtime_ns
+
+    failing[0] = False
+    calls.clear()
+    result = ex.run_study(spec, out)
+    assert calls == [j for j in result.ran]
+    assert not any(c.startswith("train/") for c in calls)  # no training redone
+    assert calls[0] == "eval/mr-tgn/seed-0/test-full" and len(calls) == 4
+    assert done_eval.stat().st_mtime_ns == stamp
+    resumed = read_results(out)
+    _, full_out, _ = toy_study
+    assert resumed == read_results(full_out)  # same rows, none duplicated or lost
+
+    # a job whose output went missing counts as not done and is redone, alone
+    (out / "runs/mr-tgn-k4/seed-0/eval/test-from-phase-2/metrics.json").unlink()
+    calls.clear()
+    ex.run_study(spec, out)
+    assert calls == ["eval/mr-tgn-k4/seed-0/test-from-phase-2"]
+    assert len(read_results(out)) == 6
+
+
+# --- REPORT.md from fake metrics ----------------------------------------------------------------
+
+
+def fake_metrics(ip: float, ta: float | None, ecs_within_5: int) -> dict:
+    phase = {p: {"ta_accuracy": ta, "ip_accuracy": ip} for p in ("1", "2", "3", "NM")}
+    early = {name: {"within_5": ecs_within_5, "within_10": 10, "within_15": 12, "within_20": 13,
+                    "median": 4.0, "never": 0, "agents": 13} for name in ("ecs", "ttss@3")}
+    early["per_agent"] = [{"scenario_id": "s", "agent_id": i, "ecs": i, "ttss@3": i + 1} for i in range(3)]
+    return {"ta_accuracy": ta, "ip_accuracy": ip, "ip_macro_f1": ip - 0.1, "by_phase": phase, "early": early}
+
+
+def test_report_cells_are_mean_and_std_over_seeds_by_hand(tmp_path, toy_graphs):
+    text = TOY_SPEC.format(graphs=toy_graphs).replace(
+        'seeds = [0]', 'seeds = [0, 1]\nablations = ["no-team-head"]').replace("k_sweep = [4, 8]", "k_sweep = [8]")
+    spec = ex.load_spec(write_spec(tmp_path, text))
+    plan = ex.plan_study(spec)
+    out = tmp_path / "study"
+    journal = ex.Journal(out)
+    # by hand: MR-TGN IP 0.90 / 0.94 -> mean 92.0, sample std sqrt(((90-92)^2 + (94-92)^2) / 1) = 2.83
+    # TA 0.98 / 1.00 -> 99.0 +- 1.41; TGN IP 0.80 / 0.81 -> 80.5 +- 0.71; ECS within 5: 8 / 11 -> 9.5 +- 2.1
+    values = {("mr-tgn", 0): (0.90, 0.98, 8), ("mr-tgn", 1): (0.94, 1.00, 11),
+              ("tgn", 0): (0.80, 0.90, 6), ("tgn", 1): (0.81, 0.92, 6),
+              ("mr-tgn-no-team-head", 0): (0.93, None, 7), ("mr-tgn-no-team-head", 1): (0.95, None, 7)}
+    for job in plan.eval_jobs():
+        ip, ta, w5 = values[(job.params["variant"], job.params["seed"])]
+        if job.params["observe"] == "from-phase-2":
+            ip -= 0.05
+        path = out / job.folder / "metrics.json"
+        path.parent.mkdir(parents=True)
+        path.write_text(json.dumps(fake_metrics(ip, ta, w5)))
+        journal.mark_started(job)
+        journal.mark_done(job, ["metrics.json"], 0.0)
+    report_path, csv_path = ex.write_study_report(plan, out, command="mrtgn experiment x --out y")
+    report = report_path.read_text()
+    lines = report.splitlines()
+
+    def row(section: str, label: str) -> list[str]:
+        start = lines.index(section)
+        line = next(l for l in lines[start:] if l.startswith(f"| {label} |"))
+        return [c.strip() for c in line.strip("|").split("|")]
+
+    full = row("## Phase-wise TA and IP accuracy, full history", "MR-TGN")
+    # Phase 1 TA, Phase 1 IP ... with the paper's figure in parentheses
+    assert full[1] == "99.0 ± 1.4 (96.3)" and full[2] == "92.0 ± 2.8 (78.9)"
+    assert full[-1] == "92.0 ± 2.8 (92.7)" and full[7] == "99.0 ± 1.4"  # NM: no paper figure
+    tgn = row("## Phase-wise TA and IP accuracy, full history", "TGN")
+    assert tgn[-1] == "80.5 ± 0.7 (91.5)"
+    p2 = row("## Phase-wise TA and IP accuracy, observation from phase 2", "MR-TGN")
+    assert p2[2] == "87.0 ± 2.8 (90.6)" and len(p2) == 1 + 2 * 4
+    ablation = row("## Ablation (full)", "w/o Team Assignment Head")
+    assert ablation[1:] == ["94.00 ± 1.41", "89.43 ± 0.56", "--", "84.00 ± 1.41"]
+    assert row("## Ablation (full)", "MR-TGN (Full)")[1:3] == ["92.00 ± 2.83", "92.73 ± 0.37"]
+    ecs = row("### ECS", "MR-TGN")
+    assert ecs[1] == "9.5 ± 2.1 (8/13)" and ecs[7] == "13"
+    k8 = row("## Sensitivity to the number of role prototypes K (full)", "8 (paper's choice)")
+    assert k8[1] == "92.0 ± 2.8"
+    # targets, stated plainly with the numbers
+    assert "**missed**: MR-TGN intent accuracy >= 95 % (full history): 92.00 ± 2.83 %" in report
+    assert "**met**: MR-TGN team-assignment accuracy >= 98 % (full history): 99.00 ± 1.41 %" in report
+    assert re.search(r"\*\*met\*\*: MR-TGN ahead of TGN .*IP full: MR-TGN 92.00 vs TGN 80.50", report)
+    assert "**missed**: every ablation below the full model" in report  # 94.0 > 92.0
+    assert "Incomplete study: 6 job(s) not finished" in report  # the trainings were never run
+    rows = list(csv.DictReader(open(csv_path)))
+    assert len(rows) == 12 and {r["seed"] for r in rows} == {"0", "1"}
+
+
+def test_seed_stat_and_formatting():
+    assert seed_stat([None, None]) is None and fmt_stat(None) == "--"
+    one = seed_stat([0.5])
+    assert one.std is None and fmt_stat(one) == "0.5"
+    two = seed_stat([1.0, None, 3.0])  # a missing value is left out, not counted as 0
+    assert two.n == 2 and two.mean == 2.0 and abs(two.std - 2 ** 0.5) < 1e-12
+    rows = [ResultRow("gat", "gat", 0, "test", "full", {"ta_accuracy": 0.5, "ip_accuracy": 0.25})]
+    table = ResultTable(rows, "test")
+    assert table.select(observe="full", variant="gat") == rows and table.select(observe="from-phase-2") == []
+    from mrtgn.eval.report import ReportContext
+
+    ctx = ReportContext(title="t", command="c", code_version="v", date="d", device="CPU", epochs={"gat": [2]},
+                        configured_epochs=2, seeds=[0], data="x", split="test")
+    text = render_report(rows, ctx)
+    # no by_phase in the metrics: phase cells are "--" (paper figure kept), Overall has the value
+    assert "| GAT | -- (95.0) | -- (70.1) |" in text and "| 50.0 (89.0) | 25.0 (79.1) |" in text
+    assert "2 for every run (configured 2)" in text
