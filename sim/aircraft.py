@@ -29,6 +29,7 @@ FT_M = 0.3048
 MAX_SPEED_MPS = 1000.0
 MAX_BODY_RATE_RAD_S = 20.0
 STALL_SPEED_FRACTION = 0.5  # of the airframe's minimum speed
+GEAR_CHECK_AGL_M = 20.0  # read weight-on-wheels only below this height
 
 
 
@@ -237,25 +238,29 @@ class Aircraft:
     def _check(self, s: AircraftState) -> None:
         """Raise :class:`FlightDiverged` if ``s`` is not flight any more."""
         n = self._n
-        rates = (
-            n.p_rad_s.get_double_value(),
-            n.q_rad_s.get_double_value(),
-            n.r_rad_s.get_double_value(),
-        )
-        values = (s.x_m, s.y_m, s.z_m, s.vx_mps, s.vy_mps, s.vz_mps, s.roll_rad, s.pitch_rad)
-        if any(math.isnan(v) or math.isinf(v) for v in values + rates + (s.speed_mps,)):
+        p = n.p_rad_s.get_double_value()
+        q = n.q_rad_s.get_double_value()
+        r = n.r_rad_s.get_double_value()
+        # one test for every NaN/inf: any non-finite term makes the sum non-finite
+        total = (
+            s.x_m + s.y_m + s.z_m + s.vx_mps + s.vy_mps + s.vz_mps + s.roll_rad + s.pitch_rad
+            + s.yaw_rad + s.speed_mps + s.alt_agl_m + p + q + r
+        )  # fmt: skip
+        if not math.isfinite(total):
             raise FlightDiverged(f"NaN or infinite state at t={s.time_s:.2f} s")
-        if s.speed_mps > MAX_SPEED_MPS or max(abs(r) for r in rates) > MAX_BODY_RATE_RAD_S:
+        rate = max(abs(p), abs(q), abs(r))
+        if s.speed_mps > MAX_SPEED_MPS or rate > MAX_BODY_RATE_RAD_S:
             raise FlightDiverged(
                 f"extreme state at t={s.time_s:.2f} s: speed {s.speed_mps:.0f} m/s, "
-                f"body rates {max(abs(r) for r in rates):.1f} rad/s"
+                f"body rates {rate:.1f} rad/s"
             )
         if s.speed_mps < self._stall_speed_mps:
             raise FlightDiverged(
                 f"extreme state at t={s.time_s:.2f} s: airspeed {s.speed_mps:.0f} m/s below "
                 f"{self._stall_speed_mps:.0f} m/s (stall)"
             )
-        if n.wow.get_double_value() > 0.5 or s.alt_agl_m <= 0.0:
+        # weight on wheels is only possible within gear height of the ground
+        if s.alt_agl_m <= 0.0 or (s.alt_agl_m < GEAR_CHECK_AGL_M and n.wow.get_double_value() > 0.5):
             raise FlightDiverged(f"ground contact at t={s.time_s:.2f} s")
         if s.alt_agl_m < self.min_agl_m:
             raise FlightDiverged(

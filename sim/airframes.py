@@ -26,6 +26,7 @@ class AutopilotGains:
     max_turn_rate_rad_s: float
     # bank -> roll-rate command (the f16 FCS aileron input is a normalised roll-rate demand)
     bank_to_roll_rate_per_s: float
+    roll_lead_s: float  # bank error taken at the bank predicted this far ahead (damping)
     bank_integral_per_s: float  # integral action: holds the bank against the turn's sideslip roll
     bank_integral_window_rad: float  # integrate only while |bank error| is below this
     max_roll_rate_rad_s: float
@@ -84,9 +85,10 @@ F16_GAINS = AutopilotGains(
     heading_to_turn_rate_per_s=0.6,
     max_turn_rate_rad_s=math.radians(12.0),
     bank_to_roll_rate_per_s=2.0,
+    roll_lead_s=0.5,
     bank_integral_per_s=1.0,
     bank_integral_window_rad=math.radians(10.0),
-    max_roll_rate_rad_s=math.radians(90.0),
+    max_roll_rate_rad_s=math.radians(60.0),
     roll_rate_to_aileron_norm=0.31821,
     alt_to_climb_rate_per_s=0.15,
     max_climb_rate_mps=60.0,

@@ -5,7 +5,7 @@ The f16 model has no autopilot; its FCS turns ``fcs/aileron-cmd-norm`` into a ro
 (``q = -elevator / 6.2`` rad/s; negative is nose up), each closed by the FCS's own PID. This
 module is the cascade on top, one loop per axis:
 
-- lateral: heading error -> turn rate ``psi_dot = k_psi * err`` -> coordinated bank
+- lateral: heading error -> turn rate ``psi_dot = ff + k_psi * err`` -> coordinated bank
   ``phi_cmd = atan(V psi_dot / g)`` (clipped to the bank limit and to the load-factor limit
   ``acos(1 / n_max)``) -> roll rate ``p = k_phi e + k_i int(e)`` -> aileron. The integral is
   needed because the f16 FCS yaw damper leaves ~2 deg of sideslip in a turn, whose dihedral
@@ -40,12 +40,16 @@ G_MPS2 = 9.80665
 @dataclass(frozen=True)
 class AutopilotCommand:
     """What guidance asks for: a true heading (rad, clockwise from north), an altitude (m MSL),
-    a true airspeed (m/s) and optionally a tighter bank limit than the airframe's."""
+    a true airspeed (m/s), optionally a tighter bank limit than the airframe's, and optionally a
+    turn-rate feed-forward (rad/s, positive = turning right/clockwise) for laws whose heading
+    keeps moving (an orbit): without it the heading loop must lag by ``psi_dot / k_psi`` to turn.
+    """
 
     heading_rad: float
     alt_m: float
     speed_mps: float
     max_bank_rad: float | None = None
+    turn_rate_rad_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -77,6 +81,7 @@ class Autopilot:
         self._trim_throttle_norm = trim_throttle_norm
         self._gamma_integral_rad_s = 0.0
         self._bank_integral_rad_s = 0.0
+        self._previous_roll_rad: float | None = None
         self._speed_integral_mps_s = 0.0
 
     def bank_limit_rad(self, command: AutopilotCommand) -> float:
@@ -94,15 +99,26 @@ class Autopilot:
         # lateral: heading -> turn rate -> bank -> roll rate -> aileron
         heading_error = wrap_pi(command.heading_rad - state.yaw_rad)
         turn_rate = _clip(
-            g.heading_to_turn_rate_per_s * heading_error,
+            command.turn_rate_rad_s + g.heading_to_turn_rate_per_s * heading_error,
             -g.max_turn_rate_rad_s,
             g.max_turn_rate_rad_s,
         )
         bank_limit = self.bank_limit_rad(command)
         bank_cmd = _clip(math.atan(speed * turn_rate / G_MPS2), -bank_limit, bank_limit)
-        bank_error = bank_cmd - roll
-        if abs(bank_error) < g.bank_integral_window_rad:  # no wind-up during roll-ins
+        # lead: compare the bank command with the bank ``roll_lead_s`` ahead (roll rate from the
+        # last control step), so the roll-in stops before the lagging roll response overshoots
+        if self._previous_roll_rad is None:
+            roll_rate_est = 0.0
+        else:
+            roll_rate_est = wrap_pi(roll - self._previous_roll_rad) / dt_s
+        self._previous_roll_rad = roll
+        bank_error = bank_cmd - (roll + g.roll_lead_s * roll_rate_est)
+        if abs(bank_error) < g.bank_integral_window_rad:
             self._bank_integral_rad_s += bank_error * dt_s
+        else:
+            # a roll-in or reversal: the aileron bias that held the old bank (the f16 over-banks
+            # in a turn) is the wrong one for the new bank, so start the integral afresh
+            self._bank_integral_rad_s = 0.0
         roll_rate = _clip(
             g.bank_to_roll_rate_per_s * bank_error
             + g.bank_integral_per_s * self._bank_integral_rad_s,

@@ -197,15 +197,19 @@ def _pursue(goal: Pursue, own: AircraftState, others, config: GuidanceConfig) ->
     return AutopilotCommand(heading_rad=heading, alt_m=goal.alt_m, speed_mps=goal.speed_mps)
 
 
-def orbit_heading_rad(goal: Orbit, own: AircraftState, config: GuidanceConfig) -> float:
-    """Heading of the orbit vector field at ``own`` (see :class:`Orbit`)."""
+def orbit_command_terms(goal: Orbit, own: AircraftState, config: GuidanceConfig):
+    """(heading, turn-rate feed-forward) of the orbit vector field at ``own`` (see :class:`Orbit`).
+
+    The feed-forward is the angular rate of flying the circle relative to the centre, ``s a / R``
+    (``a`` the speed relative to the centre), faded by ``cos^2`` of the radial correction angle so
+    it only acts near the circle.
+    """
     dx, dy = own.x_m - goal.center_x_m, own.y_m - goal.center_y_m
     d = math.hypot(dx, dy)
     theta = math.atan2(dx, dy)  # bearing of own from the centre
     sense = 1.0 if goal.clockwise else -1.0
-    rel = theta + sense * (
-        0.5 * math.pi + math.atan(config.orbit_convergence_gain * (d - goal.radius_m) / goal.radius_m)
-    )
+    correction = math.atan(config.orbit_convergence_gain * (d - goal.radius_m) / goal.radius_m)
+    rel = theta + sense * (0.5 * math.pi + correction)
     ux, uy = math.sin(rel), math.cos(rel)
     # ground velocity v_c + a u with |v_c + a u| = speed (a >= 0): fly the circle relative to
     # the moving centre at the commanded ground speed
@@ -213,12 +217,15 @@ def orbit_heading_rad(goal: Orbit, own: AircraftState, config: GuidanceConfig) -
     u_dot_v = ux * vcx + uy * vcy
     disc = u_dot_v * u_dot_v - (vcx * vcx + vcy * vcy) + goal.speed_mps * goal.speed_mps
     a = -u_dot_v + math.sqrt(disc) if disc > 0 else goal.speed_mps
-    return math.atan2(vcx + a * ux, vcy + a * uy)
+    heading = math.atan2(vcx + a * ux, vcy + a * uy)
+    turn_rate = sense * a / goal.radius_m * math.cos(correction) ** 2
+    return heading, turn_rate
 
 
 def _orbit(goal: Orbit, own: AircraftState, others, config: GuidanceConfig) -> AutopilotCommand:
+    heading, turn_rate = orbit_command_terms(goal, own, config)
     return AutopilotCommand(
-        heading_rad=orbit_heading_rad(goal, own, config), alt_m=goal.alt_m, speed_mps=goal.speed_mps
+        heading_rad=heading, alt_m=goal.alt_m, speed_mps=goal.speed_mps, turn_rate_rad_s=turn_rate
     )
 
 
@@ -266,5 +273,6 @@ def guide(
             alt_m=min_alt_m,
             speed_mps=command.speed_mps,
             max_bank_rad=command.max_bank_rad,
+            turn_rate_rad_s=command.turn_rate_rad_s,
         )
     return command

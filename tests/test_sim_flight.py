@@ -133,10 +133,24 @@ def test_autopilot_hand_computed_commands():
     # trimmed and on target: nothing to do but hold the trimmed throttle
     out = pilot.update(level_state(), AutopilotCommand(0.0, 5000.0, 250.0), 0.1)
     assert out == FcsCommand(0.0, 0.0, 0.0, 0.43)
-    # 90 deg right: turn rate saturates -> bank 60 deg -> roll rate 2 * 60 deg clipped to 90 deg/s
+    # 90 deg right: turn rate saturates -> bank 60 deg -> roll rate 2 * 60 deg clipped to 60 deg/s
     pilot.reset(trim_throttle_norm=0.43)
     out = pilot.update(level_state(), AutopilotCommand(math.pi / 2, 5000.0, 250.0), 0.1)
-    assert out.aileron_norm == pytest.approx(g.roll_rate_to_aileron_norm * math.radians(90.0))
+    assert g.max_roll_rate_rad_s == pytest.approx(math.radians(60.0))
+    assert out.aileron_norm == pytest.approx(g.roll_rate_to_aileron_norm * math.radians(60.0))
+    # 2 deg right, wings level: turn rate 0.6 * 2 deg/s -> bank atan(V psi_dot / g) ~ 18.7 deg,
+    # roll rate 2 * bank (no lead on the first step)
+    pilot.reset(trim_throttle_norm=0.43)
+    out = pilot.update(level_state(), AutopilotCommand(math.radians(2.0), 5000.0, 250.0), 0.1)
+    bank = math.atan(250.0 * 0.6 * math.radians(2.0) / 9.80665)
+    assert out.aileron_norm == pytest.approx(g.roll_rate_to_aileron_norm * 2.0 * bank)
+    # a turn-rate feed-forward adds to the heading term: on heading, ff -1 deg/s banks left as
+    # for psi_dot = -1 deg/s
+    pilot.reset(trim_throttle_norm=0.43)
+    cmd = AutopilotCommand(0.0, 5000.0, 250.0, turn_rate_rad_s=math.radians(-1.0))
+    out = pilot.update(level_state(), cmd, 0.1)
+    bank = math.atan(250.0 * math.radians(-1.0) / 9.80665)
+    assert out.aileron_norm == pytest.approx(g.roll_rate_to_aileron_norm * 2.0 * bank)
     # level turn at 60 deg bank: n = 2, q = g/V (n - cos(phi)) = 9.80665/250 * 1.5
     pilot.reset(trim_throttle_norm=0.43)
     out = pilot.update(level_state(roll_rad=math.radians(60.0)), AutopilotCommand(0.0, 5000.0, 250.0), 0.1)  # fmt: skip

@@ -200,4 +200,4 @@ def test_orbit_converges_to_the_radius_of_a_moving_centre():
         s = aircraft.fly(guide(goal, aircraft.state(), {}, min_alt_m=0.0), 0.1)
         distances.append(math.hypot(s.x_m - 10000.0, s.y_m - centre_y - 1.0))
     settled = distances[-600:]  # last 60 s
-    assert max(abs(d - 6000.0) for d in settled) < 0.06 * 6000.0
+    assert max(abs(d - 6000.0) for d in settled) < 0.01 * 6000.0
