@@ -107,13 +107,43 @@ def save_scenario(graph: ScenarioGraph, path: str | Path) -> None:
             np.savez(fh, **arrays)
 
 
-def load_scenario(path: str | Path) -> ScenarioGraph:
-    """Read one graph file written by :func:`save_scenario`; checks names, shapes and dtypes."""
+MEMMAP_ARRAYS: tuple[str, ...] = ("node_features", "edge_features")
+"""Large arrays that :func:`load_scenario` maps from the file instead of reading (see there)."""
+
+
+def _memmap_member(path: Path, zf: zipfile.ZipFile, name: str) -> np.ndarray | None:
+    """Read-only memory map of an uncompressed ``.npy`` member of a zip, or None if compressed."""
+    info = zf.getinfo(name + ".npy")
+    if info.compress_type != zipfile.ZIP_STORED:
+        return None
+    with open(path, "rb") as fh:
+        fh.seek(info.header_offset)
+        local = fh.read(30)  # zip local file header; name and extra-field lengths at bytes 26..30
+        fh.seek(info.header_offset + 30 + int.from_bytes(local[26:28], "little") + int.from_bytes(local[28:30], "little"))
+        version = np.lib.format.read_magic(fh)
+        reader = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+        shape, fortran, dtype = reader(fh)
+        offset = fh.tell()
+    return np.memmap(path, dtype=dtype, mode="r", offset=offset, shape=shape, order="F" if fortran else "C")
+
+
+def load_scenario(path: str | Path, mmap: bool = True) -> ScenarioGraph:
+    """Read one graph file written by :func:`save_scenario`; checks names, shapes and dtypes.
+
+    With ``mmap`` the node and edge feature arrays are read-only memory maps of the file (the
+    edges are most of its bytes), so loading a whole dataset is instant and the operating system
+    pages features in as windows need them; other arrays are read into memory.
+    """
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as data:
-            raw = {key: data[key] for key in data.files}
-    except (OSError, ValueError, zipfile.BadZipFile) as err:
+            raw = {key: data[key] for key in data.files if not (mmap and key in MEMMAP_ARRAYS)}
+            if mmap:
+                for key in MEMMAP_ARRAYS:
+                    if key in data.files:
+                        mapped = _memmap_member(path, data.zip, key)
+                        raw[key] = data[key] if mapped is None else mapped
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as err:
         raise MrtgnError(f"not a readable graph file ({err})", path=path) from None
     version = int(raw.get("format_version", -1))
     if version != GRAPH_FORMAT_VERSION:

@@ -103,6 +103,12 @@ def test_round_trip_and_plain_numpy_readable(tmp_path):
     for name in ("time", "agent_ids", "node_features", "edge_features", "active", "first_sample", "team", "intent", "phase", "role"):
         np.testing.assert_array_equal(getattr(back, name), getattr(g, name))
     assert back.scenario_id == g.scenario_id and back.node_feature_names == g.node_feature_names
+    assert isinstance(back.edge_features, np.memmap) and not back.edge_features.flags.writeable
+    in_memory = load_scenario(tmp_path / "copy.npz", mmap=False)
+    np.testing.assert_array_equal(in_memory.edge_features, back.edge_features)
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    with pytest.raises(MrtgnError, match="junk.npz: not a readable graph file"):
+        load_scenario(tmp_path / "junk.npz")
     with np.load(tmp_path / "copy.npz", allow_pickle=False) as data:  # no project code needed
         assert data["edge_features"].shape == (60, g.num_agents, g.num_agents, 11)
         assert list(data["intent_names"]) == ["SSS", "EPS", "ASS", "Recon", "NM"]
