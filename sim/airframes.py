@@ -107,12 +107,17 @@ F16_GAINS = AutopilotGains(
 )
 
 AIRFRAMES: dict[str, AirframeSpec] = {
+    # Envelope measured with this gain table (trim, then a 90 deg turn and a 180 deg reversal at
+    # 60 deg bank, 60 s): on a grid of 100..12000 m x 150..400 m/s every point from 100 m to
+    # 10 km at 150..300 m/s trims and holds altitude within 14 m with bank <= 65 deg; 350 m/s
+    # and faster does not trim below 5 km (thrust-limited: "udot doesn't appear to be
+    # trimmable"), and at 12 km 150 m/s sags ~280 m in the turn.
     "f16": AirframeSpec(
         name="f16",
         min_speed_mps=150.0,
-        max_speed_mps=400.0,
+        max_speed_mps=300.0,
         min_alt_m=100.0,
-        max_alt_m=12000.0,
+        max_alt_m=10000.0,
         max_bank_rad=math.radians(60.0),
         max_load_factor_g=5.0,
         gains=F16_GAINS,

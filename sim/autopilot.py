@@ -17,6 +17,7 @@ module is the cascade on top, one loop per axis:
   the turn compensation: a level turn at bank phi needs ``n = 1 / cos phi`` and
   ``q = g / V sin phi tan phi`` without any altitude error building up first.
 - speed: PI on true-airspeed error around the trimmed throttle.
+- envelope: altitude and speed targets are clipped to the airframe's envelope.
 - coordination: rudder feed-forward of the steady-turn yaw rate ``r = g sin(phi) / V``.
 
 Rate choice: the cascade runs at the 10 Hz control rate, not the 60 Hz physics rate. The FCS
@@ -128,8 +129,12 @@ class Autopilot:
         aileron = _clip(g.roll_rate_to_aileron_norm * roll_rate, -1.0, 1.0)
 
         # vertical: altitude -> climb rate -> flight path -> load factor -> pitch rate -> elevator
+        # envelope protection: targets outside the airframe's envelope are flown at its edge
+        spec = self.spec
+        alt_target = _clip(command.alt_m, spec.min_alt_m, spec.max_alt_m)
+        speed_target = _clip(command.speed_mps, spec.min_speed_mps, spec.max_speed_mps)
         climb_rate = _clip(
-            g.alt_to_climb_rate_per_s * (command.alt_m - state.z_m),
+            g.alt_to_climb_rate_per_s * (alt_target - state.z_m),
             -g.max_descent_rate_mps,
             g.max_climb_rate_mps,
         )
@@ -153,7 +158,7 @@ class Autopilot:
         elevator = _clip(-g.pitch_rate_to_elevator_norm * pitch_rate, -1.0, 1.0)
 
         # speed: PI around the trimmed throttle
-        speed_error = command.speed_mps - state.speed_mps
+        speed_error = speed_target - state.speed_mps
         throttle_raw = (
             self._trim_throttle_norm
             + g.speed_to_throttle_per_mps * speed_error

@@ -163,6 +163,15 @@ def test_autopilot_hand_computed_commands():
     assert out.throttle_norm == pytest.approx(0.43 + g.speed_to_throttle_per_mps * 10.0)
 
 
+def test_targets_outside_the_envelope_are_flown_at_its_edge():
+    spec = airframe_spec("f16")
+    pilot = Autopilot(spec)
+    pilot.reset(trim_throttle_norm=0.43)
+    at_edge = pilot.update(level_state(z_m=spec.max_alt_m, speed_mps=spec.max_speed_mps),
+                           AutopilotCommand(0.0, spec.max_alt_m + 5000.0, 900.0), 0.1)  # fmt: skip
+    assert at_edge == FcsCommand(0.0, 0.0, 0.0, 0.43)
+
+
 def test_command_bank_limit_tightens_the_airframe_limit():
     pilot = Autopilot(airframe_spec("f16"))
     cmd = AutopilotCommand(math.pi / 2, 5000.0, 250.0, max_bank_rad=math.radians(30.0))
