@@ -7,3 +7,12 @@ from mrtgn.model.state import RecurrentState
 
 __all__ = ["MODELS", "ModelConfig", "ModelOutput", "RecurrentState", "TeamIntentModel", "build_model",
            "resolve_config"]
+
+# --- training, runs, streaming prediction (model/train.py, run.py, predictor.py) ---
+from mrtgn.model.predictor import AgentIntent, Predictor, PredictorOutput
+from mrtgn.model.run import Run, RunConfig, ScenarioPredictions, load_run
+from mrtgn.model.seeding import seed_everything
+from mrtgn.model.train import TrainConfig, TrainResult, train
+
+__all__ += ["AgentIntent", "Predictor", "PredictorOutput", "Run", "RunConfig", "ScenarioPredictions",
+            "TrainConfig", "TrainResult", "load_run", "seed_everything", "train"]

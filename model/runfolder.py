@@ -1,0 +1,129 @@
+"""The run folder layout (docs/architecture.md section 5) and its small metadata files.
+
+::
+
+    RUN_DIR/config.toml            resolved [model] and [train] tables
+    RUN_DIR/run.json               model name, seed, code version, dataset fingerprint
+    RUN_DIR/normalization.json     copy of the graph folder's statistics (the Predictor needs them)
+    RUN_DIR/checkpoints/best.pt    best epoch on validation
+    RUN_DIR/checkpoints/last.pt    last completed epoch (what --resume continues from)
+    RUN_DIR/metrics.csv            one row per completed epoch, namespaced columns
+    RUN_DIR/train.log              human-readable log
+
+Every file is written atomically; ``metrics.csv`` is rewritten whole from the rows stored in the
+last checkpoint, so a run killed between two writes never shows an epoch twice.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from mrtgn import __version__
+from mrtgn.errors import MrtgnError
+from mrtgn.io import atomic_write_text
+
+RUN_FORMAT = "mrtgn-run/1"
+
+
+@dataclass(frozen=True)
+class RunPaths:
+    """Where each file of a run lives."""
+
+    root: Path
+
+    @property
+    def config(self) -> Path:
+        return self.root / "config.toml"
+
+    @property
+    def run_json(self) -> Path:
+        return self.root / "run.json"
+
+    @property
+    def normalization(self) -> Path:
+        return self.root / "normalization.json"
+
+    @property
+    def best(self) -> Path:
+        return self.root / "checkpoints" / "best.pt"
+
+    @property
+    def last(self) -> Path:
+        return self.root / "checkpoints" / "last.pt"
+
+    @property
+    def metrics(self) -> Path:
+        return self.root / "metrics.csv"
+
+    @property
+    def log(self) -> Path:
+        return self.root / "train.log"
+
+
+def code_version() -> str:
+    """``git describe --always --dirty`` of the source tree, else the installed package version."""
+    src = Path(__file__).resolve().parent.parent
+    try:
+        out = subprocess.run(
+            ["git", "describe", "--always", "--dirty", "--tags"],
+            cwd=src, capture_output=True, text=True, timeout=5, check=True,
+        )
+        return f"{__version__}+git.{out.stdout.strip()}"
+    except (OSError, subprocess.SubprocessError):
+        return __version__
+
+
+def read_run_json(paths: RunPaths) -> dict[str, Any]:
+    """Parse ``run.json``; a missing or foreign file raises MrtgnError naming it."""
+    if not paths.run_json.is_file():
+        raise MrtgnError("not a run folder (run.json missing)", path=paths.root)
+    try:
+        data = json.loads(paths.run_json.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise MrtgnError(f"not valid JSON ({err.__class__.__name__})", path=paths.run_json) from None
+    if not isinstance(data, dict) or data.get("format") != RUN_FORMAT:
+        raise MrtgnError(f"expected format {RUN_FORMAT!r}", path=paths.run_json, field="format")
+    for key in ("model", "seed", "dataset"):
+        if key not in data:
+            raise MrtgnError("missing key", path=paths.run_json, field=key)
+    return data
+
+
+def write_metrics_csv(path: Path, rows: list[dict[str, float]]) -> None:
+    """All epochs' rows as CSV; columns in first-seen order, missing or NaN values left empty."""
+    columns: list[str] = []
+    for row in rows:
+        columns.extend(k for k in row if k not in columns)
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(columns)
+    for row in rows:
+        writer.writerow([_csv_cell(row.get(c)) for c in columns])
+    atomic_write_text(path, buf.getvalue())
+
+
+def _csv_cell(value: Any) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return ""
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def read_metrics_csv(path: Path) -> list[dict[str, float]]:
+    """Inverse of :func:`write_metrics_csv` (empty cells -> NaN)."""
+    with open(path, newline="", encoding="utf-8") as fh:
+        return [{k: (float(v) if v != "" else math.nan) for k, v in row.items()} for row in csv.DictReader(fh)]
+
+
+def append_log(path: Path, line: str) -> None:
+    """Append one line to the run log (rewritten atomically: the log is small)."""
+    old = path.read_text(encoding="utf-8") if path.is_file() else ""
+    atomic_write_text(path, old + line.rstrip("\n") + "\n")

@@ -1,0 +1,225 @@
+"""Training runs: ``TrainConfig`` and :func:`train`, the epoch loop behind ``mrtgn train``.
+
+Per epoch: a :class:`~mrtgn.dataset.loader.WindowLoader` over the training split groups
+``batch_size`` scenarios (padded + masked) and walks them window by window (``ModelConfig.window``
+samples, paper 20); model state is reset at each group's first window and carried *detached*
+across the others (TBPTT, :mod:`mrtgn.model.windows`). Adam (paper: lr 0.001), gradient-norm
+clipping. After each epoch the validation split is scored (:mod:`mrtgn.model.validation`), the
+``last`` checkpoint is written (and ``best`` when ``best_metric`` improved), then metrics.csv and
+train.log.
+
+Reproducibility: one :func:`~mrtgn.model.seeding.seed_everything` call; epoch ``e`` shuffles with
+``default_rng([seed, e])`` (the loader's rule); the checkpoint holds every RNG state, so ``resume=True``
+continues a killed run to the same weights as an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from mrtgn.dataset.loader import WindowLoader
+from mrtgn.errors import MrtgnError
+from mrtgn.model.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
+from mrtgn.model.config import ModelConfig
+from mrtgn.model.registry import build_model
+from mrtgn.model.runfolder import RunPaths, append_log, write_metrics_csv
+from mrtgn.model.run import load_training_data, prepare_run_folder
+from mrtgn.model.seeding import restore_rng_state, rng_state, seed_everything
+from mrtgn.model.validation import VALIDATION_METRICS, metric_name, validate
+from mrtgn.model.windows import carried_windows
+from mrtgn.progress import NullProgress, Progress
+
+OBSERVE_CHOICES = ("full", "from-phase-2")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Optimisation settings of a run (model hyper-parameters live in ModelConfig).
+
+    The TBPTT window is ``ModelConfig.window`` (one source of truth for the 20-sample window the
+    windowed baselines also use); the loss weights are ModelConfig fields too.
+    """
+
+    epochs: int = 100
+    """Passes over the training split (paper: 100)."""
+    lr: float = 0.001
+    """Adam learning rate (paper: 0.001)."""
+    batch_size: int = 8
+    """Scenarios per batch: 52 training scenarios x 500 samples -> 7 groups x 25 windows = 175
+    batched steps per epoch."""
+    seed: int = 0
+    """Seeds parameter init, dropout and the per-epoch scenario shuffle."""
+    grad_clip_norm: float = 1.0
+    """Clip the global gradient norm to this (0 disables clipping)."""
+    observe: str = "full"
+    """Observation protocol of the training and validation windows (``full`` | ``from-phase-2``)."""
+    best_metric: str = "val/ip_accuracy"
+    """Validation figure (higher is better) that selects ``checkpoints/best.pt``."""
+    device: str = "cpu"
+    """torch device; results are bit-reproducible on CPU."""
+
+    def __post_init__(self) -> None:
+        for name in ("epochs", "batch_size"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise MrtgnError(f"must be a positive integer, got {value!r}", field=name)
+        if not self.lr > 0.0:
+            raise MrtgnError(f"must be > 0, got {self.lr!r}", field="lr")
+        if not self.grad_clip_norm >= 0.0:
+            raise MrtgnError(f"must be >= 0, got {self.grad_clip_norm!r}", field="grad_clip_norm")
+        if self.observe not in OBSERVE_CHOICES:
+            raise MrtgnError(f"unknown protocol {self.observe!r} (allowed: {', '.join(OBSERVE_CHOICES)})", field="observe")
+        if self.best_metric not in VALIDATION_METRICS:
+            raise MrtgnError(f"unknown metric {self.best_metric!r} (allowed: {', '.join(VALIDATION_METRICS)})", field="best_metric")
+        try:
+            torch.device(self.device)
+        except (RuntimeError, TypeError):
+            raise MrtgnError(f"not a torch device: {self.device!r}", field="device") from None
+
+    def replace(self, **changes: Any) -> "TrainConfig":
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """What a finished :func:`train` call leaves behind."""
+
+    run_dir: Path
+    epochs_run: int
+    """Epochs run by this call (0 when a resumed run was already complete)."""
+    best_epoch: int
+    """1-based epoch of ``checkpoints/best.pt``."""
+    best_value: float
+    metrics: list[dict[str, float]]
+    """Every epoch's metrics row (also in metrics.csv)."""
+
+
+def train(
+    graph_dir: str | Path,
+    out_dir: str | Path,
+    *,
+    model_name: str,
+    model_config: ModelConfig = ModelConfig(),
+    train_config: TrainConfig = TrainConfig(),
+    resume: bool = False,
+    progress: Progress = NullProgress(),
+) -> TrainResult:
+    """Train ``model_name`` on the graph folder ``graph_dir`` into the run folder ``out_dir``.
+
+    A new run needs an absent or empty ``out_dir``. ``resume=True`` needs the run folder of the
+    same model and configuration (``epochs`` may be raised) and continues from
+    ``checkpoints/last.pt`` (or from scratch when the run was killed in its first epoch).
+    """
+    paths = RunPaths(Path(out_dir))
+    data = load_training_data(graph_dir, train_config.observe)
+    device = torch.device(train_config.device)
+    seed_everything(train_config.seed)
+    model = build_model(model_name, model_config).to(device)
+    model_config = model.config  # resolved: the registry forces switches a baseline lacks
+    if train_config.best_metric == "val/ta_accuracy" and not model_config.use_team_head:
+        raise MrtgnError(f"model {model_name!r} has no team head: select the best epoch by val/ip_accuracy",
+                         field="train.best_metric")
+    optimizer = torch.optim.Adam(model.parameters(), lr=train_config.lr)
+    prepare_run_folder(paths, model_name=model_name, model_config=model_config,
+                       train_config=train_config, data=data, resume=resume)
+
+    ckpt = Checkpoint(model_name=model_name, model_config=model_config.to_dict(),
+                      train_config=train_config.to_dict(), fingerprint=data.fingerprint,
+                      epoch=0, model_state={})
+    if resume and paths.last.is_file():
+        ckpt = load_checkpoint(paths.last, model_name=model_name)
+        _check_resumable(paths.last, ckpt, model_config, train_config, data.fingerprint)
+        model.load_state_dict(ckpt.model_state)
+        optimizer.load_state_dict(ckpt.optimizer_state)
+        restore_rng_state(ckpt.rng_state)
+        ckpt.train_config = train_config.to_dict()
+        progress.log(f"resuming {paths.root} after epoch {ckpt.epoch}")
+        append_log(paths.log, f"resume after epoch {ckpt.epoch}")
+
+    loader = WindowLoader(data.train, data.normalization, window=model_config.window,
+                          batch_size=train_config.batch_size, observe=train_config.observe,
+                          shuffle=True, seed=train_config.seed)
+    start_epoch = ckpt.epoch
+    for epoch in range(start_epoch, train_config.epochs):
+        t0 = time.perf_counter()
+        row: dict[str, float] = {"epoch": float(epoch + 1)}
+        row.update(_train_epoch(model, optimizer, loader, train_config, epoch, progress))
+        row.update(validate(model, data.val, data.normalization, model_config=model_config,
+                            batch_size=train_config.batch_size, observe=train_config.observe,
+                            device=device))
+        row["time/epoch_s"] = time.perf_counter() - t0
+        ckpt.metrics.append(row)
+        ckpt.epoch = epoch + 1
+        ckpt.model_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+        ckpt.optimizer_state = optimizer.state_dict()
+        ckpt.rng_state = rng_state()
+        value = row[train_config.best_metric]
+        value = -math.inf if math.isnan(value) else value
+        improved = value > ckpt.best_value or ckpt.best_epoch < 0
+        if improved:
+            ckpt.best_value, ckpt.best_epoch = value, epoch + 1
+            save_checkpoint(paths.best, ckpt)
+        save_checkpoint(paths.last, ckpt)
+        write_metrics_csv(paths.metrics, ckpt.metrics)
+        line = _summary(row) + ("  *best*" if improved else "")
+        append_log(paths.log, line)
+        progress.log(line)
+    return TrainResult(paths.root, train_config.epochs - start_epoch if start_epoch < train_config.epochs else 0,
+                       ckpt.best_epoch, ckpt.best_value, list(ckpt.metrics))
+
+
+def _train_epoch(model, optimizer, loader: WindowLoader, train_config: TrainConfig, epoch: int,
+                 progress: Progress) -> dict[str, float]:
+    """One pass over the training split; returns the epoch means ``train/<loss name>``."""
+    loader.epoch = epoch  # the shuffle of epoch e depends on (seed, e) only: resumable
+    progress.start(len(loader), f"epoch {epoch + 1}/{train_config.epochs}")
+    model.train()
+    sums: dict[str, float] = {}
+    steps = 0
+    for batch, out in carried_windows(model, loader, train_config.device):
+        loss, parts = model.loss(out, batch)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if train_config.grad_clip_norm > 0.0:
+            torch.nn.utils.clip_grad_norm_(model.parameters(), train_config.grad_clip_norm)
+        optimizer.step()
+        steps += 1
+        for name, value in {"loss": loss, **parts}.items():
+            sums[name] = sums.get(name, 0.0) + float(value.detach())
+        progress.advance(1, loss=sums["loss"] / steps)
+    return {metric_name("train", name): total / max(steps, 1) for name, total in sums.items()}
+
+
+def _check_resumable(path: Path, ckpt: Checkpoint, model_config: ModelConfig, train_config: TrainConfig,
+                     fingerprint: dict[str, Any]) -> None:
+    """A checkpoint can be resumed only with the same model config, dataset and optimisation."""
+    if ckpt.model_config != model_config.to_dict():
+        diff = sorted(k for k, v in model_config.to_dict().items() if ckpt.model_config.get(k) != v)
+        raise MrtgnError(f"checkpoint was trained with another model config ({', '.join(diff)})", path=path, field="model_config")
+    if ckpt.fingerprint != fingerprint:
+        raise MrtgnError("checkpoint was trained on a dataset with other features or normalisation", path=path, field="fingerprint")
+    stored = dict(ckpt.train_config)
+    wanted = train_config.to_dict()
+    stored.pop("epochs", None)
+    wanted.pop("epochs", None)
+    if stored != wanted:
+        diff = sorted(k for k in wanted if stored.get(k) != wanted[k])
+        raise MrtgnError(f"checkpoint was trained with another train config ({', '.join(diff)})", path=path, field="train_config")
+    if ckpt.optimizer_state is None or ckpt.rng_state is None:
+        raise MrtgnError("checkpoint lacks the optimiser or RNG state needed to resume", path=path)
+
+
+def _summary(row: dict[str, float]) -> str:
+    parts = [f"epoch {int(row['epoch'])}"]
+    parts += [f"{k}={v:.4f}" for k, v in row.items() if k != "epoch" and not (isinstance(v, float) and math.isnan(v))]
+    return "  ".join(parts)
