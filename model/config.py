@@ -90,7 +90,7 @@ class ModelConfig:
     """Fuse(z, r): ``concat`` = ReLU(W [z || r] + b), ``sum`` = z + r, ``gate`` =
     a * z + (1 - a) * r with a = sigmoid(W [z || r] + b)."""
     team_score: TeamScoreKind = "distance"
-    """Pairwise same-team logit from z: ``distance`` = beta - ||P z_i - P z_j||^2 (clusters are
+    """Pairwise same-team logit from z: ``distance`` = beta - ||P z_i - P z_j||^2 / d (clusters are
     balls, close to transitive), ``bilinear`` = (P z_i) . (P z_j) / sqrt(d) + beta."""
     team_dim: int = 16
     """Width of the team projection P."""

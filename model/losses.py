@@ -27,11 +27,13 @@ def label_mask(window: Any) -> Tensor:
 
 
 def intent_loss(intent_logits: Tensor, intent: Tensor, mask: Tensor) -> Tensor:
-    """Mean cross-entropy over ``mask & intent >= 0``; 0 when nothing is labelled."""
+    """Mean cross-entropy over ``mask & intent >= 0``; 0 when nothing is labelled.
+    (Masked sums, not boolean indexing: no host sync, no gather of a ragged selection.)"""
     keep = mask & (intent >= 0)
-    if not bool(keep.any()):
-        return intent_logits.sum() * 0.0
-    return F.cross_entropy(intent_logits[keep], intent[keep])
+    ce = F.cross_entropy(intent_logits.reshape(-1, intent_logits.shape[-1]),
+                         intent.clamp(min=0).reshape(-1), reduction="none")
+    w = keep.reshape(-1).to(ce.dtype)
+    return (ce * w).sum() / w.sum().clamp(min=1.0)
 
 
 def same_team_targets(team: Tensor, mask: Tensor) -> tuple[Tensor, Tensor]:
@@ -49,11 +51,12 @@ def team_loss(team_logits: Tensor, team: Tensor, mask: Tensor) -> Tensor:
     (the mean of whichever class exists when the other is absent; 0 without pairs)."""
     same, pairs = same_team_targets(team, mask)
     bce = F.binary_cross_entropy_with_logits(team_logits, same, reduction="none")
-    pos, neg = pairs & (same > 0), pairs & (same == 0)
-    terms = [bce[m].mean() for m in (pos, neg) if bool(m.any())]
-    if not terms:
-        return team_logits.sum() * 0.0
-    return sum(terms) / len(terms)
+    pos = (pairs & (same > 0)).to(bce.dtype)
+    neg = pairs.to(bce.dtype) - pos
+    n_pos, n_neg = pos.sum(), neg.sum()
+    classes = (n_pos > 0).to(bce.dtype) + (n_neg > 0).to(bce.dtype)
+    weight = pos / (n_pos.clamp(min=1.0) * classes.clamp(min=1.0)) + neg / (n_neg.clamp(min=1.0) * classes.clamp(min=1.0))
+    return (bce * weight).sum()
 
 
 def prototype_usage_entropy(role_probs: Tensor, mask: Tensor) -> Tensor:

@@ -300,8 +300,9 @@ class MetaRoleModule(nn.Module):
 class TeamHead(nn.Module):
     """Pairwise same-team logits from z, symmetric by construction.
 
-    ``distance``: l_ij = beta - ||P z_i - P z_j||^2; ``bilinear``: l_ij = (P z_i).(P z_j)/sqrt(d)
-    + beta. Both are one (B, N, d) x (B, d, N) matmul.
+    ``distance``: l_ij = beta - ||P z_i - P z_j||^2 / d (the 1/d keeps the initial logits O(1));
+    ``bilinear``: l_ij = (P z_i).(P z_j) / sqrt(d) + beta. Both are one (B, N, d) x (B, d, N)
+    matmul.
     """
 
     def __init__(self, embed_dim: int, team_dim: int, kind: str):
@@ -317,7 +318,7 @@ class TeamHead(nn.Module):
         if self.kind == "bilinear":
             return gram / math.sqrt(a.shape[-1]) + self.beta
         sq = (a * a).sum(-1)
-        return self.beta - (sq[..., :, None] + sq[..., None, :] - 2.0 * gram)
+        return self.beta - (sq[..., :, None] + sq[..., None, :] - 2.0 * gram) / a.shape[-1]
 
 
 def team_pool(h: Tensor, weights: Tensor, observed: Tensor) -> Tensor:

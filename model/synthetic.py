@@ -1,10 +1,10 @@
 """Synthetic, learnable window batches with the fields of ``mrtgn.dataset.loader.WindowBatch``,
 for model tests and benchmarks that must not depend on the simulator.
 
-Each scenario has teams of 1-4 agents; a team shares a random drift (so team mates have small
-pairwise edge differences) and an intent class, written into the node features through a fixed
-class pattern plus noise. Edge i -> j holds x_j - x_i (10 values) and their norm, matching the
-11 edge features of the real graphs in shape only.
+Each scenario has teams of 1-4 agents; a team shares a random offset and drift (so team mates
+have small pairwise edge differences) and an intent class, written into the node features as a
+fixed class pattern (scale 3) plus noise. Edge i -> j holds x_j - x_i (10 values) and their
+norm, matching the 11 edge features of the real graphs in shape only.
 """
 
 from __future__ import annotations
@@ -72,10 +72,10 @@ def synthetic_scenarios(batch_size: int, num_agents: int, num_samples: int, seed
             team[row, slot:slot + size] = tid
             intent[row, slot:slot + size] = int(torch.randint(0, NUM_INTENTS, (1,), generator=gen))
             slot, tid = slot + size, tid + 1
-    drift = torch.randn(b, n + 1, NODE_DIM, generator=gen)                   # one per team id
-    team_drift = torch.gather(drift, 1, team[..., None].expand(-1, -1, NODE_DIM))  # (B, N, F)
+    per_team = torch.randn(b, n + 1, 2, NODE_DIM, generator=gen)             # offset, drift per team id
+    offset, drift = torch.gather(per_team, 1, team[..., None, None].expand(-1, -1, 2, NODE_DIM)).unbind(2)
     steps = torch.arange(t, dtype=torch.float32)[None, :, None, None] / max(t, 1)
-    x = (team_drift[:, None] * steps + patterns[intent][:, None]
+    x = (offset[:, None] + drift[:, None] * steps + 3.0 * patterns[intent][:, None]
          + noise * torch.randn(b, t, n, NODE_DIM, generator=gen))
     observed = torch.rand(b, t, n, generator=gen) < active_fraction
     x = x * observed[..., None]

@@ -1,0 +1,224 @@
+"""Invariants every registered model (and every MR-TGN ablation) must satisfy: causality,
+window == step, reset, padding, permutation, no NaN without neighbours, gradient flow."""
+
+from dataclasses import replace
+
+import pytest
+import torch
+
+from mrtgn.errors import MrtgnError
+from mrtgn.model import MODELS, ModelConfig, build_model
+from mrtgn.model.synthetic import synthetic_scenarios
+
+SMALL = ModelConfig(embed_dim=8, memory_dim=8, message_dim=8, edge_embed_dim=8, num_heads=2, num_prototypes=4,
+                    window=4, behaviour_window=3, team_dim=4, dropout=0.3)
+
+VARIANTS = [(name, {}) for name in MODELS] + [
+    ("mr-tgn", {"use_node_memory": False}),
+    ("mr-tgn", {"use_attention": False}),
+    ("mr-tgn", {"use_team_head": False}),
+    ("mr-tgn", {"edge_encoder": "mlp", "fuse": "gate", "behaviour_descriptor": "both",
+                "role_similarity": "dot", "team_score": "bilinear"}),
+]
+IDS = [name + "".join(f"-{k}={v}" for k, v in over.items()) for name, over in VARIANTS]
+
+
+def _model(name, over, seed=0):
+    torch.manual_seed(seed)
+    return build_model(name, SMALL.replace(**over)).eval()
+
+
+def _outputs(out):
+    """The output tensors to compare, with the agent axis at position 2."""
+    items = {"intent": out.intent_logits}
+    if out.team_logits is not None:
+        items["team"] = out.team_logits
+    if out.role_probs is not None:
+        items["role"] = out.role_probs
+    return items
+
+
+def _run(model, window, state=None):
+    b, n = window.observed.shape[0], window.observed.shape[2]
+    state = model.initial_state(b, n) if state is None else state
+    with torch.no_grad():
+        return model(window, state)
+
+
+def _assert_close_observed(a, b, observed, atol=1e-5):
+    for key in a:
+        x, y = a[key], b[key]
+        if key == "team":
+            pair = observed[..., :, None] & observed[..., None, :]
+            assert torch.allclose(x[pair], y[pair], atol=atol), key
+        else:
+            assert torch.allclose(x[observed], y[observed], atol=atol), key
+
+
+@pytest.fixture(scope="module")
+def window():
+    return synthetic_scenarios(2, 5, 11, seed=3, active_fraction=0.75)
+
+
+@pytest.mark.parametrize("name,over", VARIANTS, ids=IDS)
+def test_window_by_window_equals_sample_by_sample(name, over, window):
+    model = _model(name, over)
+    whole, _ = _run(model, window)
+    for step in (1, 4):
+        state, pieces = model.initial_state(2, 5), []
+        for start in range(0, 11, step):
+            out, state = _run(model, window.slice_time(start, start + step), state.detach())
+            pieces.append(_outputs(out))
+        joined = {k: torch.cat([p[k] for p in pieces], dim=1) for k in pieces[0]}
+        _assert_close_observed(_outputs(whole), joined, window.observed)
+
+
+@pytest.mark.parametrize("name,over", VARIANTS, ids=IDS)
+def test_causal_future_inputs_do_not_change_the_past(name, over, window):
+    model = _model(name, over)
+    base = _outputs(_run(model, window)[0])
+    t0 = 5
+    gen = torch.Generator().manual_seed(9)
+    x, e = window.node_features.clone(), window.edge_features.clone()
+    x[:, t0 + 1:] += torch.randn(x[:, t0 + 1:].shape, generator=gen)
+    e[:, t0 + 1:] += torch.randn(e[:, t0 + 1:].shape, generator=gen)
+    pert = _outputs(_run(model, replace(window, node_features=x, edge_features=e))[0])
+    past = window.observed.clone()
+    past[:, t0 + 1:] = False
+    _assert_close_observed(base, pert, past, atol=1e-6)
+    future = window.observed & ~past
+    assert not torch.allclose(base["intent"][future], pert["intent"][future], atol=1e-4)
+
+
+@pytest.mark.parametrize("name,over", VARIANTS, ids=IDS)
+def test_scenario_a_then_b_equals_b_alone(name, over):
+    model = _model(name, over)
+    a = synthetic_scenarios(2, 5, 7, seed=1, active_fraction=0.8)
+    b = synthetic_scenarios(2, 5, 7, seed=2, active_fraction=0.8)
+    alone, _ = _run(model, b)
+    _, state = _run(model, a)
+    after_a, _ = _run(model, b, state)                       # b.reset is True
+    _assert_close_observed(_outputs(alone), _outputs(after_a), b.observed)
+    if name not in ("gat",):                                 # GAT has no state: nothing carries
+        carried, _ = _run(model, replace(b, reset=torch.zeros(2, dtype=torch.bool)), state)
+        assert not torch.allclose(carried.intent_logits[b.observed], alone.intent_logits[b.observed], atol=1e-4)
+
+
+def _pad_agents(w, extra, gen):
+    """Append ``extra`` padding agents holding garbage features (observed False)."""
+    b, t, n = w.observed.shape
+    m = n + extra
+    x = torch.randn(b, t, m, w.node_features.shape[-1], generator=gen)
+    x[:, :, :n] = w.node_features
+    e = torch.randn(b, t, m, m, w.edge_features.shape[-1], generator=gen)
+    e[:, :, :n, :n] = w.edge_features
+    pad = lambda v, fill: torch.cat([v, torch.full((b, t, extra), fill, dtype=v.dtype)], dim=2)
+    return replace(w, node_features=x, edge_features=e, observed=pad(w.observed, False),
+                   team=pad(w.team, -1), intent=pad(w.intent, -1), phase=pad(w.phase, -1), role=pad(w.role, -1),
+                   agent_ids=torch.cat([w.agent_ids, torch.full((b, extra), -1)], dim=1))
+
+
+@pytest.mark.parametrize("name,over", VARIANTS, ids=IDS)
+def test_padding_agents_change_nothing(name, over, window):
+    model = _model(name, over)
+    base, _ = _run(model, window)
+    padded_w = _pad_agents(window, 3, torch.Generator().manual_seed(4))
+    padded, _ = _run(model, padded_w)
+    n = window.observed.shape[2]
+    cut = {k: (v[:, :, :n, :n] if k == "team" else v[:, :, :n]) for k, v in _outputs(padded).items()}
+    _assert_close_observed(_outputs(base), cut, window.observed)
+    loss_base = model.loss(base, window)[0]
+    loss_pad = model.loss(padded, padded_w)[0]
+    assert torch.allclose(loss_base, loss_pad, atol=1e-5)
+
+
+@pytest.mark.parametrize("name,over", VARIANTS, ids=IDS)
+def test_permuting_agents_permutes_outputs(name, over, window):
+    model = _model(name, over)
+    base, _ = _run(model, window)
+    perm = torch.tensor([3, 0, 4, 1, 2])
+    e = window.edge_features[:, :, perm][:, :, :, perm]
+    pw = replace(window, node_features=window.node_features[:, :, perm], edge_features=e,
+                 observed=window.observed[:, :, perm], team=window.team[:, :, perm],
+                 intent=window.intent[:, :, perm], agent_ids=window.agent_ids[:, perm])
+    permuted, _ = _run(model, pw)
+    want = {k: (v[:, :, perm][:, :, :, perm] if k == "team" else v[:, :, perm]) for k, v in _outputs(base).items()}
+    _assert_close_observed(want, _outputs(permuted), pw.observed)
+
+
+@pytest.mark.parametrize("name,over", VARIANTS, ids=IDS)
+def test_isolated_and_absent_agents_give_finite_outputs_and_gradients(name, over):
+    w = synthetic_scenarios(1, 4, 6, seed=5)
+    obs = w.observed.clone()
+    obs[:, :, 3] = False                     # never seen
+    obs[:, 2:4, 1:] = False                  # agent 0 alone at samples 2-3
+    obs[:, 5] = False                        # nobody at the last sample
+    w = replace(w, observed=obs, node_features=w.node_features * obs[..., None],
+                edge_features=w.edge_features * (obs[..., :, None] & obs[..., None, :])[..., None],
+                team=torch.where(obs, w.team, -1), intent=torch.where(obs, w.intent, -1))
+    model = _model(name, over).train()
+    out, _ = model(w, model.initial_state(1, 4))
+    for v in _outputs(out).values():
+        assert torch.isfinite(v).all()
+    loss, parts = model.loss(out, w)
+    loss.backward()
+    assert torch.isfinite(loss)
+    for p in model.parameters():
+        assert p.grad is None or torch.isfinite(p.grad).all()
+
+
+def test_gradients_reach_memory_messages_attention_and_prototypes(window):
+    model = _model("mr-tgn", {}).train()
+    out, _ = model(window, model.initial_state(2, 5))
+    loss, parts = model.loss(out, window)
+    assert set(parts) >= {"loss/intent", "loss/team", "loss/role_reg", "role/usage_entropy"}
+    loss.backward()
+    enc = model.encoder
+    for label, module in [("gru", enc.memory.gru), ("message", enc.message), ("key", enc.aggregator.key_node),
+                          ("phi_beh", enc.roles.phi_beh), ("team", model.team_head)]:
+        grads = [p.grad for p in module.parameters()]
+        assert all(g is not None for g in grads) and sum(float(g.abs().sum()) for g in grads) > 0, label
+    assert float(enc.aggregator.key_edge.grad.abs().sum()) > 0
+    assert enc.roles.prototypes.grad is not None and bool((enc.roles.prototypes.grad.abs().sum(1) > 0).all())
+
+
+def test_second_window_backward_after_detach_works(window):
+    """Carried state is detached between windows: backward on window 2 must not re-enter window 1."""
+    model = _model("mr-tgn", {}).train()
+    first, second = window.slice_time(0, 5), window.slice_time(5, 11)
+    out, state = model(first, model.initial_state(2, 5))
+    model.loss(out, first)[0].backward()
+    out, state = model(second, state.detach())
+    model.loss(out, second)[0].backward()
+
+
+def test_registry_resolves_forced_switches_and_rejects_unknown_names():
+    assert build_model("tgn").config.use_role_memory is False
+    assert build_model("attn-lstm").config.use_team_head is False
+    assert build_model("gat").config.use_node_memory is False
+    assert build_model("mr-tgn", ModelConfig(use_attention=False)).config.use_attention is False
+    with pytest.raises(MrtgnError, match="unknown model"):
+        build_model("transformer")
+
+
+def test_models_without_team_head_decode_no_partition(window):
+    for name, over in (("attn-lstm", {}), ("mr-tgn", {"use_team_head": False})):
+        model = _model(name, over)
+        out, _ = _run(model, window)
+        assert out.team_logits is None
+        team, intent, prob = model.decode(out, window.observed)
+        assert bool((team == -1).all())
+        assert torch.equal(intent[window.observed], out.intent_logits.argmax(-1)[window.observed])
+        assert bool((intent[~window.observed] == -1).all())
+        assert torch.allclose(prob.sum(-1), torch.ones_like(prob[..., 0]))
+
+
+def test_decode_gives_every_team_member_the_same_intent(window):
+    model = _model("mr-tgn", {})
+    out, _ = _run(model, window)
+    team, intent, prob = model.decode(out, window.observed)
+    obs = window.observed
+    assert bool((team[~obs] == -1).all()) and bool((team[obs] >= 0).all())
+    same = (team[..., :, None] == team[..., None, :]) & obs[..., :, None] & obs[..., None, :]
+    diff = (prob[..., :, None, :] - prob[..., None, :, :]).abs().amax(-1)
+    assert bool((diff[same] < 1e-6).all())

@@ -1,0 +1,240 @@
+"""Model parts against the paper's equations written out naively (loops, explicit concatenations)."""
+
+import math
+
+import pytest
+import torch
+
+from mrtgn.errors import MrtgnError
+from mrtgn.model.config import ModelConfig
+from mrtgn.model.parts import (
+    CausalWindowAttention,
+    EdgeEncoder,
+    Fuse,
+    MeanAggregation,
+    MessageFunction,
+    MetaRoleModule,
+    NodeMemory,
+    TeamHead,
+    TemporalAttention,
+    behaviour_descriptor,
+    causal_conv_window,
+    pair_mask,
+    team_pool,
+)
+from mrtgn.model.state import RecurrentState, StateSpec
+
+
+def _reference_attention(att: TemporalAttention, c, e, mask):
+    """Paper eqs: q = W_Q c_i; k_ij = W_K [c_j || g_ij]; v_ij = W_V [c_j || g_ij]; softmax over
+    neighbours; z = sum alpha v + q per head; heads concatenated. Loops over i, j, heads."""
+    b, n, _ = c.shape
+    h, dk = att.num_heads, att.head_dim
+    w_k = torch.cat([att.key_node.weight, att.key_edge], dim=1)        # W_K acting on [c || g]
+    w_v = torch.cat([att.value_node.weight, att.value_edge], dim=1)
+    z = torch.zeros(b, n, h * dk)
+    for bi in range(b):
+        for i in range(n):
+            q = att.query(c[bi, i])
+            neigh = [j for j in range(n) if mask[bi, i, j]]
+            for k in range(h):
+                sl = slice(k * dk, (k + 1) * dk)
+                out = q[sl].clone()
+                if neigh:
+                    keys, vals = [], []
+                    for j in neigh:
+                        cg = torch.cat([c[bi, j], att.edge_encoder(e[bi, i, j])])
+                        keys.append(w_k[sl] @ cg)
+                        vals.append(w_v[sl] @ cg + att.value_node.bias[sl])
+                    scores = torch.stack([q[sl] @ kk for kk in keys]) / math.sqrt(dk)
+                    alpha = torch.softmax(scores, 0)
+                    out = out + sum(a * v for a, v in zip(alpha, vals))
+                z[bi, i, sl] = out
+    return z
+
+
+@pytest.mark.parametrize("kind", ["linear", "mlp"])
+def test_temporal_attention_matches_paper_equations(kind):
+    torch.manual_seed(0)
+    enc = EdgeEncoder(3, 6, kind)
+    att = TemporalAttention(5, enc, 8, 2)
+    c, e = torch.randn(2, 4, 5), torch.randn(2, 4, 4, 3)
+    observed = torch.tensor([[True, True, True, False], [True, False, True, True]])
+    mask = pair_mask(observed)
+    got = att(c, e, mask)
+    want = _reference_attention(att, c, e, mask)
+    assert torch.allclose(got[observed], want[observed], atol=1e-5)
+
+
+def test_attention_uses_the_attending_agents_view_of_the_edge():
+    """Agent i's output depends on e[i, j] (its own row) and not on e[j, i]."""
+    torch.manual_seed(1)
+    att = TemporalAttention(4, EdgeEncoder(3, 4, "linear"), 8, 2)
+    c, e = torch.randn(1, 3, 4), torch.randn(1, 3, 3, 3)
+    mask = pair_mask(torch.ones(1, 3, dtype=torch.bool))
+    base = att(c, e, mask)
+    e2 = e.clone()
+    e2[0, 1, 0] += 5.0                                  # edge 1 -> 0 only
+    out = att(c, e2, mask)
+    assert torch.allclose(out[0, 0], base[0, 0]) and torch.allclose(out[0, 2], base[0, 2])
+    assert not torch.allclose(out[0, 1], base[0, 1])
+
+
+def test_isolated_agent_gets_its_query_and_no_nan():
+    torch.manual_seed(2)
+    for cls in (TemporalAttention, MeanAggregation):
+        att = cls(4, EdgeEncoder(3, 4, "linear"), 8, 2)
+        c, e = torch.randn(1, 3, 4, requires_grad=True), torch.randn(1, 3, 3, 3)
+        observed = torch.tensor([[True, False, False]])  # agent 0 alone
+        z = att(c, e, pair_mask(observed))
+        assert torch.allclose(z[0, 0], att.query(c[0, 0]))
+        z[0, 0].sum().backward()
+        assert torch.isfinite(c.grad).all()
+
+
+def test_mean_aggregation_is_uniform_average_of_values():
+    torch.manual_seed(3)
+    agg = MeanAggregation(4, EdgeEncoder(3, 4, "linear"), 4, 1)
+    c, e = torch.randn(1, 3, 4), torch.randn(1, 3, 3, 3)
+    mask = pair_mask(torch.ones(1, 3, dtype=torch.bool))
+    z = agg(c, e, mask)
+    w_v = torch.cat([agg.value_node.weight, agg.value_edge], dim=1)
+    vals = [w_v @ torch.cat([c[0, j], agg.edge_encoder(e[0, 0, j])]) + agg.value_node.bias for j in (1, 2)]
+    assert torch.allclose(z[0, 0], agg.query(c[0, 0]) + 0.5 * (vals[0] + vals[1]), atol=1e-6)
+
+
+def test_message_function_is_mean_of_mlp_over_senders():
+    torch.manual_seed(4)
+    fn = MessageFunction(6, 3, 5)
+    z, e = torch.randn(1, 4, 6), torch.randn(1, 4, 4, 3)
+    observed = torch.tensor([[True, True, False, True]])
+    msg, has = fn(z, e, pair_mask(observed))
+    w1 = torch.cat([fn.sender.weight, fn.receiver.weight, fn.edge.weight], dim=1)
+    for i in (0, 1, 3):
+        senders = [u for u in (0, 1, 3) if u != i]
+        ms = [fn.out(torch.relu(w1 @ torch.cat([z[0, u], z[0, i], e[0, u, i]]) + fn.sender.bias)) for u in senders]
+        assert torch.allclose(msg[0, i], sum(ms) / len(ms), atol=1e-5)
+    assert has.tolist() == [[True, True, False, True]]
+
+
+def test_node_memory_changes_only_nodes_with_messages():
+    torch.manual_seed(5)
+    mem = NodeMemory(3, 4)
+    memory, pending = torch.randn(1, 3, 4), torch.randn(1, 3, 3)
+    pending_mask = torch.tensor([[True, False, True]])
+    observed = torch.tensor([[True, True, False]])
+    out = mem(memory, pending, pending_mask, observed)
+    assert not torch.allclose(out[0, 0], memory[0, 0])
+    assert torch.equal(out[0, 1], memory[0, 1]) and torch.equal(out[0, 2], memory[0, 2])
+    assert torch.allclose(out[0, 0], mem.gru(pending[0, :1], memory[0, :1])[0])
+
+
+def test_behaviour_descriptor_hand_values():
+    diffs = torch.tensor([[1.0, -2.0], [3.0, 4.0], [100.0, 100.0]])
+    valid = torch.tensor([True, True, False])
+    assert torch.allclose(behaviour_descriptor(diffs, valid, "mean-diff"), torch.tensor([2.0, 1.0]))
+    assert torch.allclose(behaviour_descriptor(diffs, valid, "mean-abs-diff"), torch.tensor([2.0, 3.0]))
+    assert torch.allclose(behaviour_descriptor(diffs, valid, "both"), torch.tensor([2.0, 1.0, 2.0, 3.0]))
+    assert torch.equal(behaviour_descriptor(diffs, torch.zeros(3, dtype=torch.bool), "mean-diff"), torch.zeros(2))
+
+
+def test_role_descriptors_are_sliding_means_of_consecutive_differences():
+    role = MetaRoleModule(1, 4, 3, window=2, descriptor="mean-diff", similarity="cosine",
+                          temperature=0.5, fuse="concat")
+    x = torch.tensor([0.0, 1.0, 3.0, 6.0, 10.0]).view(1, 5, 1, 1)          # B=1, L=5, N=1, F=1
+    observed = torch.tensor([True, True, False, True, True]).view(1, 5, 1)
+    st = RecurrentState.zeros(MetaRoleModule.state_specs(1, 2), 1, 1)
+    d, *_ = role.descriptors(x, observed, st["beh_last_x"], st["beh_last_obs"], st["beh_hist"],
+                             st["beh_hist_valid"])
+    # valid differences: t=1: 1; t=2 none (unobserved); t=3 none (t=2 unobserved); t=4: 4
+    assert d.flatten().tolist() == [0.0, 1.0, 1.0, 0.0, 4.0]
+
+
+def test_role_assignment_equations():
+    torch.manual_seed(6)
+    role = MetaRoleModule(2, 4, 3, window=2, descriptor="mean-diff", similarity="cosine",
+                          temperature=0.5, fuse="sum")
+    z, d = torch.randn(5, 4), torch.randn(5, 2)
+    h, alpha = role(z, d)
+    b = z * torch.sigmoid(role.gate(role.phi_beh(d)))
+    sim = torch.stack([torch.cosine_similarity(b, r[None], dim=-1) for r in role.prototypes], dim=-1)
+    want_alpha = torch.softmax(sim / 0.5, dim=-1)
+    assert torch.allclose(alpha, want_alpha, atol=1e-6)
+    assert torch.allclose(h, z + want_alpha @ role.prototypes, atol=1e-6)
+
+
+@pytest.mark.parametrize("kind", ["concat", "sum", "gate"])
+def test_fuse_shapes_and_gate_interpolates(kind):
+    fuse = Fuse(4, kind)
+    z, r = torch.randn(3, 4), torch.randn(3, 4)
+    out = fuse(z, r)
+    assert out.shape == (3, 4)
+    if kind == "gate":
+        lo, hi = torch.minimum(z, r), torch.maximum(z, r)
+        assert bool(((out >= lo - 1e-6) & (out <= hi + 1e-6)).all())
+
+
+@pytest.mark.parametrize("kind", ["distance", "bilinear"])
+def test_team_head_is_symmetric(kind):
+    head = TeamHead(6, 4, kind)
+    logits = head(torch.randn(2, 5, 6))
+    assert torch.allclose(logits, logits.transpose(-1, -2), atol=1e-5)
+
+
+def test_team_pool_hand_values():
+    h = torch.tensor([[1.0], [3.0], [10.0]])
+    w = torch.tensor([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.5, 0.5, 0.0]])
+    observed = torch.tensor([True, True, True])
+    u = team_pool(h, w, observed)
+    assert u.flatten().tolist() == [2.0, 2.0, (0.5 + 1.5 + 10.0) / 2.0]
+    u = team_pool(h, w, torch.tensor([True, False, True]))      # unobserved mates are ignored
+    assert u.flatten()[[0, 2]].tolist() == [1.0, (0.5 + 10.0) / 1.5]
+
+
+def test_causal_conv_window_equals_whole_sequence_conv():
+    torch.manual_seed(7)
+    conv = torch.nn.Conv1d(2, 3, 3)
+    x = torch.randn(1, 1, 7, 2)
+    whole = conv(torch.cat([torch.zeros(1, 2, 2), x[0].transpose(1, 2)], dim=2)).transpose(1, 2)
+    hist = torch.zeros(1, 1, 2, 2)
+    parts = []
+    for a, b in ((0, 3), (3, 4), (4, 7)):
+        y, hist = causal_conv_window(conv, hist, x[:, :, a:b])
+        parts.append(y)
+    assert torch.allclose(torch.cat(parts, dim=2)[0], whole, atol=1e-6)
+
+
+def test_causal_window_attention_sees_only_its_window():
+    torch.manual_seed(8)
+    att = CausalWindowAttention(4, 2, window=3, positional=True)
+    seq, valid = torch.randn(1, 1, 6, 4), torch.ones(1, 1, 6, dtype=torch.bool)
+    out = att(seq, valid, 4)                                   # queries at positions 2..5
+    seq2 = seq.clone()
+    seq2[0, 0, 0] += 10.0                                      # outside every window but the first
+    out2 = att(seq2, valid, 4)
+    assert torch.allclose(out[0, 0, 1:], out2[0, 0, 1:]) and not torch.allclose(out[0, 0, 0], out2[0, 0, 0])
+    seq3 = seq.clone()
+    seq3[0, 0, 5] += 10.0                                      # the future of queries 0..2
+    assert torch.allclose(att(seq3, valid, 4)[0, 0, :3], out[0, 0, :3])
+
+
+def test_state_reset_detach_pad():
+    st = RecurrentState.zeros({"m": StateSpec((2,)), "f": StateSpec((), torch.bool)}, 2, 3)
+    st = st.replace(m=torch.ones(2, 3, 2, requires_grad=True) * 2, f=torch.ones(2, 3, dtype=torch.bool))
+    r = st.reset(torch.tensor([True, False]))
+    assert r["m"][0].abs().sum() == 0 and bool((r["m"][1] == 2).all())
+    assert not r["f"][0].any() and r["f"][1].all()
+    assert not st.detach()["m"].requires_grad
+    p = st.pad_agents(5)
+    assert p["m"].shape == (2, 5, 2) and p["m"][:, 3:].abs().sum() == 0 and not p["f"][:, 3:].any()
+    assert st.select_agents(torch.tensor([2, 0]))["m"].shape == (2, 2, 2)
+
+
+def test_config_validation_names_the_field():
+    with pytest.raises(MrtgnError, match="embed_dim"):
+        ModelConfig(embed_dim=30, num_heads=4)
+    with pytest.raises(MrtgnError, match="fuse"):
+        ModelConfig(fuse="product")
+    with pytest.raises(MrtgnError, match="dropout"):
+        ModelConfig(dropout=1.5)
+    assert ModelConfig().head_dim == 8
