@@ -125,6 +125,36 @@ def build_graphs_command(
 
 # --- model stage: train --------------------------------------------------------------------------
 
+
+@app.command("train")
+@cli_errors
+def train_command(
+    graph_dir: Annotated[Path, typer.Argument(help="Graph folder written by build-graphs.")],
+    model: Annotated[str, typer.Option("--model", help="mr-tgn, tgn, gat, attn-lstm, gnn-bilstm, stgcn or dysat.")],
+    out: Annotated[Path, typer.Option("--out", help="Run folder to create (or continue with --resume).")],
+    config: Annotated[Optional[Path], typer.Option("--config", help="TOML file with \\[model] and \\[train] tables.")] = None,
+    epochs: Annotated[Optional[int], typer.Option("--epochs", help="Override \\[train] epochs (paper: 100).")] = None,
+    seed: Annotated[Optional[int], typer.Option("--seed", help="Override \\[train] seed.")] = None,
+    resume: Annotated[bool, typer.Option("--resume", help="Continue a killed run from checkpoints/last.pt.")] = False,
+    k: Annotated[Optional[int], typer.Option("--k", help="Number of global role prototypes K (paper: 8).")] = None,
+    no_role_memory: Annotated[bool, typer.Option("--no-role-memory", help="Ablation: MR-TGN without global role memory.")] = False,
+    no_node_memory: Annotated[bool, typer.Option("--no-node-memory", help="Ablation: without TGN node memory.")] = False,
+    no_attention: Annotated[bool, typer.Option("--no-attention", help="Ablation: mean aggregation instead of attention.")] = False,
+    no_team_head: Annotated[bool, typer.Option("--no-team-head", help="Ablation: without the team-assignment head.")] = False,
+) -> None:
+    """Train a model on a graph folder: best/last checkpoints, metrics.csv and a log in the run folder."""
+    from mrtgn.model.options import TrainOptions, train_from_options
+
+    flags = {"no_role_memory": no_role_memory, "no_node_memory": no_node_memory,
+             "no_attention": no_attention, "no_team_head": no_team_head}
+    options = TrainOptions(graph_dir, model, out, config_file=config, epochs=epochs, seed=seed, resume=resume,
+                           num_prototypes=k, ablations=frozenset(name for name, on in flags.items() if on))
+    with progress_bar() as bar:
+        result = train_from_options(options, progress=RichBar(bar))
+    typer.echo(f"{result.epochs_run} epoch(s) run; best epoch {result.best_epoch} "
+               f"({options.model}, best value {result.best_value:.4f}) -> {result.run_dir}")
+
+
 # --- eval stage: evaluate, experiment --------------------------------------------------------------
 
 # evaluate
