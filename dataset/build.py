@@ -17,6 +17,8 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from mrtgn.dataset.features import scenario_features
 from mrtgn.dataset.folder import MANIFEST, NORMALIZATION, SPLITS, read_manifest
 from mrtgn.dataset.graphs import GRAPH_FORMAT_VERSION, ScenarioGraph, load_scenario, save_scenario
@@ -59,7 +61,7 @@ def graph_from_dense(dense: DenseScenario, source_format_name: str) -> ScenarioG
     )
 
 
-def _masked(labels, active):
+def _masked(labels: np.ndarray, active: np.ndarray) -> np.ndarray:
     out = labels.copy()
     out[~active] = -1
     return out

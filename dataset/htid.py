@@ -147,6 +147,11 @@ def _read_node_features(path: Path, grid: np.ndarray, ids: np.ndarray, active: n
     if not inside.all():
         row = int(np.flatnonzero(~inside)[0])
         raise MrtgnError(f"row {row} (t={time[row]}, id={agent[row]}) has no trajectory row", path=path, field="id")
+    flat = t_idx * ids.size + a_idx
+    uniq, counts = np.unique(flat, return_counts=True)
+    if np.any(counts > 1):
+        dup = int(uniq[np.argmax(counts > 1)])
+        raise MrtgnError(f"duplicate row for id {ids[dup % ids.size]} at t={grid[dup // ids.size]}", path=path, field="id")
     out = np.zeros(active.shape + (4,), dtype=np.float64)
     seen = np.zeros(active.shape, dtype=bool)
     out[t_idx, a_idx] = df[list(NODE_COLUMNS[2:])].to_numpy(dtype=np.float64)

@@ -154,3 +154,13 @@ def test_robust_statistics_ignore_spikes():
     assert center[2] == 0.0 and scale[2] == pytest.approx(30.0 / 4.653)
     with pytest.raises(MrtgnError):
         fit_normalization([])
+
+
+def test_cli_unknown_format_and_missing_folder(tmp_path):
+    runner = CliRunner()
+    res = runner.invoke(app, ["build-graphs", str(tmp_path), "--out", str(tmp_path / "g"), "--format", "csv"])
+    assert res.exit_code == 2 and "unknown source format 'csv'" in res.stderr
+    res = runner.invoke(app, ["build-graphs", str(tmp_path / "nope"), "--out", str(tmp_path / "g")])
+    assert res.exit_code == 2 and "nope: raw trajectory folder does not exist" in res.stderr
+    res = runner.invoke(app, ["build-graphs", str(tmp_path), "--out", str(tmp_path / "g")])
+    assert res.exit_code == 2 and "no mrtgn trajectory files found" in res.stderr
