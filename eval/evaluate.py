@@ -229,8 +229,15 @@ def _pct(v: float | None) -> str:
     return "--" if v is None else f"{100 * v:.1f}"
 
 
-def _num(v: Any) -> str:
-    return "--" if v is None else (f"{v:.1f}" if isinstance(v, float) else str(v))
+def _num(v: Any, digits: int = 1) -> str:
+    if v is None:
+        return "--"
+    return f"{v + 0.0:.{digits}f}" if isinstance(v, float) else str(v)  # + 0.0: no "-0.0"
+
+
+def _frac(v: float | None) -> str:
+    """A score that is not a percentage (ARI, NMI, earliness): two decimals."""
+    return _num(v, 2)
 
 
 def summary_markdown(m: dict, title: str) -> str:
@@ -246,7 +253,7 @@ def summary_markdown(m: dict, title: str) -> str:
     if m["ta"] is not None:
         lines += [f"| TA same-team F1 | {_pct(m['ta']['f1'])} |",
                   f"| TA exact partition match | {_pct(m['ta']['exact_match'])} |",
-                  f"| TA mean ARI | {_num(m['ta']['ari'])} |"]
+                  f"| TA mean ARI | {_frac(m['ta']['ari'])} |"]
     lines += ["", "## By phase", "", "| phase | TA acc. | IP acc. | IP scored |", "|---|---|---|---|"]
     for key, row in m["by_phase"].items():
         lines.append(f"| {key} | {_pct(row['ta_accuracy'])} | {_pct(row['ip_accuracy'])} | {row['ip_scored']} |")
@@ -256,12 +263,18 @@ def summary_markdown(m: dict, title: str) -> str:
     for key in ("ecs", f"ttss@{k}"):
         e = m["early"][key]
         lines.append(f"| {key.upper()} | {e['within_5']} | {e['within_10']} | {e['within_15']} | {e['within_20']} | "
-                     f"{_num(e['median'])} | {e['never']} | {e['agents']} | {_num(e['earliness'])} |")
+                     f"{_num(e['median'])} | {e['never']} | {e['agents']} | {_frac(e['earliness'])} |")
+    d = m["early"]["decision"]
+    lines += ["", "`<k`: agents whose ECS / TTSS@3 index is below k (reached within the first k observed "
+              "samples; 0 = at first sight); median over the agents that get there; never: agents that "
+              "do not (kept in `agents`).", "",
+              f"Truth-free early decision (first sample where the last {k} predictions agree): accuracy "
+              f"{_pct(d['accuracy'])}, earliness {_frac(d['earliness'])}, harmonic mean {_frac(d['harmonic_mean'])}."]
     if m["roles"] is not None:
         r = m["roles"]
         lines += ["", f"## Roles (K = {r['k']})", "",
                   f"effective prototypes {_num(r['effective_number'])} of {r['k']}, purity {_pct(r['purity'])}, "
-                  f"NMI vs true roles {_num(r['nmi'])}"]
+                  f"NMI vs true roles {_frac(r['nmi'])}"]
     return "\n".join(lines) + "\n"
 
 

@@ -51,7 +51,7 @@ def plot_confusion(
     rate = np.divide(counts, rows, out=np.zeros_like(counts), where=rows > 0)
     fig, ax = plt.subplots(figsize=(4.8, 4.2))
     im = ax.imshow(rate, cmap="Blues", vmin=0.0, vmax=1.0)
-    _annotate(ax, rate, np.vectorize(lambda c: f"{int(c)}")(counts), threshold=0.5)
+    _annotate(ax, rate, np.vectorize(lambda c: f"{int(c)}")(counts), threshold=0.6)
     ax.set_xticks(range(len(names)), names, rotation=45, ha="right")
     ax.set_yticks(range(len(names)), names)
     ax.set_xlabel("predicted intent")
@@ -150,7 +150,8 @@ def plot_role_usage(
     contingency: Sequence[Sequence[int]], role_names: Sequence[str], path: str | Path, title: str = "Role prototypes"
 ) -> Path:
     """Argmax prototype (rows) x true role (columns): colour = share of that role's agent-samples
-    given to each prototype (columns sum to 1), text = percentage; roles never seen are left out."""
+    given to each prototype (columns sum to 1), text = that share in percent; roles never seen
+    are left out."""
     table = np.asarray(contingency, dtype=np.float64)
     used = table.sum(axis=0) > 0
     if not used.any():
@@ -167,7 +168,7 @@ def plot_role_usage(
     ax.set_xlabel("true role")
     ax.set_ylabel("argmax prototype")
     ax.set_title(title)
-    fig.colorbar(im, ax=ax, label="share of the role (%/100)")
+    fig.colorbar(im, ax=ax, label="share of the true role's agent-samples")
     return _save(fig, path)
 
 
