@@ -115,6 +115,14 @@ class ExperimentSpec:
         return dataclasses.replace(self, train=merged)
 
 
+    def with_graphs(self, graphs: str | Path | None) -> "ExperimentSpec":
+        """A copy reading an existing graph folder instead of the spec's ``[data]`` (the CLI's
+        ``--graphs``: reuse the default dataset already built by ``mrtgn pipeline``)."""
+        if graphs is None:
+            return self
+        return dataclasses.replace(self, data=DataSpec(graphs=Path(graphs).expanduser().resolve()))
+
+
 def _fail(path: Path, key: str, message: str) -> MrtgnError:
     return MrtgnError(message, path=path, field=key)
 
@@ -638,11 +646,11 @@ def run_study(spec: ExperimentSpec, study_dir: str | Path, *, command: str = "",
 
 
 def run_experiment(spec_path: str | Path, out_dir: str | Path, *, epochs: int | None = None,
-                   device: str | None = None, command: str = "", progress: Progress = NullProgress(),
-                   job_progress: Progress = NullProgress()) -> StudyResult:
-    """``mrtgn experiment SPEC --out DIR``: load the spec, apply the command-line overrides of
-    ``[train]`` (``epochs``, ``device``), run or resume the study."""
-    spec = load_spec(spec_path).with_train_overrides(epochs=epochs, device=device)
+                   device: str | None = None, graphs: str | Path | None = None, command: str = "",
+                   progress: Progress = NullProgress(), job_progress: Progress = NullProgress()) -> StudyResult:
+    """``mrtgn experiment SPEC --out DIR``: load the spec, apply the command-line overrides
+    (``[train]`` ``epochs`` and ``device``; ``graphs`` replaces ``[data]``), run or resume."""
+    spec = load_spec(spec_path).with_train_overrides(epochs=epochs, device=device).with_graphs(graphs)
     return run_study(spec, out_dir, command=command, progress=progress, job_progress=job_progress)
 
 

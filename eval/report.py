@@ -142,19 +142,21 @@ def phase_path(phase: str, metric: str) -> tuple[str, ...]:
 
 @dataclass(frozen=True)
 class Stat:
-    """Mean and sample standard deviation over seeds (``std`` None with one value)."""
+    """Mean and sample standard deviation over seeds (``std`` None with one value); ``n`` seeds
+    had a value out of ``of`` (a median is undefined for a seed where no agent gets there)."""
 
     mean: float
     std: float | None
     n: int
+    of: int
 
 
-def seed_stat(values: Sequence[float | None]) -> Stat | None:
+def seed_stat(values: Sequence[float | None], of: int | None = None) -> Stat | None:
     present = [v for v in values if v is not None]
     if not present:
         return None
     std = statistics.stdev(present) if len(present) > 1 else None
-    return Stat(statistics.fmean(present), std, len(present))
+    return Stat(statistics.fmean(present), std, len(present), len(values) if of is None else of)
 
 
 class ResultTable:
@@ -181,7 +183,7 @@ class ResultTable:
 
     def stat(self, rows: Sequence[ResultRow], path: Sequence[str], scale: float = 1.0) -> Stat | None:
         values = [metric_value(r.metrics, path) for r in rows]
-        return seed_stat([None if v is None else v * scale for v in values])
+        return seed_stat([None if v is None else v * scale for v in values], of=len(rows))
 
     def variants(self, table: str) -> list[ResultRow]:
         """One representative row per variant used by ``table``, in first-seen order."""
@@ -197,11 +199,13 @@ class ResultTable:
 
 
 def fmt_stat(stat: Stat | None, digits: int = 1) -> str:
+    """``mean ± std``; a bare mean for one value; ``[n/of seeds]`` when some seeds had none."""
     if stat is None:
         return "--"
-    if stat.std is None:
-        return f"{stat.mean:.{digits}f}"
-    return f"{stat.mean:.{digits}f} ± {stat.std:.{digits}f}"
+    text = f"{stat.mean:.{digits}f}" if stat.std is None else f"{stat.mean:.{digits}f} ± {stat.std:.{digits}f}"
+    if stat.n < stat.of:
+        text += f" [{stat.n}/{stat.of} seeds]"
+    return text
 
 
 def fmt_count(stat: Stat | None) -> str:
@@ -438,7 +442,8 @@ def render_report(rows: Sequence[ResultRow], ctx: ReportContext) -> str:
                 "finished ones only.**", ""]
     for note in ctx.notes:
         out += [note, ""]
-    out += ["Cells: mean ± sample standard deviation over seeds (a bare number: one seed); "
+    out += ["Cells: mean ± sample standard deviation over seeds (a bare number: one seed; `[n/m seeds]`: "
+            "only n of the m seeds had a value, e.g. a median where no agent got there); "
             "accuracies in percent; the paper's figure in parentheses where it reports one. "
             "NM aircraft are shown on their own and are included in Overall.", ""]
     out += ["## Targets", "", targets_section(table), ""]

@@ -334,7 +334,8 @@ def test_seed_stat_and_formatting():
     one = seed_stat([0.5])
     assert one.std is None and fmt_stat(one) == "0.5"
     two = seed_stat([1.0, None, 3.0])  # a missing value is left out, not counted as 0
-    assert two.n == 2 and two.mean == 2.0 and abs(two.std - 2 ** 0.5) < 1e-12
+    assert two.n == 2 and two.of == 3 and two.mean == 2.0 and abs(two.std - 2 ** 0.5) < 1e-12
+    assert fmt_stat(two) == "2.0 ± 1.4 [2/3 seeds]"
     rows = [ResultRow("gat", "gat", 0, "test", "full", {"ta_accuracy": 0.5, "ip_accuracy": 0.25})]
     table = ResultTable(rows, "test")
     assert table.select(observe="full", variant="gat") == rows and table.select(observe="from-phase-2") == []
