@@ -88,7 +88,8 @@ class AircraftState:
 
     ``vx, vy, vz`` are the velocity over the ground in the local east/north/up axes at the
     aircraft; ``yaw`` is the true heading clockwise from north in (-pi, pi]; ``speed_mps`` is the
-    true airspeed (equal to the ground speed without wind).
+    true airspeed (equal to the ground speed without wind); ``turn_rate_rad_s`` the heading rate
+    (used by formation guidance to follow a turning leader).
     """
 
     time_s: float
@@ -103,6 +104,7 @@ class AircraftState:
     yaw_rad: float
     speed_mps: float
     alt_agl_m: float
+    turn_rate_rad_s: float = 0.0  # heading rate d(yaw)/dt, positive turning right
 
 
 class _Nodes:
@@ -124,6 +126,7 @@ class _Nodes:
         "p_rad_s": "velocities/p-rad_sec",
         "q_rad_s": "velocities/q-rad_sec",
         "r_rad_s": "velocities/r-rad_sec",
+        "psidot_rad_s": "velocities/psidot-rad_sec",
         "wow": "gear/wow",
     }
     WRITE = {
@@ -229,6 +232,7 @@ class Aircraft:
             yaw_rad=wrap_pi(n.psi_rad.get_double_value()),
             speed_mps=n.vt_fps.get_double_value() * FT_M,
             alt_agl_m=n.agl_ft.get_double_value() * FT_M,
+            turn_rate_rad_s=n.psidot_rad_s.get_double_value(),
         )
 
     def state(self) -> AircraftState:

@@ -58,10 +58,14 @@ class HoldHeading:
 class Formation:
     """Keep a slot at an offset in the leader's heading frame (forward, right, up; metres).
 
-    Steering: head for the point ``formation_lookahead_m`` ahead of the slot along the leader's
-    heading (converges onto the slot's track without overshooting it). Speed: the base speed plus
-    ``k * along-track error`` (positive when the slot is ahead), clipped, so a follower that lags
-    catches up and one that is ahead falls back. Altitude: the leader's altitude + ``up_m``.
+    The slot moves with the leader: ``v_slot = v_L + omega (forward * r - right * h)`` where
+    ``omega`` is the leader's turn rate, ``h`` its heading and ``r`` its right unit vector.
+    Steering: head for the point ``formation_lookahead_m`` ahead of the slot along ``v_slot``
+    (converges onto the slot's track without overshooting it), with the leader's turn rate fed
+    forward near the slot. Speed: the base speed, minus ``omega * right`` (the inside of a turn
+    flies slower), plus ``k * along-track error`` (positive when the slot is ahead), clipped, so
+    a follower that lags catches up and one that is ahead falls back. Altitude: the leader's
+    altitude + ``up_m``.
     """
 
     leader_id: int
@@ -155,17 +159,27 @@ def _formation(
     except KeyError:
         raise LookupError(f"formation leader {goal.leader_id} is not an active aircraft") from None
     slot_x, slot_y, slot_z = formation_slot(goal, leader)
-    s, c = math.sin(leader.yaw_rad), math.cos(leader.yaw_rad)
-    aim_x = slot_x + config.formation_lookahead_m * s
-    aim_y = slot_y + config.formation_lookahead_m * c
-    along_track_m = (slot_x - own.x_m) * s + (slot_y - own.y_m) * c  # > 0: slot is ahead
-    delta = config.formation_speed_gain_per_s * along_track_m
+    hx, hy = math.sin(leader.yaw_rad), math.cos(leader.yaw_rad)  # leader heading unit vector
+    rx, ry = hy, -hx  # its right
+    # the slot turns with the leader: v_slot = v_leader + omega (forward * right - right * h)
+    omega = leader.turn_rate_rad_s
+    slot_vx = leader.vx_mps + omega * (goal.forward_m * rx - goal.right_m * hx)
+    slot_vy = leader.vy_mps + omega * (goal.forward_m * ry - goal.right_m * hy)
+    slot_heading = math.atan2(slot_vx, slot_vy)
+    aim_x = slot_x + config.formation_lookahead_m * math.sin(slot_heading)
+    aim_y = slot_y + config.formation_lookahead_m * math.cos(slot_heading)
+    along_track_m = (slot_x - own.x_m) * hx + (slot_y - own.y_m) * hy  # > 0: slot is ahead
+    delta = config.formation_speed_gain_per_s * along_track_m - omega * goal.right_m
     limit = config.formation_max_speed_delta_mps
     delta = max(-limit, min(limit, delta))
+    # feed the leader's turn rate forward near the slot; far away the heading error dominates
+    distance_m = math.hypot(slot_x - own.x_m, slot_y - own.y_m)
+    fade = 1.0 / (1.0 + (distance_m / config.formation_lookahead_m) ** 2)
     return AutopilotCommand(
         heading_rad=bearing_rad(own.x_m, own.y_m, aim_x, aim_y),
         alt_m=slot_z,
         speed_mps=goal.base_speed_mps + delta,
+        turn_rate_rad_s=omega * fade,
     )
 
 
@@ -254,12 +268,16 @@ def guide(
     others: Mapping[int, AircraftState],
     *,
     min_alt_m: float,
+    max_bank_rad: float | None = None,
     config: GuidanceConfig = DEFAULT_CONFIG,
 ) -> AutopilotCommand:
     """The autopilot command for ``goal``; ``others`` maps agent id -> state (may include own).
 
     Minimum-altitude guard, applied to every command: the commanded altitude is raised to
     ``min_alt_m`` (altitude MSL; the caller passes terrain elevation + clearance).
+    ``max_bank_rad`` tightens the airframe's bank limit for this command, e.g. for the leader of
+    a formation, whose followers on the outside of a turn need more bank than the leader to keep
+    their slots (same turn rate at a larger radius and speed).
     Raises ``LookupError`` when a :class:`Formation` leader is not in ``others``.
     """
     try:
@@ -267,12 +285,12 @@ def guide(
     except KeyError:
         raise TypeError(f"no guidance law for goal type {type(goal).__name__}") from None
     command = law(goal, own, others, config)
-    if command.alt_m < min_alt_m:
+    if command.alt_m < min_alt_m or max_bank_rad is not None:
         command = AutopilotCommand(
             heading_rad=command.heading_rad,
-            alt_m=min_alt_m,
+            alt_m=max(command.alt_m, min_alt_m),
             speed_mps=command.speed_mps,
-            max_bank_rad=command.max_bank_rad,
+            max_bank_rad=max_bank_rad,
             turn_rate_rad_s=command.turn_rate_rad_s,
         )
     return command

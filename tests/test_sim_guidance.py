@@ -25,11 +25,11 @@ from mrtgn.sim.guidance import (
 CONFIG = GuidanceConfig()
 
 
-def state(x=0.0, y=0.0, z=5000.0, yaw=0.0, speed=250.0, time_s=0.0) -> AircraftState:
+def state(x=0.0, y=0.0, z=5000.0, yaw=0.0, speed=250.0, time_s=0.0, turn_rate=0.0) -> AircraftState:
     return AircraftState(
         time_s=time_s, x_m=x, y_m=y, z_m=z, vx_mps=speed * math.sin(yaw),
         vy_mps=speed * math.cos(yaw), vz_mps=0.0, roll_rad=0.0, pitch_rad=0.0, yaw_rad=yaw,
-        speed_mps=speed, alt_agl_m=z,
+        speed_mps=speed, alt_agl_m=z, turn_rate_rad_s=turn_rate,
     )  # fmt: skip
 
 
@@ -82,6 +82,33 @@ def test_formation_follower_behind_left_of_leader():
     ahead = state(x=-200.0, y=5000.0)
     cmd = guide(goal, ahead, {1: leader}, min_alt_m=0.0)
     assert cmd.speed_mps == pytest.approx(250.0 - CONFIG.formation_max_speed_delta_mps)
+
+
+def test_formation_slot_velocity_follows_a_turning_leader():
+    leader = state(yaw=0.0, turn_rate=0.04)  # north-bound, turning right at 0.04 rad/s
+    # right wing, 300 m inside the turn: slot velocity (0, 250 - 0.04 * 300) -> 12 m/s slower,
+    # leader's turn rate fed forward in full on the slot
+    goal = Formation(1, forward_m=0.0, right_m=300.0, up_m=0.0, base_speed_mps=250.0)
+    cmd = guide(goal, state(x=300.0), {1: leader}, min_alt_m=0.0)
+    assert cmd.speed_mps == pytest.approx(238.0)
+    assert cmd.heading_rad == pytest.approx(0.0)
+    assert cmd.turn_rate_rad_s == pytest.approx(0.04)
+    # trail, 600 m behind: the slot swings left at 0.04 * 600 = 24 m/s; aim 1500 m along it
+    goal = Formation(1, forward_m=-600.0, right_m=0.0, up_m=0.0, base_speed_mps=250.0)
+    cmd = guide(goal, state(y=-600.0), {1: leader}, min_alt_m=0.0)
+    slot_heading = math.atan2(-24.0, 250.0)
+    aim = (1500.0 * math.sin(slot_heading), 1500.0 * math.cos(slot_heading))
+    assert cmd.heading_rad == pytest.approx(math.atan2(aim[0], aim[1]))
+    assert cmd.speed_mps == pytest.approx(250.0)
+    # 1500 m off the slot: the feed-forward fades to 1 / (1 + 1) of the leader's rate
+    cmd = guide(goal, state(x=1500.0, y=-600.0), {1: leader}, min_alt_m=0.0)
+    assert cmd.turn_rate_rad_s == pytest.approx(0.02)
+
+
+def test_guide_bank_limit_passes_through():
+    cmd = guide(HoldHeading(1.0, 3000.0, 250.0), state(), {}, min_alt_m=0.0, max_bank_rad=0.7)
+    assert cmd.max_bank_rad == 0.7
+    assert guide(HoldHeading(1.0, 3000.0, 250.0), state(), {}, min_alt_m=0.0).max_bank_rad is None
 
 
 def test_formation_without_leader_raises_lookup_error():
@@ -189,6 +216,39 @@ def test_formation_follower_closes_on_its_slot():
     f = follower.state()
     assert math.dist((f.x_m, f.y_m), slot[:2]) < 60.0  # m, from 2.5 km off at the start
     assert abs(f.z_m - slot[2]) < 10.0
+
+
+def test_formation_holds_slots_through_a_leader_turn():
+    # leader turns 90 deg right at a 45 deg bank limit (leaving the outside wingman bank margin);
+    # wingmen start on their slots and must stay close to them
+    leader = Aircraft("f16", InitialState(0.0, 0.0, 5000.0, 0.0, 250.0), ORIGIN)
+    goals = {
+        2: Formation(1, forward_m=-300.0, right_m=-300.0, up_m=0.0, base_speed_mps=250.0),
+        3: Formation(1, forward_m=-300.0, right_m=300.0, up_m=0.0, base_speed_mps=250.0),
+        4: Formation(1, forward_m=-600.0, right_m=0.0, up_m=0.0, base_speed_mps=250.0),
+    }
+    wingmen = {}
+    for agent_id, goal in goals.items():
+        x, y, z = formation_slot(goal, leader.state())
+        wingmen[agent_id] = Aircraft("f16", InitialState(x, y, z, 0.0, 250.0), ORIGIN)
+    worst = dict.fromkeys(goals, 0.0)
+    for _ in range(500):  # 50 s: roll-in, ~40 s turn, roll-out
+        states = {1: leader.state(), **{i: a.state() for i, a in wingmen.items()}}
+        command = guide(HoldHeading(math.pi / 2, 5000.0, 250.0), states[1], states,
+                        min_alt_m=0.0, max_bank_rad=math.radians(45.0))  # fmt: skip
+        leader.fly(command, 0.1)
+        for agent_id, aircraft in wingmen.items():
+            aircraft.fly(guide(goals[agent_id], states[agent_id], states, min_alt_m=0.0), 0.1)
+        for agent_id, aircraft in wingmen.items():
+            slot = formation_slot(goals[agent_id], leader.state())
+            s = aircraft.state()
+            worst[agent_id] = max(worst[agent_id], math.dist((s.x_m, s.y_m), slot[:2]))
+    assert heading_error(leader.state().yaw_rad, math.pi / 2) < math.radians(3.0)
+    assert max(worst.values()) < 50.0, worst  # m; ~20 m measured, ~300 m without feed-forward
+
+
+def heading_error(a: float, b: float) -> float:
+    return abs(wrap_pi(a - b))
 
 
 def test_orbit_converges_to_the_radius_of_a_moving_centre():
