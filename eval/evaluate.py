@@ -12,8 +12,8 @@ ScenarioGraph labels (:class:`~mrtgn.eval.metrics.ScenarioResult`) and writes in
     role_usage.png        (the last only for models with role prototypes)
     cache/<scenario>.npz  per-scenario predictions: a killed evaluation resumes from here
 
-Resuming: each scenario's predictions are cached atomically under a key made of the checkpoint's
-hash, the graph file's hash and the protocol; a rerun reuses matching entries and recomputes the
+Resuming: each scenario's predictions are cached atomically under a key made of the code version,
+the checkpoint's hash, the graph file's hash and the protocol; a rerun reuses matching entries and recomputes the
 rest, so nothing is lost or counted twice. The final files are written only after every scenario
 is scored, each atomically.
 
@@ -25,7 +25,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 import pandas as pd
@@ -37,6 +37,10 @@ from mrtgn.io import atomic_path, atomic_write_json, atomic_write_text, file_has
 from mrtgn.labels import INTENT_NAMES, ROLE_NAMES
 from mrtgn.model.runfolder import code_version
 from mrtgn.progress import NullProgress, Progress
+
+if TYPE_CHECKING:  # torch is imported only when a run is actually loaded
+    from mrtgn.dataset.graphs import ScenarioGraph
+    from mrtgn.model.run import Run
 
 SPLITS: tuple[str, ...] = ("train", "val", "test", "all")
 EARLY_K = 3
@@ -72,7 +76,7 @@ def default_out_dir(run_dir: str | Path, target: EvalTarget) -> Path:
 # --- loading -------------------------------------------------------------------------------------
 
 
-def _load_run(run_dir: Path) -> Any:
+def _load_run(run_dir: Path) -> "Run":
     from mrtgn.model.run import load_run
 
     if not run_dir.is_dir():
@@ -84,7 +88,7 @@ def _load_run(run_dir: Path) -> Any:
     return load_run(run_dir)
 
 
-def _scenarios(graph_dir: Path, target: EvalTarget) -> list[Any]:
+def _scenarios(graph_dir: Path, target: EvalTarget) -> list["ScenarioGraph"]:
     from mrtgn.dataset import load_graphs
 
     dataset = load_graphs(graph_dir)
@@ -94,7 +98,7 @@ def _scenarios(graph_dir: Path, target: EvalTarget) -> list[Any]:
     return scenarios
 
 
-def check_compatible(run: Any, scenario: Any, run_dir: Path) -> None:
+def check_compatible(run: "Run", scenario: "ScenarioGraph", run_dir: Path) -> None:
     """The data must carry the features (names and dims) and the intents the run was trained
     on, as recorded in the run's dataset fingerprint (``run.json`` ``dataset``)."""
     where = scenario.path or scenario.scenario_id
@@ -116,7 +120,7 @@ def check_compatible(run: Any, scenario: Any, run_dir: Path) -> None:
 _PRED_FIELDS = ("team_pred", "intent_pred", "intent_prob", "role_probs", "observed")
 
 
-def _predict_cached(run: Any, scenario: Any, observe: str, cache_dir: Path, key: str) -> dict[str, np.ndarray | None]:
+def _predict_cached(run: "Run", scenario: "ScenarioGraph", observe: str, cache_dir: Path, key: str) -> dict[str, np.ndarray | None]:
     path = cache_dir / f"{scenario.scenario_id}.npz"
     if path.is_file():
         try:
@@ -133,7 +137,7 @@ def _predict_cached(run: Any, scenario: Any, observe: str, cache_dir: Path, key:
     return arrays
 
 
-def scenario_result(scenario: Any, pred: dict[str, np.ndarray | None], has_team_head: bool) -> ScenarioResult:
+def scenario_result(scenario: "ScenarioGraph", pred: dict[str, np.ndarray | None], has_team_head: bool) -> ScenarioResult:
     """Pair one scenario's labels with its predictions (observed = predicted-observed AND active)."""
     observed = np.asarray(pred["observed"], dtype=bool) & scenario.active
     return ScenarioResult(
@@ -325,12 +329,16 @@ def evaluate_run(
     for sc in scenarios:
         check_compatible(run, sc, run_dir)
 
+    # from here on the folder is being rewritten: drop the old marker of a complete evaluation so
+    # that a kill never leaves a metrics.json beside predictions of another checkpoint
+    (out / "metrics.json").unlink(missing_ok=True)
     ckpt_hash = file_hash(run_dir / "checkpoints" / "best.pt")
+    version = code_version()  # new prediction code never reuses old cached predictions
     progress.start(len(scenarios), f"evaluate {run_dir.name} ({target.name})")
     preds = []
     for sc in scenarios:
         src = file_hash(sc.path) if sc.path is not None else sc.scenario_id
-        key = f"v{CACHE_VERSION}:{ckpt_hash}:{src}:{target.observe}"
+        key = f"v{CACHE_VERSION}:{version}:{ckpt_hash}:{src}:{target.observe}"
         preds.append(_predict_cached(run, sc, target.observe, out / "cache", key))
         progress.advance(1)
     team_head = has_team_head(preds)
@@ -342,7 +350,7 @@ def evaluate_run(
         split=target.split,
         observe=target.observe,
         run=run_info(run, run_dir, ckpt_hash),
-        evaluated_with=code_version(),
+        evaluated_with=version,
         data={"dir": str(graph_dir), "scenarios": [r.scenario_id for r in results]},
     )
     table = predictions_table(results, active)
@@ -355,7 +363,7 @@ def evaluate_run(
     return m
 
 
-def run_info(run: Any, run_dir: Path, checkpoint_hash: str) -> dict:
+def run_info(run: "Run", run_dir: Path, checkpoint_hash: str) -> dict:
     """Run metadata for metrics.json: folder, model, seed, code version, checkpoint epoch."""
     info = {"dir": str(run_dir), "name": run_dir.name, "model": run.model_name, "epoch": run.epoch,
             "checkpoint": "checkpoints/best.pt", "checkpoint_hash": checkpoint_hash}
