@@ -1,0 +1,109 @@
+"""Hard partitions from hand-made probability matrices; losses against hand-computed values."""
+
+import math
+from types import SimpleNamespace
+
+import pytest
+import torch
+import torch.nn.functional as F
+
+from mrtgn.model.decode import PARTITIONERS, partition_average_linkage, partition_components, same_team_matrix
+from mrtgn.model.losses import intent_loss, prototype_usage_entropy, role_balance_penalty, team_loss, total_loss
+from mrtgn.model.config import ModelConfig
+
+
+def _prob(n, groups, p_in=0.9, p_out=0.1):
+    prob = torch.full((n, n), p_out)
+    for g in groups:
+        for i in g:
+            for j in g:
+                prob[i, j] = p_in
+    return prob
+
+
+@pytest.mark.parametrize("method", sorted(PARTITIONERS))
+def test_partition_recovers_hand_made_teams(method):
+    prob = _prob(6, [(0, 3), (1, 4, 5), (2,)])
+    labels = PARTITIONERS[method](prob, torch.ones(6, dtype=torch.bool), 0.5)
+    assert labels.tolist() == [0, 1, 2, 0, 1, 1]          # numbered by the lowest slot of each team
+
+
+@pytest.mark.parametrize("method", sorted(PARTITIONERS))
+def test_partition_skips_unobserved_and_batches(method):
+    prob = torch.stack([_prob(4, [(0, 1, 2, 3)]), _prob(4, [(0, 2), (1, 3)])])  # (2, 4, 4)
+    observed = torch.tensor([[True, False, True, True], [True, True, True, True]])
+    labels = PARTITIONERS[method](prob, observed, 0.5)
+    assert labels.tolist() == [[0, -1, 0, 0], [0, 1, 0, 1]]
+
+
+def test_components_chain_but_average_linkage_does_not():
+    """0-1 and 1-2 strongly linked, 0-2 not: components chains them into one team, average
+    linkage keeps the two-member team and leaves the third apart when the mean link is weak."""
+    prob = torch.tensor([[1.0, 0.9, 0.0], [0.9, 1.0, 0.55], [0.0, 0.55, 1.0]])
+    observed = torch.ones(3, dtype=torch.bool)
+    assert partition_components(prob, observed, 0.5).tolist() == [0, 0, 0]
+    assert partition_average_linkage(prob, observed, 0.5).tolist() == [0, 0, 1]
+
+
+def test_components_uses_the_symmetrised_probability_and_long_chains():
+    n = 9                                                     # a path 0-1-...-8 needs log2 closure steps
+    prob = torch.zeros(n, n)
+    for i in range(n - 1):
+        prob[i, i + 1] = 0.8                                  # only one triangle: mean 0.4 < 0.5
+    assert partition_components(prob, torch.ones(n, dtype=torch.bool), 0.5).tolist() == list(range(n))
+    prob = prob + prob.T
+    assert partition_components(prob, torch.ones(n, dtype=torch.bool), 0.5).tolist() == [0] * n
+
+
+def test_same_team_matrix():
+    m = same_team_matrix(torch.tensor([0, 1, 0, -1]))
+    assert m.tolist() == [[1, 0, 1, 0], [0, 1, 0, 0], [1, 0, 1, 0], [0, 0, 0, 0]]
+
+
+def test_intent_loss_is_mean_over_labelled_observed():
+    logits = torch.tensor([[[[2.0, 0.0], [0.0, 1.0], [5.0, 5.0]]]])           # (1, 1, 3, 2)
+    intent = torch.tensor([[[0, 1, -1]]])
+    mask = torch.tensor([[[True, True, True]]])
+    want = 0.5 * (-F.log_softmax(torch.tensor([2.0, 0.0]), 0)[0] - F.log_softmax(torch.tensor([0.0, 1.0]), 0)[1])
+    assert torch.allclose(intent_loss(logits, intent, mask), want)
+    assert float(intent_loss(logits, intent, torch.zeros_like(mask))) == 0.0
+
+
+def test_team_loss_is_class_balanced():
+    # 3 agents, teams [0, 0, 1]: ordered pairs i != j: 2 same-team, 4 different-team
+    logits = torch.tensor([[0.0, 2.0, -1.0], [2.0, 0.0, 0.5], [-1.0, 0.5, 0.0]])[None, None]
+    team = torch.tensor([[[0, 0, 1]]])
+    mask = torch.ones(1, 1, 3, dtype=torch.bool)
+    bce = lambda x, y: float(F.binary_cross_entropy_with_logits(torch.tensor(x), torch.tensor(y)))
+    pos = bce(2.0, 1.0)
+    neg = (2 * bce(-1.0, 0.0) + 2 * bce(0.5, 0.0)) / 4
+    assert math.isclose(float(team_loss(logits, team, mask)), 0.5 * pos + 0.5 * neg, rel_tol=1e-6)
+    # one team only: the mean over the same-team pairs alone
+    assert math.isclose(float(team_loss(logits, torch.tensor([[[0, 0, 0]]]), mask)),
+                        (2 * bce(2.0, 1.0) + 2 * bce(-1.0, 1.0) + 2 * bce(0.5, 1.0)) / 6, rel_tol=1e-6)
+    assert float(team_loss(logits, team, torch.tensor([[[True, False, False]]]))) == 0.0
+
+
+def test_prototype_usage_entropy_and_penalty():
+    uniform = torch.full((2, 3, 4), 0.25)
+    mask = torch.ones(2, 3, dtype=torch.bool)
+    assert math.isclose(float(prototype_usage_entropy(uniform, mask)), math.log(4), rel_tol=1e-6)
+    collapsed = torch.zeros(2, 3, 4)
+    collapsed[..., 1] = 1.0
+    assert math.isclose(float(role_balance_penalty(collapsed, mask)), math.log(4), rel_tol=1e-5)
+    # two agents on different one-hot prototypes, an unobserved third ignored: H = log 2
+    probs = torch.eye(4)[[0, 1, 1]][None]
+    assert math.isclose(float(prototype_usage_entropy(probs, torch.tensor([[True, True, False]]))), math.log(2),
+                        rel_tol=1e-6)
+
+
+def test_total_loss_weights_parts():
+    cfg = ModelConfig(intent_loss_weight=2.0, team_loss_weight=0.5)
+    out = SimpleNamespace(intent_logits=torch.zeros(1, 1, 2, 5), team_logits=torch.zeros(1, 1, 2, 2),
+                          role_probs=None, aux_loss=torch.tensor(0.25))
+    window = SimpleNamespace(observed=torch.ones(1, 1, 2, dtype=torch.bool), valid_time=torch.ones(1, 1, dtype=torch.bool),
+                             intent=torch.tensor([[[0, 3]]]), team=torch.tensor([[[0, 1]]]))
+    total, parts = total_loss(cfg, out, window)
+    assert math.isclose(float(parts["loss/intent"]), math.log(5), rel_tol=1e-6)
+    assert math.isclose(float(parts["loss/team"]), math.log(2), rel_tol=1e-6)
+    assert math.isclose(float(total), 2 * math.log(5) + 0.5 * math.log(2) + 0.25, rel_tol=1e-6)
