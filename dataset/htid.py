@@ -16,20 +16,29 @@ Quirks handled here:
 - all NM aircraft of a scenario share one team number in the source; mrtgn's convention is that
   every NM aircraft is its own team (docs/architecture.md section 1), so each NM aircraft gets a
   fresh team id above the scenario's largest (``HtidConfig.split_nm_team``);
-- no phase or role labels: both are -1 (unknown).
+- no phase or role labels: both are -1 (unknown);
+- angles: SCRIMMAGE's local frame is ENU (x east, y north) and its ``yaw`` and
+  ``heading_angle`` are counter-clockwise from east (``atan2(vy, vx)``; 0 at the zero-velocity
+  first sample). mrtgn's heading is the compass convention (clockwise from north,
+  ``atan2(vx, vy)``), so both are converted: ``heading = wrap(pi/2 - angle)`` and
+  ``turn_rate = -turn_rate``; speed and acceleration are unchanged.
 
-Where the node-feature CSV exists, its speed, heading, turn rate and acceleration are used as
-given; otherwise they are computed like for simulator data.
+Where the node-feature CSV exists (beside the raw CSV, or in the published layout
+``Raw/scenario_XX.csv`` + ``Node Features/scenario_XX_nodefeatures.csv``), its speed, heading,
+turn rate and acceleration are used as given (converted as above, spikes included); otherwise
+they are computed like for simulator data.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from mrtgn.dataset.features import wrap_angle
 from mrtgn.dataset.raw import DenseScenario, check_numeric, densify
 from mrtgn.errors import MrtgnError
 from mrtgn.labels import INTENT_INDEX
@@ -48,12 +57,27 @@ class HtidConfig:
     """Give every NM aircraft its own team (mrtgn convention) instead of the shared source number."""
 
 
+PUBLISHED_RAW_DIR = "Raw"
+PUBLISHED_NODE_DIR = "Node Features"
+
+
+def compass_angle(angle_ccw_from_east: np.ndarray) -> np.ndarray:
+    """SCRIMMAGE angle (counter-clockwise from east) -> mrtgn heading (clockwise from north)."""
+    return wrap_angle(math.pi / 2 - angle_ccw_from_east)
+
+
 def node_feature_path(raw_csv: Path) -> Path:
-    return raw_csv.with_name(raw_csv.stem + NODE_SUFFIX + ".csv")
+    """The node-feature CSV of a raw CSV: beside it, else in the published ``Node Features`` folder."""
+    name = raw_csv.stem + NODE_SUFFIX + ".csv"
+    beside = raw_csv.with_name(name)
+    published = raw_csv.parent.parent / PUBLISHED_NODE_DIR / name
+    return published if not beside.exists() and published.exists() else beside
 
 
 def discover_htid(raw_dir: Path) -> list[Path]:
-    """Raw trajectory CSVs of a folder (node-feature CSVs are companions, not scenarios)."""
+    """Raw trajectory CSVs of a folder, or of its ``Raw`` subfolder (the published layout)."""
+    if not any(raw_dir.glob("*.csv")) and (raw_dir / PUBLISHED_RAW_DIR).is_dir():
+        raw_dir = raw_dir / PUBLISHED_RAW_DIR
     return sorted(p for p in raw_dir.glob("*.csv") if not p.stem.endswith(NODE_SUFFIX))
 
 
@@ -102,7 +126,7 @@ def read_htid_csv(path: str | Path, config: HtidConfig = HtidConfig()) -> DenseS
     columns = {
         "position": df[["x", "y", "z"]].to_numpy(dtype=np.float64),
         "velocity": df[["vx", "vy", "vz"]].to_numpy(dtype=np.float64),
-        "yaw": df["yaw"].to_numpy(dtype=np.float64),
+        "yaw": compass_angle(df["yaw"].to_numpy(dtype=np.float64)),
         "team": team,
         "intent": intent,
     }
@@ -135,7 +159,7 @@ def _split_nm_team(team: np.ndarray, intent: np.ndarray, active: np.ndarray) -> 
 
 
 def _read_node_features(path: Path, grid: np.ndarray, ids: np.ndarray, active: np.ndarray) -> np.ndarray:
-    """``(T, N, 4)`` speed, heading, turn rate, acceleration from the node-feature CSV."""
+    """``(T, N, 4)`` speed, heading, turn rate, acceleration from the node-feature CSV (compass angles)."""
     df = _read_csv(path, NODE_COLUMNS)
     time = df["time"].to_numpy(dtype=np.float64)
     agent = _integral(df, "id", path)
@@ -156,6 +180,8 @@ def _read_node_features(path: Path, grid: np.ndarray, ids: np.ndarray, active: n
     seen = np.zeros(active.shape, dtype=bool)
     out[t_idx, a_idx] = df[list(NODE_COLUMNS[2:])].to_numpy(dtype=np.float64)
     seen[t_idx, a_idx] = True
+    out[..., 1] = compass_angle(out[..., 1])
+    out[..., 2] = -out[..., 2]
     missing = active & ~seen
     if missing.any():
         t, a = np.argwhere(missing)[0]
