@@ -100,6 +100,51 @@ def main(
 
 # --- sim stage: simulate, plot-scenario, export-acmi ------------------------------------------
 
+
+@app.command()
+@cli_errors
+def simulate(
+    spec: Annotated[Path, typer.Argument(help="A dataset recipe ([recipe]) or an explicit scenario ([scenario]) TOML.")],
+    out: Annotated[Path, typer.Option("--out", help="Output folder: one parquet per scenario, events, manifest.json.")],
+    count: Annotated[Optional[int], typer.Option("--count", help="Only the recipe's first N scenarios.")] = None,
+    seed: Annotated[Optional[int], typer.Option("--seed", help="Replace the recipe's (or scenario's) seed.")] = None,
+    workers: Annotated[int, typer.Option("--workers", help="Processes flying scenarios in parallel.")] = 1,
+) -> None:
+    """Fly the scenarios of SPEC on JSBSim and record them (resumes an interrupted run)."""
+    from mrtgn.sim.batch import simulate as run_simulate
+
+    with progress_bar() as bar:
+        summary = run_simulate(spec, out, count=count, seed=seed, workers=workers, progress=RichBar(bar))
+    typer.echo(
+        f"{summary.total} scenarios in {summary.out_dir}: {summary.ran} flown, {summary.skipped} already done, "
+        f"{summary.failed} failed"
+    )
+
+
+@app.command("plot-scenario")
+@cli_errors
+def plot_scenario(
+    file: Annotated[Path, typer.Argument(help="A trajectory parquet written by `mrtgn simulate`.")],
+    out: Annotated[Path, typer.Option("--out", help="PNG to write.")],
+) -> None:
+    """Top view and altitude over time of one scenario, coloured by team, phase changes marked."""
+    from mrtgn.sim.plots import plot_scenario as run_plot
+
+    typer.echo(str(run_plot(file, out)))
+
+
+@app.command("export-acmi")
+@cli_errors
+def export_acmi(
+    file: Annotated[Path, typer.Argument(help="A trajectory parquet written by `mrtgn simulate`.")],
+    out: Annotated[Path, typer.Option("--out", help="Tacview .acmi text file to write.")],
+) -> None:
+    """Export one scenario to Tacview ACMI 2.2 text (teams as coalitions, roles in names)."""
+    from mrtgn.sim.acmi import export_acmi as run_export
+
+    n = run_export(file, out)
+    typer.echo(f"{out}: {n} aircraft")
+
 # --- dataset stage: build-graphs ---------------------------------------------------------------
 
 

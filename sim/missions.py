@@ -185,8 +185,8 @@ class Mission:
 
 class StrikeMission(Mission):
     """SSS. P1: formation on the striker toward the target. P2: the striker holds the approach
-    axis, the flankers fly to points ``flank_offset_m`` either side of the axis at the attack
-    range, the decoy weaves around a heading ``decoy_divert_deg`` off the axis. P3: striker and
+    axis, the flankers fly to points ``flank_offset_m`` either side of the axis, 0.75 x the
+    attack range short of the target (far enough along that they reach the WEZ in P3), the decoy weaves around a heading ``decoy_divert_deg`` off the axis. P3: striker and
     flankers fly at the target, engage in the WEZ, then break away; the decoy keeps weaving.
 
     P1 -> P2 when the striker is within ``separate_range_m`` of the target, P2 -> P3 within
@@ -194,6 +194,7 @@ class StrikeMission(Mission):
     """
 
     intent = "SSS"
+    flank_point_fraction = 0.75  # flankers aim abeam the axis at this fraction of the attack range
     engaging_roles = ("striker", "left_flanker", "right_flanker")
     _formation_slots: ClassVar[dict[str, tuple[float, float, float]]] = {
         # role -> (right, back, up) in units of formation_spacing_m
@@ -247,7 +248,8 @@ class StrikeMission(Mission):
             return FlyTo(x_m=tx, y_m=ty, alt_m=self.cruise_alt_m, speed_mps=self.cruise_speed_mps)
         if self.phase == 2:
             tx, ty = self.target.position(time_s)
-            fx, fy = offset_point(tx, ty, self.axis_rad, -self.params.attack_range_m, side * self.params.flank_offset_m)
+            fx, fy = offset_point(tx, ty, self.axis_rad, -self.flank_point_fraction * self.params.attack_range_m,
+                                  side * self.params.flank_offset_m)
             return FlyTo(x_m=fx, y_m=fy, alt_m=self.cruise_alt_m, speed_mps=self._speed(self.cruise_speed_mps * 1.05))
         return self._attack_or_egress(agent_id, time_s, self.cruise_alt_m, side=side)
 
@@ -278,9 +280,11 @@ class AntiShipMission(StrikeMission):
 class EscortMission(Mission):
     """EPS. P1: escorts in close formation on the penetrator. P2: escorts move out to protective
     stations ``station_distance_m`` from it (left abeam, right abeam, behind and above). P3: the
-    penetrator flies at the target and engages in the WEZ, then breaks away; each escort keeps
-    its station until it comes within ``standoff_m`` of the target, then orbits the target at
-    that standoff on its own side (left escort counter-clockwise, right and rear clockwise).
+    penetrator flies at the target and engages in the WEZ, then breaks away; the escorts stop
+    their approach and orbit the target at ``standoff_m``, each staying on its own side of the
+    penetrator's run (left escort clockwise, right and rear escorts counter-clockwise, seen from
+    above). They start the orbit at the P3 event, still outside the standoff, because an f16
+    needs ~3 km to turn: switching on reaching the standoff would carry them deep inside it.
 
     P1 -> P2 when the penetrator is within ``separate_range_m`` of the target, P2 -> P3 within
     ``attack_range_m``.
@@ -292,13 +296,12 @@ class EscortMission(Mission):
     # stations in units of station_distance_m
     _close_slots = ((-1.0, 1.0, 0.0), (1.0, 1.0, 0.0), (0.0, 2.0, 0.4))
     _station_slots = ((-1.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.3))
-    _orbit_clockwise = (False, True, True)
+    _orbit_clockwise = (True, False, False)
 
     def __init__(self, team: TeamSpec, target: TargetTrack | None, rng: np.random.Generator):
         super().__init__(team, target, rng)
         escorts = sorted(a.id for a in team.aircraft if a.role == "escort")
         self.slot = {agent_id: k for k, agent_id in enumerate(escorts)}
-        self.holding: set[int] = set()
         self._goal_methods = {"penetrator": self._penetrator_goal, "escort": self._escort_goal}
 
     def _next_phase(self, time_s: float, members: Mapping[int, Any], events: list[MissionEvent]) -> int:
@@ -316,8 +319,7 @@ class EscortMission(Mission):
         p = self.params
         k = self.slot[agent_id]
         tx, ty = self.target.position(time_s)
-        if self.phase == 3 and (agent_id in self.holding or _dist(state, (tx, ty)) <= p.standoff_m):
-            self.holding.add(agent_id)  # sticky: no chattering between station and orbit
+        if self.phase == 3:
             return self._target_orbit(time_s, p.standoff_m, self.cruise_alt_m, self.cruise_speed_mps,
                                       self._orbit_clockwise[k])
         if self.lead_id not in states:
@@ -334,15 +336,21 @@ class EscortMission(Mission):
 class ReconMission(Mission):
     """Recon. P1: search, each aircraft on its own heading of a fan ``spread_deg`` wide around
     the team's mean initial heading (trajectories diverge). P1 -> P2 when one aircraft has the
-    target within ``sensor_range_m`` (event ``detect``). P2: all fly at the target. P2 -> P3 when
-    the team's mean range to the target is below ``track_range_m``. P3: orbit the moving target at
-    ``orbit_radius_m``, spaced evenly: each aircraft's speed is trimmed to hold its slot
-    ``360 / n`` degrees from its neighbours.
+    target within ``sensor_range_m`` (event ``detect``). P2: all converge on the target, each
+    on its own *slot*: a point ``standoff_m`` from the moving target, the slots spread over the
+    arc of ``slot_arc_deg`` facing the team (assigned in the order the aircraft sit around the
+    target, so no paths cross). P2 -> P3 when the team's mean range to the target is below
+    ``track_range_m``. P3: tracking: each aircraft orbits its own slot (which moves with the
+    target) at ``orbit_radius_m``, neighbours in opposite directions, so the team keeps the
+    target within sensor range (``standoff_m + orbit_radius_m <= sensor_range_m``) from spaced
+    positions around it.
+
+    Why slots and not one shared orbit around the target: an f16 at ~190 m/s needs ~110 s to
+    circle a 3.5 km orbit and ~2.5 km to turn onto it, so in a 50 s scenario a shared orbit
+    bunches the team up where it joins the circle; the slots fix the spacing by construction.
     """
 
     intent = "Recon"
-    _slot_gain_per_rad = 0.25  # fractional speed change per radian of slot error
-    _slot_speed_limit = 0.2  # at most +-20 % of cruise speed
 
     def __init__(self, team: TeamSpec, target: TargetTrack | None, rng: np.random.Generator):
         super().__init__(team, target, rng)
@@ -361,6 +369,7 @@ class ReconMission(Mission):
             agent_id: wrap_pi(mean_heading + spread * (k / (n - 1) - 0.5)) for k, agent_id in enumerate(left_to_right)
         }
         self.slot_angle: dict[int, float] = {}
+        self.orbit_clockwise: dict[int, bool] = {}
         self.detector: int | None = None
         self._goal_methods = {"recon": self._recon_goal}
 
@@ -372,42 +381,44 @@ class ReconMission(Mission):
             if in_range:
                 r, self.detector = in_range[0]
                 events.append(MissionEvent(time_s, self.detector, "detect", self._target_id, f"range_m={r:.0f}"))
+                self._assign_slots(time_s, members)
                 return 2
             return 1
         if sum(ranges.values()) / len(ranges) <= self.params.track_range_m:
-            self._assign_slots(time_s, members)
             return 3
         return 2
 
     def _assign_slots(self, time_s: float, members: Mapping[int, Any]) -> None:
-        """Evenly spaced orbit slots, kept in the order the aircraft already sit around the target."""
+        """Slots over the arc facing the team, in the aircraft's order around the target."""
         tx, ty = self.target.position(time_s)
-        angles = {i: bearing_rad(tx, ty, s.x_m, s.y_m) for i, s in members.items()}
-        order = sorted(self.roles, key=lambda i: angles.get(i, 0.0))
-        ref = angles[order[0]] if order[0] in angles else 0.0
+        sx = sum(s.x_m for s in members.values()) / len(members)
+        sy = sum(s.y_m for s in members.values()) / len(members)
+        base = bearing_rad(tx, ty, sx, sy)  # the team's side of the target
+        rel = {i: wrap_pi(bearing_rad(tx, ty, s.x_m, s.y_m) - base) for i, s in members.items()}
+        order = sorted(self.roles, key=lambda i: (rel.get(i, 0.0), i))
         n = len(order)
-        self.slot_angle = {i: wrap_pi(ref + 2.0 * math.pi * k / n) for k, i in enumerate(order)}
+        arc = math.radians(self.params.slot_arc_deg)
+        self.slot_angle = {i: wrap_pi(base + arc * (k / (n - 1) - 0.5)) for k, i in enumerate(order)}
+        self.orbit_clockwise = {i: k % 2 == 0 for k, i in enumerate(order)}
+
+    def _slot_point(self, agent_id: int, time_s: float) -> tuple[float, float]:
+        tx, ty = self.target.position(time_s)
+        a = self.slot_angle[agent_id]
+        r = self.params.standoff_m
+        return tx + r * math.sin(a), ty + r * math.cos(a)
 
     def _recon_goal(self, agent_id: int, state: Any, time_s: float, states: Mapping[int, Any]) -> Any:
         if self.phase == 1:
             return HoldHeading(heading_rad=self.search_heading[agent_id], alt_m=self.cruise_alt_m,
                                speed_mps=self.cruise_speed_mps)
-        if self.phase == 2:
-            return self._pursue_target(time_s, self.cruise_alt_m, self.cruise_speed_mps)
-        return self._target_orbit(time_s, self.params.orbit_radius_m, self.cruise_alt_m,
-                                  self._slot_speed(agent_id, time_s, states), clockwise=True)
-
-    def _slot_speed(self, agent_id: int, time_s: float, states: Mapping[int, Any]) -> float:
-        """Speed that closes the gap to the aircraft's orbit slot, measured against the mean of
-        the active team's slot errors (so the formation rotates as a whole, clockwise)."""
-        tx, ty = self.target.position(time_s)
-        active = [i for i in self.slot_angle if i in states]
-        # clockwise orbit: the bearing from the target grows with time
-        errors = {i: wrap_pi(bearing_rad(tx, ty, states[i].x_m, states[i].y_m) - self.slot_angle[i]) for i in active}
-        mean_error = math.atan2(sum(math.sin(e) for e in errors.values()), sum(math.cos(e) for e in errors.values()))
-        lag = wrap_pi(mean_error - errors[agent_id])  # > 0: behind its slot, speed up
-        scale = max(-self._slot_speed_limit, min(self._slot_speed_limit, self._slot_gain_per_rad * lag))
-        return self._speed(self.cruise_speed_mps * (1.0 + scale))
+        sx, sy = self._slot_point(agent_id, time_s)
+        vx, vy = self.target.vx_mps, self.target.vy_mps
+        if self.phase == 3:
+            return Orbit(center_x_m=sx, center_y_m=sy, center_vx_mps=vx, center_vy_mps=vy,
+                         radius_m=self.params.orbit_radius_m, alt_m=self.cruise_alt_m,
+                         speed_mps=self.cruise_speed_mps, clockwise=self.orbit_clockwise[agent_id])
+        return Pursue(target_x_m=sx, target_y_m=sy, target_vx_mps=vx, target_vy_mps=vy,
+                      alt_m=self.cruise_alt_m, speed_mps=self.cruise_speed_mps)
 
 
 # --- NM ------------------------------------------------------------------------------------------

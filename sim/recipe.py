@@ -95,7 +95,7 @@ class GeometryConfig:
     phase2_s: Range = Range(14.0, 17.0)
     attack_range_m: Range = Range(5800.0, 6800.0)
     wez_range_m: Range = Range(4200.0, 5000.0)
-    flank_offset_m: Range = Range(3000.0, 4000.0)
+    flank_offset_m: Range = Range(2500.0, 3500.0)
     formation_spacing_m: Range = Range(200.0, 350.0)
     station_distance_m: Range = Range(1200.0, 1800.0)
     standoff_fraction: Range = Range(0.75, 0.9)
@@ -105,9 +105,10 @@ class GeometryConfig:
     recon_alt_m: Range = Range(2000.0, 5000.0)
     recon_spread_deg: Range = Range(60.0, 80.0)
     recon_sensor_range_m: Range = Range(6000.0, 7000.0)
-    recon_track_closure: float = 0.8
+    recon_track_closure: float = 0.65
     """track_range = detection range - closure * v * p2 (the converge leg is not straight)."""
-    recon_orbit_radius_m: Range = Range(3200.0, 3600.0)
+    recon_standoff_m: Range = Range(3200.0, 3800.0)
+    recon_orbit_radius_m: Range = Range(2200.0, 2500.0)
     recon_spacing_m: float = 400.0
     """Line-abreast spacing of a Recon team at the start."""
     moving_target_speed_mps: Range = Range(8.0, 20.0)
@@ -410,10 +411,12 @@ class _Builder:
                             y_m=round(target_y, 1), heading_deg=round(float(rng.uniform(0.0, 360.0)), 2),
                             speed_mps=round(_u(rng, g.moving_target_speed_mps), 2))
         self.targets.append(target)
-        orbit = _u(rng, g.recon_orbit_radius_m)
-        track = max(sensor - g.recon_track_closure * v * p2, orbit + 500.0)
+        standoff = _u(rng, g.recon_standoff_m)
+        orbit = min(_u(rng, g.recon_orbit_radius_m), sensor - standoff)
+        track = max(sensor - g.recon_track_closure * v * p2, standoff + 500.0)
         params = ReconParams(spread_deg=round(spread, 2), sensor_range_m=round(sensor, 1),
-                             track_range_m=round(track, 1), orbit_radius_m=round(orbit, 1))
+                             track_range_m=round(track, 1), standoff_m=round(standoff, 1),
+                             orbit_radius_m=round(orbit, 1))
         alt = _u(rng, g.recon_alt_m)
         aircraft = []
         for k in range(size):

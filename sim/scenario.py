@@ -92,15 +92,18 @@ class ReconParams:
     """Recon: identical aircraft search, converge, track.
 
     P1: each aircraft flies its own heading of a fan ``spread_deg`` wide. P1 -> P2 when any
-    aircraft comes within ``sensor_range_m`` of the moving target (event ``detect``). P2: all fly
-    to the target. P2 -> P3 when the team's mean distance to the target is below
-    ``track_range_m``. P3: orbit the moving target at ``orbit_radius_m``, evenly spaced.
+    aircraft comes within ``sensor_range_m`` of the moving target (event ``detect``). P2: each
+    flies to its own slot ``standoff_m`` from the target (slots spread over ``slot_arc_deg``
+    facing the team). P2 -> P3 when the team's mean distance to the target is below
+    ``track_range_m``. P3: each orbits its slot (moving with the target) at ``orbit_radius_m``.
     """
 
     spread_deg: float = 60.0
-    sensor_range_m: float = 5000.0
-    track_range_m: float = 4000.0
-    orbit_radius_m: float = 3000.0
+    sensor_range_m: float = 6500.0
+    track_range_m: float = 4500.0
+    standoff_m: float = 3500.0
+    orbit_radius_m: float = 2500.0
+    slot_arc_deg: float = 120.0
 
     lead_role: ClassVar[str] = "recon"
 
@@ -473,8 +476,8 @@ def validate(s: Scenario, path: str | Path) -> None:
         raise bad("scenario.min_agl_m", f"must be >= 0, got {s.min_agl_m}")
     if s.max_retries < 0:
         raise bad("scenario.max_retries", f"must be >= 0, got {s.max_retries}")
-    if not -90.0 <= s.origin.lat_deg <= 90.0:
-        raise bad("origin.lat_deg", f"must be within [-90, 90], got {s.origin.lat_deg}")
+    if not -90.0 < s.origin.lat_deg < 90.0:
+        raise bad("origin.lat_deg", f"must be within (-90, 90), got {s.origin.lat_deg}")
     if not -180.0 <= s.origin.lon_deg <= 180.0:
         raise bad("origin.lon_deg", f"must be within [-180, 180], got {s.origin.lon_deg}")
     for name in ("physics_hz", "control_hz", "record_hz"):
@@ -592,8 +595,8 @@ def _validate_params(team: TeamSpec, where: str, bad: Any) -> None:
     if isinstance(p, (StrikeParams, EscortParams)):
         if not p.wez_range_m < p.attack_range_m < p.separate_range_m:
             raise bad(f"{pw}.attack_range_m", "ranges must satisfy wez_range_m < attack_range_m < separate_range_m")
-    if isinstance(p, ReconParams) and not p.orbit_radius_m < p.sensor_range_m:
-        raise bad(f"{pw}.orbit_radius_m", "must be below sensor_range_m (the orbit keeps the target in view)")
+    if isinstance(p, ReconParams) and not p.standoff_m + p.orbit_radius_m <= p.sensor_range_m:
+        raise bad(f"{pw}.orbit_radius_m", "standoff_m + orbit_radius_m must not exceed sensor_range_m (keep the target in view)")
     if isinstance(p, NoMissionParams) and p.pattern not in NM_PATTERNS:
         raise bad(f"{pw}.pattern", f"unknown pattern {p.pattern!r} (expected one of: {', '.join(NM_PATTERNS)})")
 

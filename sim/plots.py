@@ -1,0 +1,75 @@
+"""``plot-scenario``: a quick look at one recorded scenario.
+
+Left: top view (x east, y north, km), one line per aircraft coloured by team, a dot at each
+aircraft's first sample and a marker wherever its team's phase changes (circle -> P2, star ->
+P3). Right: altitude versus time with the same colours and dashed vertical lines at each team's
+phase changes. Enough to see at a glance whether flankers split, the ASS attacker goes low,
+Recon spreads then converges.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from mrtgn.errors import MrtgnError
+from mrtgn.io import atomic_path
+
+PHASE_MARKERS = {2: "o", 3: "*"}
+
+
+def plot_scenario(trajectory_file: str | Path, out_png: str | Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from mrtgn.sim.recorder import read_trajectory
+
+    path = Path(trajectory_file)
+    if not path.exists():
+        raise MrtgnError("file not found", path=path)
+    try:
+        df, meta = read_trajectory(path)
+    except (OSError, ValueError) as err:
+        raise MrtgnError(f"not a readable trajectory parquet file: {err}", path=path) from None
+    missing = {"agent_id", "team_id", "intent", "phase", "x", "y", "z", "time"} - set(df.columns)
+    if missing:
+        raise MrtgnError(f"missing columns {sorted(missing)}: not a mrtgn trajectory file", path=path)
+
+    teams = sorted(df.team_id.unique())
+    cmap = plt.get_cmap("tab20")
+    colour = {t: cmap(k % 20) for k, t in enumerate(teams)}
+    fig, (top, alt) = plt.subplots(1, 2, figsize=(15, 6.5), gridspec_kw={"width_ratios": [1.1, 1.0]})
+    labelled: set[int] = set()
+    for agent, g in df.groupby("agent_id", sort=True):
+        team = int(g.team_id.iloc[0])
+        c = colour[team]
+        label = None
+        if team not in labelled:
+            labelled.add(team)
+            label = f"team {team} {g.intent.iloc[0]}"
+        top.plot(g.x / 1000.0, g.y / 1000.0, color=c, lw=1.0, label=label)
+        top.plot(g.x.iloc[0] / 1000.0, g.y.iloc[0] / 1000.0, "o", color=c, ms=3)
+        alt.plot(g.time, g.z, color=c, lw=1.0)
+        changes = g[g.phase.diff().fillna(0) != 0]
+        for row in changes.itertuples(index=False):
+            marker = PHASE_MARKERS.get(int(row.phase), "x")
+            top.plot(row.x / 1000.0, row.y / 1000.0, marker, color=c, ms=8, mec="k", mew=0.5)
+    for team in teams:
+        g = df[df.team_id == team].drop_duplicates("time")
+        for row in g[g.phase.diff().fillna(0) != 0].itertuples(index=False):
+            alt.axvline(row.time, color=colour[team], ls="--", lw=0.8)
+    for target in meta.get("scenario", {}).get("targets", []):
+        top.plot(target["x_m"] / 1000.0, target["y_m"] / 1000.0, "kX", ms=9)
+        top.annotate(target["id"], (target["x_m"] / 1000.0, target["y_m"] / 1000.0), fontsize=8)
+    scenario_id = df.scenario_id.iloc[0] if len(df) else path.stem
+    top.set(xlabel="x east (km)", ylabel="y north (km)", title=f"{scenario_id}: top view (o: P2, *: P3)")
+    top.set_aspect("equal", adjustable="datalim")
+    top.legend(fontsize=7, loc="best")
+    alt.set(xlabel="time (s)", ylabel="altitude (m)", title="altitude (dashed: phase changes)")
+    fig.tight_layout()
+    out = Path(out_png)
+    with atomic_path(out) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)
+    return out
