@@ -9,11 +9,13 @@ is identical) in the same process, interleaved per control period like the world
   per aircraft (autopilot, FCS writes, physics, state read, divergence checks), the aircraft
   cycling through FlyTo / Orbit / Pursue / Weave goals.
 
-Each side is timed ``--repeats`` times on fresh aircraft and the best time kept (the machine is
-shared, so the minimum is the least noisy estimate); the ratio flown / bare is the figure of merit
-(1.0 = control costs nothing; the issue's goal for the whole simulation is >= 0.6).
+The two sides alternate ``--repeats`` times on fresh aircraft, each timed in process CPU time
+(``time.process_time``: time the process is descheduled on a shared machine does not count), and
+the best of each side is kept; alternating means both sides see the same background load. The
+ratio flown / bare is the figure of merit (1.0 = control costs nothing; the issue's goal for the
+whole simulation is >= 0.6).
 
-    .venv/bin/python -m bench.bench_flight [--aircraft 8] [--seconds 60] [--repeats 3]
+    .venv/bin/python -m bench.bench_flight [--aircraft 8] [--seconds 30] [--repeats 5]
 """
 
 from __future__ import annotations
@@ -58,49 +60,46 @@ def time_bare(count: int, seconds: float, physics_hz: float, control_hz: float) 
     runs = [a.fdm.run for a in fleet]
     steps = range(int(round(physics_hz / control_hz)))
     periods = int(round(seconds * control_hz))
-    start = time.perf_counter()
+    start = time.process_time()
     for _ in range(periods):
         for run in runs:
             for _ in steps:
                 run()
-    return time.perf_counter() - start
+    return time.process_time() - start
 
 
 def time_flown(count: int, seconds: float, physics_hz: float, control_hz: float) -> float:
     fleet = make_fleet(count, physics_hz)
     dt_s = 1.0 / control_hz
     periods = int(round(seconds * control_hz))
-    start = time.perf_counter()
+    start = time.process_time()
     for k in range(periods):
         states = {i: a.state() for i, a in enumerate(fleet)}
         t_s = k * dt_s
         for i, aircraft in enumerate(fleet):
             command = guide(goal_for(i, t_s), states[i], states, min_alt_m=300.0)
             aircraft.fly(command, dt_s)
-    return time.perf_counter() - start
+    return time.process_time() - start
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--aircraft", type=int, default=8)
-    parser.add_argument("--seconds", type=float, default=60.0, help="simulated seconds per side")
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--seconds", type=float, default=30.0, help="simulated seconds per run")
+    parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--physics-hz", type=float, default=60.0)
     parser.add_argument("--control-hz", type=float, default=10.0)
     args = parser.parse_args(argv)
 
     steps = args.aircraft * int(round(args.seconds * args.physics_hz))
-    bare = min(
-        time_bare(args.aircraft, args.seconds, args.physics_hz, args.control_hz)
-        for _ in range(args.repeats)
-    )
-    flown = min(
-        time_flown(args.aircraft, args.seconds, args.physics_hz, args.control_hz)
-        for _ in range(args.repeats)
-    )
+    bare_times, flown_times = [], []
+    for _ in range(args.repeats):
+        bare_times.append(time_bare(args.aircraft, args.seconds, args.physics_hz, args.control_hz))
+        flown_times.append(time_flown(args.aircraft, args.seconds, args.physics_hz, args.control_hz))
+    bare, flown = min(bare_times), min(flown_times)
     print(
         f"{args.aircraft} f16, {args.seconds:g} s at {args.physics_hz:g} Hz physics / "
-        f"{args.control_hz:g} Hz control, best of {args.repeats}"
+        f"{args.control_hz:g} Hz control, best of {args.repeats} alternating runs (CPU time)"
     )
     print(f"bare fdm.run() loop : {steps / bare:10.0f} aircraft-steps/s")
     print(f"Aircraft.fly+guide  : {steps / flown:10.0f} aircraft-steps/s")

@@ -31,11 +31,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from mrtgn.sim.airframes import AirframeSpec
-from mrtgn.sim.frames import wrap_pi
-
 G_MPS2 = 9.80665
+TWO_PI = 2.0 * math.pi
 
 
 @dataclass(frozen=True)
@@ -53,9 +53,9 @@ class AutopilotCommand:
     turn_rate_rad_s: float = 0.0
 
 
-@dataclass(frozen=True)
-class FcsCommand:
-    """Normalised FCS inputs written to JSBSim (``fcs/*-cmd-norm``)."""
+class FcsCommand(NamedTuple):
+    """Normalised FCS inputs written to JSBSim (``fcs/*-cmd-norm``); a NamedTuple because one is
+    built per aircraft per control step."""
 
     aileron_norm: float
     elevator_norm: float
@@ -98,7 +98,7 @@ class Autopilot:
         roll = state.roll_rad
 
         # lateral: heading -> turn rate -> bank -> roll rate -> aileron
-        heading_error = wrap_pi(command.heading_rad - state.yaw_rad)
+        heading_error = math.remainder(command.heading_rad - state.yaw_rad, TWO_PI)  # [-pi, pi]
         turn_rate = _clip(
             command.turn_rate_rad_s + g.heading_to_turn_rate_per_s * heading_error,
             -g.max_turn_rate_rad_s,
@@ -111,7 +111,7 @@ class Autopilot:
         if self._previous_roll_rad is None:
             roll_rate_est = 0.0
         else:
-            roll_rate_est = wrap_pi(roll - self._previous_roll_rad) / dt_s
+            roll_rate_est = math.remainder(roll - self._previous_roll_rad, TWO_PI) / dt_s
         self._previous_roll_rad = roll
         bank_error = bank_cmd - (roll + g.roll_lead_s * roll_rate_est)
         if abs(bank_error) < g.bank_integral_window_rad:
@@ -174,6 +174,4 @@ class Autopilot:
         turn_yaw_rate = G_MPS2 * math.sin(roll) / speed
         rudder = _clip(-g.turn_yaw_rate_to_rudder_norm * turn_yaw_rate, -1.0, 1.0)
 
-        return FcsCommand(
-            aileron_norm=aileron, elevator_norm=elevator, rudder_norm=rudder, throttle_norm=throttle
-        )
+        return FcsCommand(aileron, elevator, rudder, throttle)
