@@ -7,9 +7,13 @@ module is the cascade on top, one loop per axis:
 
 - lateral: heading error -> turn rate ``psi_dot = ff + k_psi * err`` -> coordinated bank
   ``phi_cmd = atan(V psi_dot / g)`` (clipped to the bank limit and to the load-factor limit
-  ``acos(1 / n_max)``) -> roll rate ``p = k_phi e + k_i int(e)`` -> aileron. The integral is
-  needed because the f16 FCS yaw damper leaves ~2 deg of sideslip in a turn, whose dihedral
-  roll moment otherwise makes a P loop settle ~5 deg past the bank limit.
+  ``acos(1 / n_max)``) -> roll rate ``p = k_phi e + k_i int(e)`` -> aileron, with the bank
+  error taken against the bank predicted ``roll_lead_s`` ahead, ``e = phi_cmd - (phi + T p)``
+  (lead/damping: the roll response lags the FCS demand, and without the lead roll-ins overshot
+  to ~70 deg at 10-12 km). The integral is needed because the f16 over-banks in a turn (the
+  FCS yaw damper leaves ~2 deg of sideslip) and a P loop settles ~5 deg past the bank limit; it
+  is reset whenever ``|e|`` leaves a 10 deg window, since the bias that held one bank is the
+  wrong one after a reversal.
 - vertical: altitude error -> climb rate ``vz = k_h err`` -> flight-path angle
   ``gamma_cmd = asin(vz / V)`` -> flight-path rate ``gamma_dot = k_g e + k_i int(e)`` -> load
   factor ``n = (cos gamma + V gamma_dot / g) / cos phi`` (clipped to ``[-1, n_max]``) ->
@@ -22,9 +26,11 @@ module is the cascade on top, one loop per axis:
 
 Rate choice: the cascade runs at the 10 Hz control rate, not the 60 Hz physics rate. The FCS
 already closes the fast roll-rate and pitch-rate loops at the physics rate, so the outer loops
-here only have time constants of ~0.5 s (bank) and slower; measured on the f16 (see
-``tests/test_sim_flight.py`` and ``bench/README.md``), 10 Hz flies the same manoeuvres within the
-same tolerances as 60 Hz while leaving the physics as the dominant cost.
+here only have time constants of ~0.5 s (bank) and slower. Measured on the f16 (pinned by
+``test_control_rate_10hz_flies_like_60hz``): a 90 deg turn, a 170 deg turn, a 1 km climb and
+descent and +-50 m/s speed changes flown at 10 Hz and at 60 Hz stay within 0.2 deg and 1 m of each
+other, while at 10 Hz the whole control stack costs ~45 % of the physics time
+(``bench/README.md``) instead of six times that.
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from mrtgn.sim.airframes import AirframeSpec
+
 G_MPS2 = 9.80665
 TWO_PI = 2.0 * math.pi
 
@@ -68,7 +75,8 @@ def _clip(value: float, low: float, high: float) -> float:
 
 
 class Autopilot:
-    """The heading/altitude/speed cascade for one aircraft (state: two integrators)."""
+    """The heading/altitude/speed cascade for one aircraft (state: three integrators and the
+    previous roll sample)."""
 
     def __init__(self, spec: AirframeSpec):
         self.spec = spec

@@ -229,6 +229,22 @@ def test_speed_change_reaches_target(target_speed_mps):
     assert max(abs(s.z_m - 5000.0) for s in states) < 10.0
 
 
+def test_control_rate_10hz_flies_like_60hz():
+    # the design choice in mrtgn.sim.autopilot: the cascade at 10 Hz flies like it does at 60 Hz
+    def flight(control_hz):
+        aircraft = make_f16(control_hz=control_hz)
+        fly_for(aircraft, AutopilotCommand(math.pi / 2, 5600.0, 270.0), 30.0)
+        return aircraft.state()
+
+    slow, fast = flight(10.0), flight(60.0)
+    # measured: 0.01 deg, 0.03 m, 7 m along a 7.9 km path, 0.02 m/s
+    assert heading_error_rad(slow, fast.yaw_rad) < math.radians(0.2)
+    assert abs(slow.z_m - fast.z_m) < 1.0
+    assert math.dist((slow.x_m, slow.y_m), (fast.x_m, fast.y_m)) < 15.0
+    assert abs(slow.speed_mps - fast.speed_mps) < 0.2
+    assert slow != fast  # two genuinely different controllers
+
+
 def test_identical_flights_give_identical_states():
     def flight():
         aircraft = make_f16()
