@@ -9,8 +9,14 @@ Conventions: local ENU metres (x east, y north, z altitude MSL); headings are tr
 clockwise from north, ``heading = atan2(dx, dy)``. The unit vector of heading ``psi`` is
 ``h = (sin psi, cos psi)`` and the unit vector to its right is ``(cos psi, -sin psi)``.
 
-Turn radius reminder for goal parameters: ``R = V^2 / (g tan(bank))``, ~3.7 km for an f16 at
-250 m/s and 60 deg bank, so orbit radii should be a few kilometres.
+Notes for choosing goal parameters (measured on the f16 with its gain table):
+- turn radius ``R = V^2 / (g tan(bank))`` is ~3.7 km at 250 m/s and 60 deg bank in theory and
+  ~4.6 km in practice (the turn carries ~1.6 deg of sideslip), so orbit radii below ~5 km at
+  250 m/s are flown as a larger circle;
+- a formation leader should turn with a bank margin (``guide(..., max_bank_rad=45 deg)``): a
+  wingman on the outside of the turn needs more bank and speed than the leader; with it, 300 m
+  slots stay within ~20 m through a 90 deg turn. Slots kilometres to the side cannot be held
+  through a turn (the inside one would need a speed far below the envelope).
 """
 
 from __future__ import annotations
@@ -108,6 +114,10 @@ class Orbit:
     speed_mps: float
     clockwise: bool
 
+    def __post_init__(self) -> None:
+        if not self.radius_m > 0.0:
+            raise ValueError(f"orbit radius must be positive, got {self.radius_m}")
+
 
 @dataclass(frozen=True)
 class Weave:
@@ -120,6 +130,10 @@ class Weave:
     alt_m: float
     speed_mps: float
     phase_rad: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not self.period_s > 0.0:
+            raise ValueError(f"weave period must be positive, got {self.period_s}")
 
 
 Goal = Union[FlyTo, HoldHeading, Formation, Pursue, Orbit, Weave]

@@ -195,6 +195,13 @@ def test_minimum_altitude_guard_raises_low_commands_only():
     assert cmd.alt_m == 400.0
 
 
+def test_degenerate_goals_are_refused():
+    with pytest.raises(ValueError, match="radius"):
+        Orbit(0.0, 0.0, 0.0, 0.0, 0.0, 3000.0, 250.0, clockwise=True)
+    with pytest.raises(ValueError, match="period"):
+        Weave(0.0, 0.3, 0.0, 3000.0, 250.0)
+
+
 def test_unknown_goal_type_is_a_type_error():
     with pytest.raises(TypeError, match="no guidance law"):
         guide(object(), state(), {}, min_alt_m=0.0)
