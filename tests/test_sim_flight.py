@@ -6,6 +6,7 @@ runs in a few seconds. Tolerances are stated next to each assertion.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -245,6 +246,21 @@ def test_control_rate_10hz_flies_like_60hz():
     assert slow != fast  # two genuinely different controllers
 
 
+@pytest.mark.parametrize(
+    ("alt_m", "speed_mps"), [(100.0, 150.0), (100.0, 300.0), (10000.0, 150.0), (10000.0, 300.0)]
+)
+def test_envelope_corners_trim_and_turn(alt_m, speed_mps):
+    spec = airframe_spec("f16")
+    assert (spec.min_alt_m, spec.max_alt_m) == (100.0, 10000.0)
+    assert (spec.min_speed_mps, spec.max_speed_mps) == (150.0, 300.0)
+    aircraft = make_f16(alt_m=alt_m, speed_mps=speed_mps, min_agl_m=20.0)
+    states = fly_for(aircraft, AutopilotCommand(math.pi / 2, alt_m, speed_mps), 20.0)
+    assert max(abs(s.roll_rad) for s in states) < spec.max_bank_rad + BANK_MARGIN_RAD
+    assert max(abs(s.z_m - alt_m) for s in states) < 20.0  # m (measured <= 18 m)
+    assert max(abs(s.speed_mps - speed_mps) for s in states) < 10.0
+    assert states[-1].yaw_rad > math.radians(30.0)  # well into the turn
+
+
 def test_identical_flights_give_identical_states():
     def flight():
         aircraft = make_f16()
@@ -282,6 +298,20 @@ def test_nan_state_raises_at_once():
     with pytest.raises(FlightDiverged) as info:
         aircraft.fly(AutopilotCommand(0.0, 5000.0, 250.0), 0.1)
     assert info.value.reason.startswith("NaN")
+
+
+def test_extreme_states_are_classified():
+    aircraft = make_f16()
+    s = aircraft.state()
+    with pytest.raises(FlightDiverged, match=r"extreme state .*stall"):
+        aircraft._check(dataclasses.replace(s, speed_mps=60.0))
+    with pytest.raises(FlightDiverged, match=r"extreme state .*speed 1500 m/s"):
+        aircraft._check(dataclasses.replace(s, speed_mps=1500.0))
+    with pytest.raises(FlightDiverged, match="NaN"):
+        aircraft._check(dataclasses.replace(s, vz_mps=math.inf))
+    with pytest.raises(FlightDiverged, match="ground contact"):
+        aircraft._check(dataclasses.replace(s, alt_agl_m=-1.0))
+    aircraft._check(s)  # the trimmed state itself is fine
 
 
 def test_untrimmable_initial_condition_raises_trim_failed():
