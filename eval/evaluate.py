@@ -437,18 +437,20 @@ def compare_runs(
     dirs = [Path(p) for p in run_dirs]
     if not dirs:
         raise MrtgnError("no run folders given", field="RUN_DIR")
-    for d in dirs:  # fail before any work on a bad folder
-        if not (d / "checkpoints" / "best.pt").is_file():
-            raise MrtgnError("no checkpoint (checkpoints/best.pt missing): train the run first", path=d,
-                             field="checkpoints/best.pt")
     labels = run_labels(dirs)
     if out_dir is not None:
         cmp_dir = Path(out_dir)
         run_out = {lab: cmp_dir / lab.replace("/", "_") for lab in labels}
     else:
-        parent = Path(*_common_parts([d.resolve() for d in dirs]))
-        cmp_dir = parent / "comparison" / target.name
+        common = _common_parts([d.resolve() for d in dirs])
+        if len(common) <= 1:  # only the filesystem root in common: no sensible default
+            raise MrtgnError("the run folders share no parent folder: pass --out for the comparison", field="out")
+        cmp_dir = Path(*common) / "comparison" / target.name
         run_out = {lab: default_out_dir(d, target) for lab, d in zip(labels, dirs)}
+    for d in dirs:  # fail before any work on a bad folder
+        if not (d / "checkpoints" / "best.pt").is_file():
+            raise MrtgnError("no checkpoint (checkpoints/best.pt missing): train the run first", path=d,
+                             field="checkpoints/best.pt")
     results = {}
     for lab, d in zip(labels, dirs):
         results[lab] = evaluate_run(d, graph_dir, split=split, observe=observe, out_dir=run_out[lab], progress=progress)
@@ -472,13 +474,13 @@ def compare_runs(
 
 
 def _common_parts(paths: Sequence[Path]) -> tuple[str, ...]:
-    parts = [p.parent.parts for p in paths]
+    """Path parts of the deepest folder containing every path's parent."""
     common: list[str] = []
-    for items in zip(*parts):
+    for items in zip(*(p.parent.parts for p in paths)):
         if len(set(items)) != 1:
             break
         common.append(items[0])
-    return tuple(common) or ("/",)
+    return tuple(common)
 
 
 def validation_curve(run_dir: str | Path, column: str = "val/ip_accuracy") -> tuple[list[float], list[float]]:

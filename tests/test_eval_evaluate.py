@@ -142,7 +142,9 @@ def test_model_without_team_head_has_null_ta(graphs, scripted):
     assert m["ip_accuracy"] == 1.0
 
 
-def test_resume_reuses_cached_predictions(graphs, scripted, tmp_path):
+def test_resume_reuses_cached_predictions(graphs, scripted, tmp_path, monkeypatch):
+    # the cache key holds the code version: pin it, other commits may land while this test runs
+    monkeypatch.setattr(ev, "code_version", lambda: "pinned")
     run = scripted("res", "oracle")
     first = ev.evaluate_run(run, graphs, split="all", out_dir=tmp_path / "o")
     fake = scripted.runs[str(run)]
@@ -177,6 +179,8 @@ def test_default_comparison_folder_and_labels(tmp_path):
     dirs = [tmp_path / "x" / "seed-0", tmp_path / "y" / "seed-0", tmp_path / "y" / "other"]
     assert ev.run_labels(dirs) == ["x/seed-0", "y/seed-0", "other"]
     assert Path(*ev._common_parts(dirs)) == tmp_path
+    with pytest.raises(MrtgnError, match="--out"):
+        ev.compare_runs([Path("/a/r1"), Path("/b/r2")], tmp_path)  # nothing in common but "/"
 
 
 # --- bad input ---------------------------------------------------------------------------------
