@@ -93,9 +93,10 @@ def main(argv: list[str] | None = None) -> None:
 
     steps = args.aircraft * int(round(args.seconds * args.physics_hz))
     bare_times, flown_times = [], []
+    run_args = (args.aircraft, args.seconds, args.physics_hz, args.control_hz)
     for _ in range(args.repeats):
-        bare_times.append(time_bare(args.aircraft, args.seconds, args.physics_hz, args.control_hz))
-        flown_times.append(time_flown(args.aircraft, args.seconds, args.physics_hz, args.control_hz))
+        bare_times.append(time_bare(*run_args))
+        flown_times.append(time_flown(*run_args))
     bare, flown = min(bare_times), min(flown_times)
     print(
         f"{args.aircraft} f16, {args.seconds:g} s at {args.physics_hz:g} Hz physics / "

@@ -264,7 +264,8 @@ class Aircraft:
                 f"{self._stall_speed_mps:.0f} m/s (stall)"
             )
         # weight on wheels is only possible within gear height of the ground
-        if s.alt_agl_m <= 0.0 or (s.alt_agl_m < GEAR_CHECK_AGL_M and n.wow.get_double_value() > 0.5):
+        on_ground = s.alt_agl_m < GEAR_CHECK_AGL_M and n.wow.get_double_value() > 0.5
+        if s.alt_agl_m <= 0.0 or on_ground:
             raise FlightDiverged(f"ground contact at t={s.time_s:.2f} s")
         if s.alt_agl_m < self.min_agl_m:
             raise FlightDiverged(

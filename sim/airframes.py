@@ -62,24 +62,6 @@ class AirframeSpec:
     max_load_factor_g: float
     gains: AutopilotGains
 
-    def check_speed(self, speed_mps: float, *, path=None, field: str | None = None) -> None:
-        if not self.min_speed_mps <= speed_mps <= self.max_speed_mps:
-            raise MrtgnError(
-                f"speed {speed_mps:g} m/s outside the {self.name} envelope "
-                f"[{self.min_speed_mps:g}, {self.max_speed_mps:g}] m/s",
-                path=path,
-                field=field,
-            )
-
-    def check_alt(self, alt_m: float, *, path=None, field: str | None = None) -> None:
-        if not self.min_alt_m <= alt_m <= self.max_alt_m:
-            raise MrtgnError(
-                f"altitude {alt_m:g} m outside the {self.name} envelope "
-                f"[{self.min_alt_m:g}, {self.max_alt_m:g}] m",
-                path=path,
-                field=field,
-            )
-
 
 F16_GAINS = AutopilotGains(
     heading_to_turn_rate_per_s=0.6,

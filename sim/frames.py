@@ -144,7 +144,3 @@ def wrap_pi(angle_rad):
     wrapped = math.remainder(angle_rad, 2.0 * math.pi)  # in [-pi, pi]
     return math.pi if wrapped <= -math.pi else wrapped
 
-
-def heading_from_velocity(vx_mps: float, vy_mps: float) -> float:
-    """True heading (clockwise from north) of an ENU horizontal velocity."""
-    return math.atan2(vx_mps, vy_mps)

@@ -258,13 +258,16 @@ def _orbit(goal: Orbit, own: AircraftState, others, config: GuidanceConfig) -> A
 
 
 def _weave(goal: Weave, own: AircraftState, others, config) -> AutopilotCommand:
-    offset = goal.amplitude_rad * math.sin(2.0 * math.pi * own.time_s / goal.period_s + goal.phase_rad)
+    phase = 2.0 * math.pi * own.time_s / goal.period_s + goal.phase_rad
+    offset = goal.amplitude_rad * math.sin(phase)
     return AutopilotCommand(
         heading_rad=wrap_pi(goal.heading_rad + offset), alt_m=goal.alt_m, speed_mps=goal.speed_mps
     )
 
 
-GuidanceLaw = Callable[[Goal, AircraftState, Mapping[int, AircraftState], GuidanceConfig], AutopilotCommand]
+GuidanceLaw = Callable[
+    [Goal, AircraftState, Mapping[int, AircraftState], GuidanceConfig], AutopilotCommand
+]
 
 GUIDANCE_LAWS: dict[type, GuidanceLaw] = {
     FlyTo: _fly_to,

@@ -105,16 +105,11 @@ def test_untuned_airframe_is_refused_naming_it():
     assert info.value.field == "airframe"
     assert set(AIRFRAMES) == {"f16"}
     assert airframe_spec("f16").name == "f16"
-
-
-def test_envelope_checks_name_the_field():
-    spec = airframe_spec("f16")
-    spec.check_speed(250.0)
-    with pytest.raises(MrtgnError, match="speed 50 m/s outside the f16 envelope") as info:
-        spec.check_speed(50.0, path="s.toml", field="aircraft[0].speed_mps")
-    assert str(info.value).startswith("s.toml: aircraft[0].speed_mps: ")
-    with pytest.raises(MrtgnError, match="altitude"):
-        spec.check_alt(20000.0)
+    with pytest.raises(MrtgnError) as info:
+        airframe_spec("T38", path="s.toml", field="teams[0].aircraft[1].airframe")
+    assert str(info.value) == (
+        "s.toml: teams[0].aircraft[1].airframe: airframe 'T38' has no tuned gain table; known: f16"
+    )
 
 
 # --------------------------------------------------------------------------- autopilot laws
@@ -154,7 +149,8 @@ def test_autopilot_hand_computed_commands():
     assert out.aileron_norm == pytest.approx(g.roll_rate_to_aileron_norm * 2.0 * bank)
     # level turn at 60 deg bank: n = 2, q = g/V (n - cos(phi)) = 9.80665/250 * 1.5
     pilot.reset(trim_throttle_norm=0.43)
-    out = pilot.update(level_state(roll_rad=math.radians(60.0)), AutopilotCommand(0.0, 5000.0, 250.0), 0.1)  # fmt: skip
+    banked = level_state(roll_rad=math.radians(60.0))
+    out = pilot.update(banked, AutopilotCommand(0.0, 5000.0, 250.0), 0.1)
     assert out.elevator_norm == pytest.approx(-6.2 * 9.80665 / 250.0 * 1.5)
     # turn coordination rudder: -k g sin(phi) / V
     assert out.rudder_norm == pytest.approx(-20.0 * 9.80665 * math.sin(math.radians(60)) / 250.0)
