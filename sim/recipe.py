@@ -181,6 +181,8 @@ def _validate_recipe(r: Recipe, path: str | Path) -> None:
     def bad(field_name: str, message: str) -> MrtgnError:
         return MrtgnError(message, path=path, field=f"recipe.{field_name}")
 
+    if r.seed < 0:
+        raise bad("seed", f"must be >= 0, got {r.seed}")
     if r.count < 1:
         raise bad("count", f"must be >= 1, got {r.count}")
     if r.duration_s <= 0:
@@ -223,6 +225,8 @@ def load_spec(path: str | Path, *, count: int | None = None, seed: int | None = 
     """
     if count is not None and count < 1:
         raise MrtgnError(f"must be >= 1, got {count}", field="--count")
+    if seed is not None and seed < 0:
+        raise MrtgnError(f"must be >= 0, got {seed}", field="--seed")
     doc = read_toml(path)
     if is_recipe(doc):
         recipe = recipe_from_dict(doc, path)

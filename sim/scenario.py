@@ -470,6 +470,8 @@ def validate(s: Scenario, path: str | Path) -> None:
 
     if not s.id or any(c in s.id for c in '/\\:*?"<>| '):
         raise bad("scenario.id", f"must be a non-empty name usable as a file name, got {s.id!r}")
+    if s.seed < 0:
+        raise bad("scenario.seed", f"must be >= 0, got {s.seed}")
     if s.duration_s <= 0:
         raise bad("scenario.duration_s", f"must be positive, got {s.duration_s}")
     if s.min_agl_m < 0:
@@ -509,6 +511,8 @@ def validate(s: Scenario, path: str | Path) -> None:
         where = f"teams[{i}]"
         if team.id in team_ids:
             raise bad(f"{where}.id", f"duplicate team id {team.id}")
+        if team.id < 0:
+            raise bad(f"{where}.id", f"must be >= 0, got {team.id}")
         team_ids.add(team.id)
         _validate_team_target(s, team, where, bad)
         _validate_params(team, where, bad)

@@ -54,9 +54,10 @@ class RunOutcome:
     events: pa.Table | None = None
 
 
-def attempt_seed(scenario: Scenario, attempt: int) -> np.random.SeedSequence:
-    """Sub-seed of one attempt: a pure function of (scenario seed, attempt)."""
-    return np.random.SeedSequence([scenario.seed, attempt])
+def attempt_rng(scenario: Scenario, attempt: int, *ids: int) -> np.random.Generator:
+    """Generator of one attempt for one team (or aircraft): a pure function of (scenario seed,
+    attempt, ids), so a team's randomness does not depend on which other teams exist."""
+    return np.random.default_rng(np.random.SeedSequence([scenario.seed, attempt, *ids]))
 
 
 def run_scenario(scenario: Scenario, *, spec_hash: str = "") -> RunOutcome:
@@ -94,7 +95,6 @@ class World:
 
     def __init__(self, scenario: Scenario, attempt: int = 0):
         self.scenario = scenario
-        rng = np.random.default_rng(attempt_seed(scenario, attempt))
         self.jitter = attempt > 0
         rates = scenario.rates
         self.dt_s = 1.0 / rates.control_hz
@@ -111,14 +111,14 @@ class World:
         self.spawn_tick: dict[int, int] = {}
         self.exit_tick: dict[int, int] = {}
         for team in scenario.teams:
-            # one generator per team, drawn in team order: independent of the worker count
-            team_rng = np.random.default_rng(rng.integers(0, 2**63))
             target = self.targets.get(team.target) if team.target is not None else None
-            mission = MISSIONS[team.mission](team, target, team_rng)
+            mission = MISSIONS[team.mission](team, target, attempt_rng(scenario, attempt, team.id))
             self.missions[team.id] = mission
             for ac in team.aircraft:
                 self.team_of[ac.id] = team
-                self.spec_of[ac.id] = self._jittered(ac, rng) if self.jitter else ac
+                self.spec_of[ac.id] = (
+                    self._jittered(ac, attempt_rng(scenario, attempt, team.id, ac.id)) if self.jitter else ac
+                )
                 self.mission_of[ac.id] = mission
                 self.spawn_tick[ac.id] = int(round(ac.spawn_s * rates.control_hz))
                 self.exit_tick[ac.id] = (
