@@ -132,6 +132,7 @@ def test_recon_detects_within_sensor_range_and_spreads_slots(scenario):
 
     cx = sum(s.x_m for s in near.values()) / len(near)
     cy = sum(s.y_m for s in near.values()) / len(near)
+    tx, ty = target.position(0.1)  # the target moved since t = 0
     base = bearing_rad(tx, ty, cx, cy)
     rel = sorted(wrap_pi(a - base) for a in m.slot_angle.values())
     step = math.radians(p.slot_arc_deg) / (len(ids) - 1)
