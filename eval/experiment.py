@@ -334,6 +334,7 @@ class Job:
     params: Mapping[str, Any]
     depends: tuple[str, ...] = ()
     hash: str = ""
+    resume_key: str = ""  # hash of what partial output may be continued under (see JobKind)
 
 
 @dataclass(frozen=True)
@@ -398,8 +399,12 @@ def plan_variants(spec: ExperimentSpec) -> tuple[Variant, ...]:
 
 
 def _with_hash(job: Job, hashes: Mapping[str, str]) -> Job:
-    h = spec_hash({"kind": job.kind, "params": job.params, "depends": [hashes[d] for d in job.depends]})
-    return dataclasses.replace(job, hash=h)
+    """The job's hash (parameters + the hashes of the jobs it depends on) and its resume key:
+    the same hash with the parameters its kind can change while continuing left out."""
+    depends = [hashes[d] for d in job.depends]
+    h = spec_hash({"kind": job.kind, "params": job.params, "depends": depends})
+    kept = JOB_KINDS[job.kind].resume_params(job.params)
+    return dataclasses.replace(job, hash=h, resume_key=spec_hash({"kind": job.kind, "params": kept, "depends": depends}))
 
 
 GRAPH_FOLDER_FILES = ("manifest.json", "splits.json", "normalization.json")
@@ -421,10 +426,12 @@ def plan_study(spec: ExperimentSpec) -> StudyPlan:
     data_dep: tuple[str, ...] = ()
     if spec.data.recipe is not None:
         d = spec.data
+        # workers are not parameters: they change the wall time, not the result
         jobs.append(Job("data/simulate", "simulate", "data/raw",
-                        {"recipe": str(d.recipe), "count": d.count, "seed": d.sim_seed, "workers": d.workers}))
-        jobs.append(Job("data/graphs", "build-graphs", "data/graphs",
-                        {"split_seed": d.split_seed, "workers": d.workers}, depends=("data/simulate",)))
+                        {"recipe": str(d.recipe), "recipe_hash": file_hash(d.recipe) if d.recipe.is_file() else None,
+                         "count": d.count, "seed": d.sim_seed}))
+        jobs.append(Job("data/graphs", "build-graphs", "data/graphs", {"split_seed": d.split_seed},
+                        depends=("data/simulate",)))
         data_dep = ("data/graphs",)
         graph_dir = Path("data/graphs")
     else:
@@ -467,7 +474,7 @@ class Journal:
     """``journal.json``: job id -> {hash, status, outputs, started, finished, wall_s}.
 
     A job is recorded ``started`` before it runs (so a resumable kind knows the folder holds its
-    own partial work) and ``done`` after every output file exists. The file is rewritten
+    own partial work, by the resume key) and ``done`` after every output file exists. The file is rewritten
     atomically after each change: a kill never leaves it half-written.
     """
 
@@ -492,13 +499,15 @@ class Journal:
         folder = self.study_dir / job.folder
         return all((folder / name).is_file() for name in entry.get("outputs", ()))
 
-    def started_here(self, job: Job) -> bool:
-        """The job's folder holds partial work of this very job (same hash)."""
+    def may_continue(self, job: Job) -> bool:
+        """The job's folder holds work this job may continue: recorded (started or done) under
+        the same resume key (e.g. a training killed mid-way, or one asked for more epochs)."""
         entry = self.entries.get(job.job_id)
-        return bool(entry) and entry.get("status") == "started" and entry.get("hash") == job.hash
+        return bool(entry) and entry.get("resume_key") == job.resume_key
 
     def mark_started(self, job: Job) -> None:
-        self.entries[job.job_id] = {"hash": job.hash, "status": "started", "started": _now()}
+        self.entries[job.job_id] = {"hash": job.hash, "resume_key": job.resume_key, "status": "started",
+                                    "started": _now()}
         self._save()
 
     def mark_done(self, job: Job, outputs: Sequence[str], wall_s: float) -> None:
@@ -521,7 +530,7 @@ class JobContext:
     study_dir: Path
     plan: StudyPlan
     progress: Progress  # the job's own progress (the study's bar reports over jobs)
-    resume: bool  # the folder holds this job's own partial work (journal says "started")
+    resume: bool  # continue the partial output in the job's folder (see JobKind.can_continue)
 
     def folder(self, job: Job) -> Path:
         return self.study_dir / job.folder
@@ -530,15 +539,28 @@ class JobContext:
         return self.plan.graph_dir if self.plan.graph_dir.is_absolute() else self.study_dir / self.plan.graph_dir
 
 
-JobKind = Callable[[Job, JobContext], Sequence[str]]
+@dataclass(frozen=True)
+class JobKind:
+    """How to run one kind of job.
+
+    ``run`` calls one library function of another stage and returns the files (relative to the
+    job's folder) that prove it finished. ``can_continue(job, folder)`` says whether partial
+    output left in the folder by an interrupted run of the same resume key can be continued
+    (else the folder is cleared first); ``resume_params`` drops the parameters that continuing
+    may change (a training may be continued to more epochs).
+    """
+
+    run: Callable[[Job, JobContext], Sequence[str]]
+    can_continue: Callable[[Job, Path], bool] = lambda job, folder: False
+    resume_params: Callable[[Mapping[str, Any]], Mapping[str, Any]] = lambda params: params
 
 
 def _kind_simulate(job: Job, ctx: JobContext) -> Sequence[str]:
     from mrtgn.sim import simulate
 
     p = job.params
-    simulate(Path(p["recipe"]), ctx.folder(job), count=p["count"], seed=p["seed"], workers=p["workers"],
-             progress=ctx.progress)
+    simulate(Path(p["recipe"]), ctx.folder(job), count=p["count"], seed=p["seed"],
+             workers=ctx.plan.spec.data.workers, progress=ctx.progress)
     return ("manifest.json",)
 
 
@@ -549,7 +571,8 @@ def _kind_build_graphs(job: Job, ctx: JobContext) -> Sequence[str]:
     p = job.params
     raw_dir = ctx.study_dir / ctx.plan.job(job.depends[0]).folder
     splits = SplitConfig() if p["split_seed"] is None else SplitConfig(seed=p["split_seed"])
-    build_graphs(raw_dir, ctx.folder(job), BuildConfig(workers=p["workers"], splits=splits), progress=ctx.progress)
+    build_graphs(raw_dir, ctx.folder(job), BuildConfig(workers=ctx.plan.spec.data.workers, splits=splits),
+                 progress=ctx.progress)
     return GRAPH_FOLDER_FILES
 
 
@@ -574,15 +597,33 @@ def _kind_evaluate(job: Job, ctx: JobContext) -> Sequence[str]:
     return ("metrics.json",)
 
 
+def _always(job: Job, folder: Path) -> bool:
+    return True  # simulate / build-graphs skip what their manifest lists as done
+
+
+def _train_can_continue(job: Job, folder: Path) -> bool:
+    """A run folder whose metadata was written and that has not trained past the epochs asked
+    for (``train(resume=True)`` continues from ``checkpoints/last.pt``)."""
+    from mrtgn.model.runfolder import read_metrics_csv
+
+    if not ((folder / "run.json").is_file() and (folder / "config.toml").is_file()):
+        return False
+    done = len(read_metrics_csv(folder / "metrics.csv")) if (folder / "metrics.csv").is_file() else 0
+    return done <= job.params["train_config"].get("epochs", _train_config_class()().epochs)
+
+
+def _train_resume_params(params: Mapping[str, Any]) -> Mapping[str, Any]:
+    train_config = {k: v for k, v in params["train_config"].items() if k != "epochs"}
+    return {**params, "train_config": train_config}
+
+
 JOB_KINDS: dict[str, JobKind] = {
-    "simulate": _kind_simulate,
-    "build-graphs": _kind_build_graphs,
-    "train": _kind_train,
-    "evaluate": _kind_evaluate,
+    "simulate": JobKind(_kind_simulate, can_continue=_always),
+    "build-graphs": JobKind(_kind_build_graphs, can_continue=_always),
+    "train": JobKind(_kind_train, can_continue=_train_can_continue, resume_params=_train_resume_params),
+    "evaluate": JobKind(_kind_evaluate),
 }
-RESUMABLE_KINDS = frozenset({"simulate", "build-graphs", "train"})
-"""Kinds whose library function continues its own partial output (manifest / last checkpoint);
-other kinds restart from an empty folder."""
+"""Job kinds by name; an evaluation always restarts from an empty folder (it is short)."""
 
 
 # ----------------------------------------------------------------------------------------------
@@ -626,14 +667,15 @@ def run_study(spec: ExperimentSpec, study_dir: str | Path, *, command: str = "",
             skipped.append(job.job_id)
             progress.advance(1, job=job.job_id, status="done earlier")
             continue
-        resume = job.kind in RESUMABLE_KINDS and journal.started_here(job)
+        kind = JOB_KINDS[job.kind]
+        folder = study_dir / job.folder
+        resume = journal.may_continue(job) and folder.is_dir() and kind.can_continue(job, folder)
         if not resume:
-            _clear(study_dir / job.folder, study_dir)
+            _clear(folder, study_dir)
         journal.mark_started(job)
-        progress.log(f"{'resuming' if resume else 'running'} {job.job_id}")
+        progress.log(f"{'continuing' if resume else 'running'} {job.job_id}")
         t0 = time.perf_counter()
-        ctx = JobContext(study_dir, plan, job_progress, resume)
-        outputs = JOB_KINDS[job.kind](job, ctx)
+        outputs = kind.run(job, JobContext(study_dir, plan, job_progress, resume))
         missing = [name for name in outputs if not (study_dir / job.folder / name).is_file()]
         if missing:
             raise MrtgnError(f"job {job.job_id} finished without writing {', '.join(missing)}",

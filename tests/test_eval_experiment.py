@@ -4,6 +4,7 @@ interrupted run, and REPORT.md's mean +- std cells against values worked out by 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import re
 from pathlib import Path
@@ -221,25 +222,26 @@ def test_resume_after_interrupted_study(toy_graphs, toy_study, tmp_path, monkeyp
     with exactly the rows of an uninterrupted study (training is deterministic on CPU)."""
     calls: list[str] = []
     real = dict(ex.JOB_KINDS)
+    failing = [True]
 
     def counting(kind):
         def run(job, ctx):
             calls.append(job.job_id)
-            if job.job_id == "eval/mr-tgn/seed-0/test-full" and kind == "evaluate" and failing[0]:
+            if job.job_id == "eval/mr-tgn/seed-0/test-full" and failing[0]:
                 raise RuntimeError("killed")
-            return real[kind](job, ctx)
+            return real[kind].run(job, ctx)
         return run
 
-    failing = [True]
     for kind in ("train", "evaluate"):
-        monkeypatch.setitem(ex.JOB_KINDS, kind, counting(kind))
-    spec = ex.load_spec(write_spec(tmp_path, TOY_SPEC.format(graphs=toy_graphs)))
+        monkeypatch.setitem(ex.JOB_KINDS, kind, dataclasses.replace(real[kind], run=counting(kind)))
+    # the toy study's tgn and mr-tgn runs, under one protocol (same training jobs, same hashes)
+    text = TOY_SPEC.format(graphs=toy_graphs).replace("k_sweep = [4, 8]", "k_sweep = [8]")
+    spec = ex.load_spec(write_spec(tmp_path, text.replace('["full", "from-phase-2"]', '["full"]')))
     out = tmp_path / "out"
     with pytest.raises(RuntimeError, match="killed"):
         ex.run_study(spec, out)
-    first = list(calls)
-    assert first[:3] == ["train/tgn/seed-0", "train/mr-tgn/seed-0", "train/mr-tgn-k4/seed-0"]
-    assert first[-1] == "eval/mr-tgn/seed-0/test-full"
+    assert calls == ["train/tgn/seed-0", "train/mr-tgn/seed-0", "eval/tgn/seed-0/test-full",
+                     "eval/mr-tgn/seed-0/test-full"]
     assert not (out / "runs/mr-tgn/seed-0/eval/test-full/metrics.json").exists()
     done_eval = out / "runs/tgn/seed-0/eval/test-full/metrics.json"
     stamp = done_eval.stat().st_mtime_ns
@@ -247,20 +249,27 @@ def test_resume_after_interrupted_study(toy_graphs, toy_study, tmp_path, monkeyp
     failing[0] = False
     calls.clear()
     result = ex.run_study(spec, out)
-    assert calls == [j for j in result.ran]
-    assert not any(c.startswith("train/") for c in calls)  # no training redone
-    assert calls[0] == "eval/mr-tgn/seed-0/test-full" and len(calls) == 4
-    assert done_eval.stat().st_mtime_ns == stamp
-    resumed = read_results(out)
+    assert calls == list(result.ran) == ["eval/mr-tgn/seed-0/test-full"]  # no training redone
+    assert len(result.skipped) == 3 and done_eval.stat().st_mtime_ns == stamp
     _, full_out, _ = toy_study
-    assert resumed == read_results(full_out)  # same rows, none duplicated or lost
+    expected = [r for r in read_results(full_out) if r["observe"] == "full" and r["variant"] != "mr-tgn-k4"]
+    assert read_results(out) == expected  # same rows as the uninterrupted study, none duplicated
 
     # a job whose output went missing counts as not done and is redone, alone
-    (out / "runs/mr-tgn-k4/seed-0/eval/test-from-phase-2/metrics.json").unlink()
+    done_eval.unlink()
     calls.clear()
     ex.run_study(spec, out)
-    assert calls == ["eval/mr-tgn-k4/seed-0/test-from-phase-2"]
-    assert len(read_results(out)) == 6
+    assert calls == ["eval/tgn/seed-0/test-full"] and read_results(out) == expected
+
+    # more epochs: every training continues from its last checkpoint, every evaluation reruns
+    before = (out / "runs/tgn/seed-0/metrics.csv").read_text().splitlines()
+    calls.clear()
+    ex.run_study(spec.with_train_overrides(epochs=2), out)
+    assert len(calls) == 4
+    after = (out / "runs/tgn/seed-0/metrics.csv").read_text().splitlines()
+    assert len(after) == 3 and after[:2] == before  # header + epoch 1 kept, epoch 2 added
+    assert "resume after epoch 1" in (out / "runs/tgn/seed-0/train.log").read_text()
+    assert "2 for every run (configured 2)" in (out / "REPORT.md").read_text()
 
 
 # --- REPORT.md from fake metrics ----------------------------------------------------------------
