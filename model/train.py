@@ -64,12 +64,18 @@ class TrainConfig:
     """Validation figure (higher is better) that selects ``checkpoints/best.pt``."""
     device: str = "cpu"
     """torch device; results are bit-reproducible on CPU."""
+    num_threads: int = 0
+    """torch intra-op threads while training (0 keeps torch's default, one per core). The models
+    run many small per-sample ops, which are faster on 1 thread when cores are shared; results
+    may differ in the last bits between thread counts, so it is part of the resolved config."""
 
     def __post_init__(self) -> None:
         for name in ("epochs", "batch_size"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise MrtgnError(f"must be a positive integer, got {value!r}", field=name)
+        if isinstance(self.num_threads, bool) or not isinstance(self.num_threads, int) or self.num_threads < 0:
+            raise MrtgnError(f"must be an integer >= 0, got {self.num_threads!r}", field="num_threads")
         if not self.lr > 0.0:
             raise MrtgnError(f"must be > 0, got {self.lr!r}", field="lr")
         if not self.grad_clip_norm >= 0.0:
@@ -120,6 +126,17 @@ def train(
     same model and configuration (``epochs`` may be raised) and continues from
     ``checkpoints/last.pt`` (or from scratch when the run was killed in its first epoch).
     """
+    threads = torch.get_num_threads()
+    if train_config.num_threads:
+        torch.set_num_threads(train_config.num_threads)
+    try:
+        return _train(graph_dir, out_dir, model_name, model_config, train_config, resume, progress)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _train(graph_dir: str | Path, out_dir: str | Path, model_name: str, model_config: ModelConfig,
+           train_config: TrainConfig, resume: bool, progress: Progress) -> TrainResult:
     paths = RunPaths(Path(out_dir))
     data = load_training_data(graph_dir, train_config.observe)
     device = torch.device(train_config.device)
