@@ -11,7 +11,9 @@ Measured in the same run, each the best of ``--repeats`` (the machine is shared)
   here; its output is checked against the library's;
 - features: the library's :func:`mrtgn.dataset.features.scenario_features` on the same arrays;
 - build: the whole ``build_graphs`` job (read + validate parquet, features, atomic ``.npz``
-  writes, manifest, splits, normalisation) with ``--workers`` processes.
+  writes, manifest, splits, normalisation) with ``--workers`` processes;
+- for the model stage: ``load_graphs`` of the result and one ``WindowLoader`` epoch over the
+  training split (window 20, batch 13), normalisation and masking included.
 
 Figures of merit: features / reference (implementation overhead, 1.0 = none) and the wall time
 of the whole build (goal: the default dataset in under 15 s on 2 cores).
@@ -31,6 +33,8 @@ import numpy as np
 
 from mrtgn.dataset.build import BuildConfig, build_graphs
 from mrtgn.dataset.features import scenario_features
+from mrtgn.dataset.folder import load_graphs
+from mrtgn.dataset.loader import WindowLoader
 from mrtgn.dataset.raw import DenseScenario, read_mrtgn_parquet
 from mrtgn.dataset.synthetic import INTENT_MOTION, toy_raw_scenario, write_raw_parquet
 
@@ -129,12 +133,21 @@ def main() -> None:
         t_build = best_of(args.repeats, build)
         size_gb = sum(p.stat().st_size for p in out.glob("*.npz")) / 1e9
 
+        start = time.perf_counter()
+        dataset = load_graphs(out)
+        t_load = time.perf_counter() - start
+        loader = WindowLoader(dataset.split("train"), dataset.normalization, window=20, batch_size=13)
+        n_batches = len(loader)
+        t_epoch = best_of(args.repeats, lambda: sum(1 for _ in loader))
+
     print(f"graphs benchmark: {source}: {len(dense)} scenarios, {edges / 1e6:.2f} M directed edges")
     print(f"  reference numpy features (1 core) {t_ref:7.2f} s  {edges / t_ref / 1e6:7.2f} M edges/s")
     print(f"  library features         (1 core) {t_lib:7.2f} s  {edges / t_lib / 1e6:7.2f} M edges/s"
           f"  ratio library/reference {t_ref / t_lib:.2f}")
     print(f"  build_graphs ({args.workers} workers, end to end) {t_build:7.2f} s  {edges / t_build / 1e6:7.2f} M edges/s"
           f"  ratio build/reference {t_ref / t_build:.2f}  ({size_gb:.2f} GB of .npz)")
+    print(f"  load_graphs {t_load:.2f} s (memory-mapped); WindowLoader epoch over the train split "
+          f"(window 20, batch 13): {n_batches} batches in {t_epoch:.2f} s")
     print(f"  goal: whole dataset in < 15 s on 2 cores: {'met' if t_build < 15.0 else 'NOT met'}")
 
 

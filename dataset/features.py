@@ -60,6 +60,9 @@ HEADING_MIN_SPEED_MPS = 1e-3
 FEATURE_DTYPE = np.float32
 """Stored feature dtype; every formula is evaluated in float64 first."""
 
+EDGE_CHUNK_SAMPLES = 64
+"""Samples per block when computing a scenario's edges (keeps the N^2 temporaries in cache)."""
+
 
 def wrap_angle(angle: np.ndarray) -> np.ndarray:
     """Wrap radians to (-pi, pi]: ``pi - ((pi - a) mod 2 pi)`` (so +pi stays +pi, -pi -> +pi)."""
@@ -105,27 +108,29 @@ def assemble_nodes(position, velocity, speed, heading, turn_rate, acceleration) 
     )
 
 
-def edge_features(nodes: np.ndarray, active: np.ndarray) -> np.ndarray:
+def edge_features(nodes: np.ndarray, active: np.ndarray, dtype: np.dtype = np.float64) -> np.ndarray:
     """Edge features ``(..., N, N, 11)`` from node features ``(..., N, 10)`` and ``active (..., N)``.
 
     Edge i -> j sits at ``[..., i, j]`` and describes j relative to i; zero on the diagonal and
-    wherever either end is inactive.
+    wherever either end is inactive. Evaluated in float64 and written into an array of ``dtype``
+    (each component straight into its slot, to keep the memory traffic of the N^2 arrays low).
     """
     nodes = nodes.astype(np.float64, copy=False)
+    n = active.shape[-1]
+    out = np.empty(nodes.shape[:-1] + (n, EDGE_DIM), dtype=dtype)
     pos, vel = nodes[..., 0:3], nodes[..., 3:6]
-    speed, heading = nodes[..., 6], nodes[..., 7]
     dp = pos[..., None, :, :] - pos[..., :, None, :]  # (..., N, N, 3): p_j - p_i at [i, j]
     dv = vel[..., None, :, :] - vel[..., :, None, :]  # (..., N, N, 3)
-    dist = np.sqrt(np.sum(dp * dp, axis=-1))  # (..., N, N)
-    closing = -np.sum(dp * dv, axis=-1) / np.where(dist > 0.0, dist, 1.0)
-    closing = np.where(dist > 0.0, closing, 0.0)
-    ds = speed[..., None, :] - speed[..., :, None]
-    dheading = wrap_angle(heading[..., None, :] - heading[..., :, None])
-    out = np.concatenate(
-        [dist[..., None], dp, dv, ds[..., None], dp[..., 2:3], dheading[..., None], closing[..., None]],
-        axis=-1,
-    )
-    n = active.shape[-1]
+    dist = np.sqrt(np.einsum("...k,...k->...", dp, dp))  # (..., N, N)
+    radial = np.einsum("...k,...k->...", dp, dv)  # (p_j - p_i).(v_j - v_i)
+    closing = np.divide(-radial, dist, out=np.zeros_like(dist), where=dist > 0.0)
+    out[..., 0] = dist
+    out[..., 1:4] = dp
+    out[..., 4:7] = dv
+    out[..., 7] = nodes[..., None, :, 6] - nodes[..., :, None, 6]
+    out[..., 8] = dp[..., 2]
+    out[..., 9] = wrap_angle(nodes[..., None, :, 7] - nodes[..., :, None, 7])
+    out[..., 10] = closing
     mask = active[..., :, None] & active[..., None, :] & ~np.eye(n, dtype=bool)
     out *= mask[..., None]
     return out
@@ -186,8 +191,12 @@ def scenario_features(
     nodes, first = node_features(time_s, position, velocity, active, yaw)
     if node_override is not None:
         nodes[..., 6:10] = np.where(active[..., None], node_override, 0.0)
-    edges = edge_features(nodes, active)
-    return ScenarioFeatures(nodes.astype(FEATURE_DTYPE), edges.astype(FEATURE_DTYPE), first)
+    t_count, n = active.shape
+    edges = np.empty((t_count, n, n, EDGE_DIM), dtype=FEATURE_DTYPE)
+    for t0 in range(0, t_count, EDGE_CHUNK_SAMPLES):  # cache-sized blocks: ~2x faster than at once
+        t1 = t0 + EDGE_CHUNK_SAMPLES
+        edges[t0:t1] = edge_features(nodes[t0:t1], active[t0:t1], FEATURE_DTYPE)
+    return ScenarioFeatures(nodes.astype(FEATURE_DTYPE), edges, first)
 
 
 @dataclass
@@ -230,8 +239,8 @@ class OnlineFeatures:
         dt = time_s - self._prev_time_s if self._prev_time_s is not None else 1.0
         turn_rate, accel = rates(heading, speed, prev_heading, prev_speed, np.float64(dt), has_prev)
         nodes = assemble_nodes(states[:, 0:3], states[:, 3:6], speed, heading, turn_rate, accel)
-        edges = edge_features(nodes, np.ones(ids.shape[0], dtype=bool))
+        edges = edge_features(nodes, np.ones(ids.shape[0], dtype=bool), FEATURE_DTYPE)
         # Only agents present now carry over: one absent for a sample restarts its differences.
         self._prev = {int(i): (float(h), float(s)) for i, h, s in zip(ids, heading, speed)}
         self._prev_time_s = float(time_s)
-        return nodes.astype(FEATURE_DTYPE), edges.astype(FEATURE_DTYPE), ~has_prev
+        return nodes.astype(FEATURE_DTYPE), edges, ~has_prev

@@ -86,8 +86,10 @@ class Normalization:
 
 
 def _apply(x: np.ndarray, center: np.ndarray, scale: np.ndarray, clip: float) -> np.ndarray:
-    out = (np.asarray(x, dtype=np.float64) - center) / scale
-    return np.clip(out, -clip, clip).astype(np.float32)
+    """``clip((x - center) / scale)`` in float32 (the stored precision; halves the loader's traffic)."""
+    out = np.asarray(x, dtype=np.float32) - center.astype(np.float32)
+    out /= scale.astype(np.float32)
+    return np.clip(out, -clip, clip, out=out)
 
 
 def robust_center_scale(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
