@@ -1,0 +1,137 @@
+"""The streaming Predictor equals batch ``Run.predict_scenario`` on the same scenario, for every
+registered model, with agents that appear late, leave early, and leave and come back."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from mrtgn.dataset.build import graph_from_dense
+from mrtgn.dataset.raw import read_mrtgn_parquet
+from mrtgn.dataset.synthetic import write_raw_parquet, write_toy_dataset
+from mrtgn.errors import MrtgnError
+from mrtgn.labels import INTENT_NAMES
+from mrtgn.model.config import ModelConfig
+from mrtgn.model.registry import MODELS, build_model
+from mrtgn.model.run import Run, RunConfig, load_run
+from mrtgn.model.train import TrainConfig, train
+
+SMALL = ModelConfig(embed_dim=8, memory_dim=8, message_dim=8, edge_embed_dim=8, num_heads=2,
+                    num_prototypes=4, window=6, behaviour_window=4, team_dim=4)
+STATE_COLUMNS = ["x", "y", "z", "vx", "vy", "vz", "yaw"]
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture(scope="module")
+def toy(tmp_path_factory):
+    """A toy graph folder plus one scenario edited so that agents leave early and have a gap."""
+    root = tmp_path_factory.mktemp("toy")
+    dataset = write_toy_dataset(root / "raw", root / "graphs", scenarios=4, seed=1, samples=24)
+    df = pd.read_parquet(root / "raw" / f"{dataset[0].scenario_id}.parquet")
+    ids = np.sort(df.agent_id.unique())
+    times = np.sort(df.time.unique())
+    leaves, gap = ids[0], ids[1]
+    drop = ((df.agent_id == leaves) & (df.time > times[9])) | \
+           ((df.agent_id == gap) & (df.time >= times[5]) & (df.time <= times[8]))
+    edited = df[~drop].reset_index(drop=True)
+    write_raw_parquet(edited, root / "edited.parquet", {})
+    scenario = graph_from_dense(read_mrtgn_parquet(root / "edited.parquet"), "mrtgn")
+    active = scenario.active
+    col = {int(a): k for k, a in enumerate(scenario.agent_ids)}
+    assert not active[10:, col[int(leaves)]].any() and active[:10, col[int(leaves)]].all()
+    assert not active[5:9, col[int(gap)]].any() and active[9:, col[int(gap)]].all()
+    assert (~active[0]).any(), "the toy generator's late entrant is missing"
+    return root, dataset, scenario, edited
+
+
+def _stream(predictor, df: pd.DataFrame, shuffle_seed: int):
+    """Feed the raw rows sample by sample, agents in a shuffled order; yield (t, output)."""
+    rng = np.random.default_rng(shuffle_seed)
+    for t, (time_s, rows) in enumerate(df.groupby("time", sort=True)):
+        rows = rows.iloc[rng.permutation(len(rows))]
+        yield t, predictor.step(time_s, rows.agent_id.to_numpy(), rows[STATE_COLUMNS].to_numpy())
+
+
+def _assert_stream_equals_batch(run: Run, scenario, df: pd.DataFrame) -> int:
+    batch = run.predict_scenario(scenario)
+    col = {int(a): k for k, a in enumerate(scenario.agent_ids)}
+    compared = 0
+    for t, out in _stream(run.predictor(), df, shuffle_seed=t_seed(scenario)):
+        cols = np.array([col[int(a)] for a in out.agent_ids])
+        assert batch.observed[t, cols].all() and batch.observed[t].sum() == len(cols)
+        np.testing.assert_allclose(out.intent_prob, batch.intent_prob[t, cols], rtol=0, atol=2e-5)
+        np.testing.assert_array_equal(out.intent, batch.intent_pred[t, cols])
+        same_stream = out.team[:, None] == out.team[None, :]
+        bt = batch.team_pred[t, cols]
+        np.testing.assert_array_equal(same_stream, bt[:, None] == bt[None, :])
+        if batch.role_probs is None:
+            assert out.role_probs is None
+        else:
+            np.testing.assert_allclose(out.role_probs, batch.role_probs[t, cols], rtol=0, atol=2e-5)
+        compared += len(cols)
+    return compared
+
+
+def t_seed(scenario) -> int:
+    return len(scenario.agent_ids)
+
+
+@pytest.mark.parametrize("name", sorted(MODELS))
+def test_stream_equals_batch_for_every_model(toy, name):
+    _, dataset, scenario, edited = toy
+    torch.manual_seed(0)
+    model = build_model(name, SMALL).eval()
+    run = Run(root=None, model_name=name, model=model, config=RunConfig(model.config, TrainConfig()),
+              normalization=dataset.normalization, info={}, epoch=0)
+    compared = _assert_stream_equals_batch(run, scenario, edited)
+    assert compared == int(scenario.active.sum())
+
+
+def test_trained_run_predictor_equals_batch_and_resets(toy, tmp_path):
+    root, dataset, scenario, edited = toy
+    train(root / "graphs", tmp_path / "run", model_name="mr-tgn", model_config=SMALL,
+          train_config=TrainConfig(epochs=1, batch_size=2, num_threads=1))
+    run = load_run(tmp_path / "run")
+    _assert_stream_equals_batch(run, scenario, edited)
+    # the dict views, and reset() giving the same outputs as a fresh predictor
+    predictor = run.predictor()
+    first = [out for _, out in _stream(predictor, edited, 0)]
+    assert predictor.num_slots == scenario.num_agents
+    predictor.reset()
+    assert predictor.num_slots == 0
+    again = [out for _, out in _stream(predictor, edited, 0)]
+    for a, b in zip(first, again):
+        np.testing.assert_array_equal(a.intent_prob, b.intent_prob)
+    last = first[-1]
+    assert set(last.teams) == set(int(a) for a in last.agent_ids)
+    intent = last.intents[int(last.agent_ids[0])]
+    assert intent.name in INTENT_NAMES and intent.probs.shape == (5,)
+    assert abs(float(intent.probs.sum()) - 1.0) < 1e-5
+    assert intent.name == INTENT_NAMES[int(np.argmax(intent.probs))]
+
+
+def test_predictor_rejects_bad_samples(toy):
+    _, dataset, _, _ = toy
+    model = build_model("tgn", SMALL)
+    run = Run(None, "tgn", model, RunConfig(model.config, TrainConfig()), dataset.normalization, {}, 0)
+    predictor = run.predictor()
+    states = np.zeros((2, 6))
+    with pytest.raises(MrtgnError, match="states"):
+        predictor.step(0.0, [1, 2], np.zeros((2, 5)))
+    with pytest.raises(MrtgnError, match="agent_ids"):
+        predictor.step(0.0, [1, 1], states)
+    predictor.step(0.0, [1, 2], states)
+    with pytest.raises(MrtgnError, match="time_s"):
+        predictor.step(0.0, [1, 2], states)
+    # an agent alone (no neighbour) gives finite outputs
+    out = predictor.step(0.1, [7], np.ones((1, 6)))
+    assert np.isfinite(out.intent_prob).all() and out.team.tolist() == [0]
