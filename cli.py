@@ -101,6 +101,16 @@ def main(
 # --- sim stage: simulate, plot-scenario, export-acmi ------------------------------------------
 
 
+class _BarOnFirstUse(RichBar):
+    """A RichBar whose display starts with the first ``start`` call, i.e. after the input was
+    validated, so a bad SPEC prints its one error line and nothing else."""
+
+    def start(self, total: int, description: str) -> None:
+        if not self._bar.live.is_started:
+            self._bar.start()
+        super().start(total, description)
+
+
 @app.command()
 @cli_errors
 def simulate(
@@ -113,8 +123,12 @@ def simulate(
     """Fly the scenarios of SPEC on JSBSim and record them (resumes an interrupted run)."""
     from mrtgn.sim.batch import simulate as run_simulate
 
-    with progress_bar() as bar:
-        summary = run_simulate(spec, out, count=count, seed=seed, workers=workers, progress=RichBar(bar))
+    bar = progress_bar()
+    try:
+        summary = run_simulate(spec, out, count=count, seed=seed, workers=workers, progress=_BarOnFirstUse(bar))
+    finally:
+        if bar.live.is_started:
+            bar.stop()
     typer.echo(
         f"{summary.total} scenarios in {summary.out_dir}: {summary.ran} flown, {summary.skipped} already done, "
         f"{summary.failed} failed"

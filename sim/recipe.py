@@ -187,6 +187,11 @@ def _validate_recipe(r: Recipe, path: str | Path) -> None:
         raise bad("count", f"must be >= 1, got {r.count}")
     if r.duration_s <= 0:
         raise bad("duration_s", f"must be positive, got {r.duration_s}")
+    g = r.geometry
+    if not (0.0 <= g.nm_spawn_s.lo and g.nm_spawn_s.hi < r.duration_s):
+        raise bad("geometry.nm_spawn_s", f"must lie within [0, duration_s = {r.duration_s:g})")
+    if not (0.0 < g.nm_exit_s.lo and g.nm_exit_s.hi <= r.duration_s):
+        raise bad("geometry.nm_exit_s", f"must lie within (0, duration_s = {r.duration_s:g}]")
     m = r.mix
     if not 1 <= m.missions_min <= m.missions_max:
         raise bad("mix.missions_max", "need 1 <= missions_min <= missions_max")
@@ -445,8 +450,8 @@ class _Builder:
         pattern = NM_PATTERNS[int(rng.integers(len(NM_PATTERNS)))]
         spawn = round(_u(rng, g.nm_spawn_s), 1) if rng.random() < mix.nm_late_entry_probability else 0.0
         exit_s = round(_u(rng, g.nm_exit_s), 1) if rng.random() < mix.nm_early_exit_probability else None
-        if exit_s is not None and exit_s <= spawn + 5.0:
-            exit_s = None
+        if exit_s is not None and exit_s <= spawn + 0.2 * self.recipe.duration_s:
+            exit_s = None  # present for at least a fifth of the scenario
         ac = self._aircraft("nm", x, y, _u(rng, g.nm_alt_m), heading, _u(rng, g.nm_speed_mps), spawn, exit_s)
         self.teams.append(TeamSpec(id=len(self.teams) + 1, mission="NM", aircraft=(ac,),
                                    params=NoMissionParams(pattern=pattern), target=None))

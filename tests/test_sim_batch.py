@@ -1,0 +1,165 @@
+"""The batch runner: determinism across worker counts, resume after a kill, failures, atomicity."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from mrtgn.sim import batch, world
+from mrtgn.sim.aircraft import FlightDiverged
+from mrtgn.sim.recorder import read_metadata
+
+TINY_RECIPE = """
+[recipe]
+name = "tiny"
+count = 3
+seed = 11
+duration_s = 3.0
+
+[recipe.origin]
+lat_deg = 36.0
+lon_deg = -115.0
+
+[recipe.mix]
+missions_min = 1
+missions_max = 1
+aircraft_min = 5
+aircraft_max = 6
+nm_min = 1
+nm_max = 2
+nm_late_entry_probability = 0.5
+nm_early_exit_probability = 0.5
+
+[recipe.geometry]
+nm_spawn_s = [0.5, 1.5]
+nm_exit_s = [2.0, 2.8]
+"""
+
+
+@pytest.fixture
+def recipe(tmp_path) -> Path:
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY_RECIPE)
+    return path
+
+
+def manifest(out: Path) -> list[dict]:
+    return json.loads((out / "manifest.json").read_text())["scenarios"]
+
+
+def tables(out: Path, scenario_id: str):
+    return pq.read_table(out / f"{scenario_id}.parquet"), pq.read_table(out / f"{scenario_id}.events.parquet")
+
+
+def test_same_tables_for_any_worker_count(recipe, tmp_path):
+    one = batch.simulate(recipe, tmp_path / "w1", count=2, workers=1)
+    two = batch.simulate(recipe, tmp_path / "w2", count=2, workers=2)
+    assert one.ran == two.ran == 2 and one.failed == two.failed == 0
+    assert manifest(tmp_path / "w1") == manifest(tmp_path / "w2")
+    for entry in manifest(tmp_path / "w1"):
+        a, b = tables(tmp_path / "w1", entry["scenario_id"]), tables(tmp_path / "w2", entry["scenario_id"])
+        assert a[0].equals(b[0]) and a[1].equals(b[1])
+        assert a[0].schema.metadata == b[0].schema.metadata
+        assert a[0].num_rows == entry["rows"] > 0
+
+
+def test_outputs_layout_and_metadata(recipe, tmp_path):
+    out = tmp_path / "out"
+    batch.simulate(recipe, out, count=1)
+    entry = manifest(out)[0]
+    assert entry["status"] == "ok" and entry["file"] == "tiny_000.parquet" and entry["samples"] == 30
+    meta = read_metadata(out / "tiny_000.parquet")
+    assert meta["spec_hash"] == entry["spec_hash"]
+    assert set(meta) >= {"scenario", "seed", "rates", "versions"} and "jsbsim" in meta["versions"]
+    assert (out / "scenarios" / "tiny_000.toml").exists()  # each scenario re-runnable alone
+    again = batch.simulate(out / "scenarios" / "tiny_000.toml", tmp_path / "alone")
+    assert again.ran == 1
+    assert tables(out, "tiny_000")[0].equals(tables(tmp_path / "alone", "tiny_000")[0])
+    assert not [p for p in out.rglob("*") if p.name.endswith(".tmp")]
+
+
+def test_resume_after_a_kill_loses_and_duplicates_nothing(recipe, tmp_path, monkeypatch):
+    reference = tmp_path / "ref"
+    batch.simulate(recipe, reference)
+    out = tmp_path / "out"
+    real = batch.run_one
+    calls = []
+
+    def killed_on_second(*args):
+        calls.append(args[0]["scenario"]["id"])
+        if len(calls) == 2:
+            raise KeyboardInterrupt  # the process dies mid-run
+        return real(*args)
+
+    monkeypatch.setattr(batch, "run_one", killed_on_second)
+    with pytest.raises(KeyboardInterrupt):
+        batch.simulate(recipe, out)
+    assert [e["scenario_id"] for e in manifest(out)] == ["tiny_000"]
+    monkeypatch.setattr(batch, "run_one", real)
+    resumed = batch.simulate(recipe, out)
+    assert (resumed.ran, resumed.skipped) == (2, 1)
+    ids = [e["scenario_id"] for e in manifest(out)]
+    assert ids == ["tiny_000", "tiny_001", "tiny_002"]
+    assert manifest(out) == manifest(reference)
+    for sid in ids:
+        assert tables(out, sid)[0].equals(tables(reference, sid)[0])
+    assert batch.simulate(recipe, out).ran == 0  # a third run has nothing left to do
+
+
+def test_trajectory_written_but_manifest_missing_is_adopted(recipe, tmp_path):
+    out = tmp_path / "out"
+    batch.simulate(recipe, out)
+    before = manifest(out)
+    (out / "manifest.json").unlink()  # killed between the trajectory and the manifest write
+    resumed = batch.simulate(recipe, out)
+    assert (resumed.ran, resumed.skipped) == (0, 3)
+    assert manifest(out) == [{k: v for k, v in e.items()} for e in before]
+
+
+def test_changed_spec_is_flown_again(recipe, tmp_path):
+    out = tmp_path / "out"
+    batch.simulate(recipe, out, count=1)
+    first = manifest(out)[0]["spec_hash"]
+    rerun = batch.simulate(recipe, out, count=1, seed=12)
+    assert rerun.ran == 1 and manifest(out)[0]["spec_hash"] != first
+
+
+def test_divergence_is_retried_then_recorded_as_failed(recipe, tmp_path, monkeypatch):
+    attempts = []
+
+    def always_diverges(scenario, attempt=0):
+        attempts.append(attempt)
+        raise FlightDiverged(f"ground contact at t=1.00 s (attempt {attempt})")
+
+    monkeypatch.setattr(world, "fly", always_diverges)
+    out = tmp_path / "out"
+    summary = batch.simulate(recipe, out, count=1)
+    entry = manifest(out)[0]
+    assert summary.failed == 1 and attempts == [0, 1, 2, 3]  # max_retries = 3
+    assert entry["status"] == "failed" and "ground contact" in entry["reason"] and entry["attempts"] == 4
+    assert entry["file"] is None and not (out / "tiny_000.parquet").exists()
+    assert batch.simulate(recipe, out, count=1).ran == 0  # the same spec is not retried forever
+
+
+def test_a_retry_with_a_new_sub_seed_can_succeed(recipe, tmp_path, monkeypatch):
+    real = world.fly
+
+    def diverges_once(scenario, attempt=0):
+        if attempt == 0:
+            raise FlightDiverged("NaN or infinite state at t=0.50 s")
+        return real(scenario, attempt)
+
+    monkeypatch.setattr(world, "fly", diverges_once)
+    out = tmp_path / "out"
+    batch.simulate(recipe, out, count=1)
+    entry = manifest(out)[0]
+    assert entry["status"] == "ok" and entry["attempts"] == 2
+    assert read_metadata(out / "tiny_000.parquet")["attempt"] == 1
+    # attempt 1 jitters the initial states, so it is not a copy of attempt 0
+    monkeypatch.setattr(world, "fly", real)
+    plain = tmp_path / "plain"
+    batch.simulate(recipe, plain, count=1)
+    assert not tables(out, "tiny_000")[0].column("x").equals(tables(plain, "tiny_000")[0].column("x"))
