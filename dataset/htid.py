@@ -15,7 +15,7 @@ Quirks handled here:
 - ``Intent_id`` 1..5 is mapped by *name* (:data:`HTID_INTENTS`) to :data:`mrtgn.labels.INTENT_NAMES`;
 - all NM aircraft of a scenario share one team number in the source; mrtgn's convention is that
   every NM aircraft is its own team (docs/architecture.md section 1), so each NM aircraft gets a
-  fresh team id above the scenario's largest (``HtidConfig.split_nm_team``);
+  fresh team id above the scenario's largest;
 - no phase or role labels: both are -1 (unknown);
 - angles: SCRIMMAGE's local frame is ENU (x east, y north) and its ``yaw`` and
   ``heading_angle`` are counter-clockwise from east (``atan2(vy, vx)``; 0 at the zero-velocity
@@ -32,7 +32,6 @@ they are computed like for simulator data.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -49,12 +48,6 @@ HTID_INTENTS: dict[int, str] = {1: "SSS", 2: "EPS", 3: "ASS", 4: "Recon", 5: "NM
 RAW_COLUMNS: tuple[str, ...] = ("time", "id", "x", "y", "z", "vx", "vy", "vz", "yaw", "pitch", "roll", "Team_id", "Intent_id")
 NODE_COLUMNS: tuple[str, ...] = ("time", "id", "speed", "heading_angle", "turn_rate", "acceleration")
 NODE_SUFFIX = "_nodefeatures"
-
-
-@dataclass(frozen=True)
-class HtidConfig:
-    split_nm_team: bool = True
-    """Give every NM aircraft its own team (mrtgn convention) instead of the shared source number."""
 
 
 PUBLISHED_RAW_DIR = "Raw"
@@ -110,7 +103,7 @@ def _integral(df: pd.DataFrame, col: str, path: Path) -> np.ndarray:
     return rounded.astype(np.int64)
 
 
-def read_htid_csv(path: str | Path, config: HtidConfig = HtidConfig()) -> DenseScenario:
+def read_htid_csv(path: str | Path) -> DenseScenario:
     """Read one published scenario (and its node-feature CSV where present)."""
     path = Path(path)
     df = _read_csv(path, RAW_COLUMNS)
@@ -131,9 +124,7 @@ def read_htid_csv(path: str | Path, config: HtidConfig = HtidConfig()) -> DenseS
         "intent": intent,
     }
     grid, ids, active, (t_idx, a_idx), dense = densify(path, time, agent, columns)
-    team_dense = dense["team"]
-    if config.split_nm_team:
-        team_dense = _split_nm_team(team_dense, dense["intent"], active)
+    team_dense = _split_nm_team(dense["team"], dense["intent"], active)
     unknown_labels = np.full(active.shape, -1, dtype=np.int64)
     override = None
     node_path = node_feature_path(path)
