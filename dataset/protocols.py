@@ -8,7 +8,9 @@ same protocol. An entry is observed when the agent is active *and* visible under
   first sample at which any member of the team has phase >= 2) and stays visible from then on;
   an NM aircraft becomes visible at the earliest phase-2 start of the scenario. A team that never
   reaches phase 2 is never visible, nor are the NM aircraft of a scenario in which no team does.
-  Models start from empty memory at that point because nothing earlier is observed.
+  Models start from empty memory at that point because nothing earlier is observed. The first
+  observed sample's turn rate and acceleration still difference against the aircraft's previous
+  (unobserved) sample, like a sensor reporting instantaneous rates; nothing later is used.
 """
 
 from __future__ import annotations

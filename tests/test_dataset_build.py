@@ -164,3 +164,19 @@ def test_cli_unknown_format_and_missing_folder(tmp_path):
     assert res.exit_code == 2 and "nope: raw trajectory folder does not exist" in res.stderr
     res = runner.invoke(app, ["build-graphs", str(tmp_path), "--out", str(tmp_path / "g")])
     assert res.exit_code == 2 and "no mrtgn trajectory files found" in res.stderr
+
+
+def test_same_input_same_graph_folder(tmp_path):
+    raw = tmp_path / "raw"
+    for i in range(5):
+        write_raw_parquet(toy_raw_scenario(f"s{i}", i, samples=20), raw / f"s{i}.parquet", {})
+    build_graphs(raw, tmp_path / "a", BuildConfig(workers=2))
+    build_graphs(raw, tmp_path / "b")
+    for name in ("splits.json", "normalization.json"):
+        assert (tmp_path / "a" / name).read_text() == (tmp_path / "b" / name).read_text()
+    for i in range(5):
+        a, b = load_scenario(tmp_path / "a" / f"s{i}.npz"), load_scenario(tmp_path / "b" / f"s{i}.npz")
+        np.testing.assert_array_equal(a.edge_features, b.edge_features)
+        np.testing.assert_array_equal(a.team, b.team)
+    build_graphs(raw, tmp_path / "c", BuildConfig(splits=SplitConfig(seed=7)))
+    assert (tmp_path / "c" / "splits.json").read_text() != (tmp_path / "a" / "splits.json").read_text()
