@@ -78,7 +78,7 @@ def _read_csv(path: Path, columns: tuple[str, ...]) -> pd.DataFrame:
     if path.stat().st_size == 0:
         raise MrtgnError("empty file", path=path)
     try:
-        df = pd.read_csv(path, skipinitialspace=True)
+        df = pd.read_csv(path, skipinitialspace=True, encoding="utf-8-sig")  # tolerate a BOM
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
         raise MrtgnError(f"not a readable CSV ({str(err).strip()})", path=path) from None
     df.columns = [str(c).strip() for c in df.columns]
