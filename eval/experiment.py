@@ -12,8 +12,9 @@ Design:
   parameters and of the jobs it depends on, so a changed spec re-runs exactly what changed.
 - :func:`run_study` runs the jobs in order. A job counts as done only when its outputs are all
   written *and* the journal (``journal.json``, rewritten atomically after each job) records it
-  with the same hash; a killed study re-run into the same folder skips finished jobs and restarts
-  unfinished ones from a clean folder. The aggregate table ``results.csv`` and ``REPORT.md`` are
+  with the same hash; a killed study re-run into the same folder skips finished jobs, continues
+  an interrupted training from its last checkpoint and restarts other unfinished jobs from a
+  clean folder. The aggregate table ``results.csv`` and ``REPORT.md`` are
   rebuilt from the finished jobs' ``metrics.json`` files each time, so rows are never duplicated.
 - Variants that resolve to the same model configuration (the K sweep's ``K = 8`` and the full
   MR-TGN) are trained once and shared between the report's tables.
@@ -27,7 +28,6 @@ import io
 import json
 import platform
 import shutil
-import subprocess
 import time
 import tomllib
 from dataclasses import dataclass, field
@@ -47,21 +47,14 @@ PROTOCOLS: tuple[str, ...] = ("full", "from-phase-2")
 SPLITS: tuple[str, ...] = ("train", "val", "test", "all")
 
 
-@dataclass(frozen=True)
-class Ablation:
-    """One row of the paper's ablation table: a label and the ModelConfig switches it flips."""
-
-    label: str
-    switches: Mapping[str, Any]
-
-
-ABLATIONS: dict[str, Ablation] = {
-    "no-role-memory": Ablation("w/o Global Role Memory", {"use_role_memory": False}),
-    "no-node-memory": Ablation("w/o Node Memory", {"use_node_memory": False}),
-    "no-attention": Ablation("w/o Attention", {"use_attention": False}),
-    "no-team-head": Ablation("w/o Team Assignment Head", {"use_team_head": False}),
+ABLATIONS: dict[str, Mapping[str, Any]] = {
+    "no-role-memory": {"use_role_memory": False},
+    "no-node-memory": {"use_node_memory": False},
+    "no-attention": {"use_attention": False},
+    "no-team-head": {"use_team_head": False},
 }
-"""Ablations of :data:`BASE_MODEL`, in the paper's table order."""
+"""Ablations of :data:`BASE_MODEL` (the ModelConfig switches each flips), in the paper's table
+order; their display names live with the paper's figures in :mod:`mrtgn.eval.report`."""
 
 
 # ----------------------------------------------------------------------------------------------
@@ -110,10 +103,8 @@ class ExperimentSpec:
         given = {k: v for k, v in overrides.items() if v is not None}
         if not given:
             return self
-        merged = {**self.train, **given}
-        _check_config_table(merged, _train_config_class(), self.path, "train")
+        merged = _check_config_table({**self.train, **given}, _train_config_class(), self.path, "train")
         return dataclasses.replace(self, train=merged)
-
 
     def with_graphs(self, graphs: str | Path | None) -> "ExperimentSpec":
         """A copy reading an existing graph folder instead of the spec's ``[data]`` (the CLI's
@@ -145,11 +136,8 @@ def _unknown(table: Mapping[str, Any], known: Sequence[str], path: Path, prefix:
 
 
 def _typed(value: Any, kind: type, path: Path, key: str) -> Any:
-    """Check one scalar TOML value; ints are accepted where floats are expected."""
-    ok = isinstance(value, kind) and not (kind is not bool and isinstance(value, bool))
-    if kind is float and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
-    if not ok:
+    """Check one scalar TOML value (``true`` is not an int, although Python says so)."""
+    if not isinstance(value, kind) or (isinstance(value, bool) and kind is not bool):
         raise _fail(path, key, f"expected {kind.__name__}, got {type(value).__name__} {value!r}")
     return value
 
@@ -259,14 +247,11 @@ def load_spec(path: str | Path) -> ExperimentSpec:
             kw[key] = _check_config_table(table, cls_getter(), path, key)
     if "output" in raw:
         kw["output"] = _load_output(raw["output"], path)
-    spec = ExperimentSpec(**kw)
-    if (spec.ablations or spec.k_sweep) and not _has_role_memory_switches():
-        raise _fail(path, "ablations", f"the model stage offers no ablation switches for {BASE_MODEL}")
-    return spec
+    return ExperimentSpec(**kw)
 
 
 # ----------------------------------------------------------------------------------------------
-# model-stage configuration classes (imported lazily: loading a spec must not need torch)
+# model-stage classes, imported on use so that importing this module (and the CLI) stays cheap
 
 
 def _model_names() -> tuple[str, ...]:
@@ -285,12 +270,6 @@ def _model_config_class() -> type:
     from mrtgn.model.config import ModelConfig
 
     return ModelConfig
-
-
-def _has_role_memory_switches() -> bool:
-    names = {f.name for f in dataclasses.fields(_model_config_class())}
-    needed = {"num_prototypes"} | {k for a in ABLATIONS.values() for k in a.switches}
-    return needed <= names
 
 
 def _check_config_table(table: Mapping[str, Any], cls: type, path: Path, section: str) -> dict[str, Any]:
@@ -333,6 +312,7 @@ class Job:
     folder: str
     params: Mapping[str, Any]
     depends: tuple[str, ...] = ()
+    variant: str | None = None  # the Variant a train / evaluate job belongs to
     hash: str = ""
     resume_key: str = ""  # hash of what partial output may be continued under (see JobKind)
 
@@ -368,7 +348,7 @@ def plan_variants(spec: ExperimentSpec) -> tuple[Variant, ...]:
     if spec.ablations:
         wanted.append((BASE_MODEL, BASE_MODEL, {}, "ablations", "full", None))
         for name in spec.ablations:
-            wanted.append((f"{BASE_MODEL}-{name}", BASE_MODEL, dict(ABLATIONS[name].switches), "ablations", name, None))
+            wanted.append((f"{BASE_MODEL}-{name}", BASE_MODEL, dict(ABLATIONS[name]), "ablations", name, None))
     for k in spec.k_sweep:
         wanted.append((f"{BASE_MODEL}-k{k}", BASE_MODEL, {"num_prototypes": k}, "k_sweep", None, k))
 
@@ -444,7 +424,7 @@ def plan_study(spec: ExperimentSpec) -> StudyPlan:
                             {"model": v.model, "model_config": {**spec.model, **v.overrides},
                              "train_config": dict(spec.train), "seed": seed,
                              "graphs": None if data_dep else {"dir": str(graph_dir), "fingerprint": data_fingerprint}},
-                            depends=data_dep))
+                            depends=data_dep, variant=v.name))
     for v in variants:
         for seed in spec.seeds:
             for split in spec.splits:
@@ -452,8 +432,8 @@ def plan_study(spec: ExperimentSpec) -> StudyPlan:
                     train_id = f"train/{v.name}/seed-{seed}"
                     jobs.append(Job(f"eval/{v.name}/seed-{seed}/{split}-{protocol}", "evaluate",
                                     f"runs/{v.name}/seed-{seed}/eval/{split}-{protocol}",
-                                    {"variant": v.name, "seed": seed, "split": split, "observe": protocol},
-                                    depends=(train_id, *data_dep)))
+                                    {"seed": seed, "split": split, "observe": protocol},
+                                    depends=(train_id, *data_dep), variant=v.name))
     hashes: dict[str, str] = {}
     hashed = []
     for job in jobs:
@@ -473,9 +453,9 @@ JOURNAL = "journal.json"
 class Journal:
     """``journal.json``: job id -> {hash, status, outputs, started, finished, wall_s}.
 
-    A job is recorded ``started`` before it runs (so a resumable kind knows the folder holds its
-    own partial work, by the resume key) and ``done`` after every output file exists. The file is rewritten
-    atomically after each change: a kill never leaves it half-written.
+    A job is recorded ``started`` (with its resume key, so that a kind that can continue partial
+    output knows the folder holds its own) before it runs, and ``done`` once every output file
+    exists. The file is rewritten atomically after each change: a kill never half-writes it.
     """
 
     def __init__(self, study_dir: Path):
@@ -556,7 +536,7 @@ class JobKind:
 
 
 def _kind_simulate(job: Job, ctx: JobContext) -> Sequence[str]:
-    from mrtgn.sim import simulate
+    from mrtgn.sim.batch import simulate
 
     p = job.params
     simulate(Path(p["recipe"]), ctx.folder(job), count=p["count"], seed=p["seed"],
@@ -740,7 +720,7 @@ def collect_results(plan: StudyPlan, study_dir: Path, journal: Journal) -> list[
         if not journal.is_done(job):
             continue
         metrics = _read_json(study_dir / job.folder / "metrics.json")
-        v = by_name[job.params["variant"]]
+        v = by_name[job.variant]
         rows.append(ResultRow(variant=v.name, model=v.model, seed=job.params["seed"], split=job.params["split"],
                               observe=job.params["observe"], metrics=metrics, tables=v.tables,
                               ablation=v.ablation, k=v.k))
@@ -771,8 +751,7 @@ def _finished_runs(plan: StudyPlan, study_dir: Path, journal: Journal) -> dict[t
     runs = {}
     for job in plan.train_jobs():
         if journal.is_done(job):
-            variant = job.job_id.split("/")[1]
-            runs[(variant, job.params["seed"])] = study_dir / job.folder
+            runs[(job.variant, job.params["seed"])] = study_dir / job.folder
     return runs
 
 

@@ -296,7 +296,7 @@ def test_report_cells_are_mean_and_std_over_seeds_by_hand(tmp_path, toy_graphs):
               ("tgn", 0): (0.80, 0.90, 6), ("tgn", 1): (0.81, 0.92, 6),
               ("mr-tgn-no-team-head", 0): (0.93, None, 7), ("mr-tgn-no-team-head", 1): (0.95, None, 7)}
     for job in plan.eval_jobs():
-        ip, ta, w5 = values[(job.params["variant"], job.params["seed"])]
+        ip, ta, w5 = values[(job.variant, job.params["seed"])]
         if job.params["observe"] == "from-phase-2":
             ip -= 0.05
         path = out / job.folder / "metrics.json"
