@@ -1,7 +1,8 @@
-"""Encoders: MR-TGN, TGN and the paper's baselines, each a small composition of ``parts``.
+"""Encoders: TGN (of TGN and MR-TGN) and the paper's baselines, each a small composition of
+``parts``. (MR-TGN = the TGN encoder + the meta-role module, which ``network`` adds.)
 
 An encoder maps one window of inputs plus its carried state to per-sample embeddings:
-``forward(x (B, L, N, F), e (B, L, N, N, E), observed (B, L, N), state) -> (EncoderOutput,
+``forward(x (B, L, N, F), e (B, L, N, N, E), observed (B, L, N), state) -> (z (B, L, N, D),
 state)``. Every encoder is strictly causal: the output at sample t depends on samples <= t only,
 through the window and through the state (which holds exactly what later samples need), so a
 scenario run window by window or one sample at a time gives the same outputs. Unobserved agents
@@ -10,8 +11,6 @@ their outputs are computed but meaningless (heads and losses ignore them).
 """
 
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
@@ -23,7 +22,6 @@ from mrtgn.model.parts import (
     CausalWindowAttention,
     EdgeEncoder,
     MessageFunction,
-    MetaRoleModule,
     NodeMemory,
     causal_conv_window,
     pair_mask,
@@ -31,24 +29,15 @@ from mrtgn.model.parts import (
 from mrtgn.model.state import RecurrentState, StateSpec
 
 
-@dataclass
-class EncoderOutput:
-    z: Tensor
-    """(B, L, N, D) coordination embeddings (input of the team head)."""
-    h: Tensor
-    """(B, L, N, D) role-enhanced embeddings (input of the intent head; = z without a role module)."""
-    role_probs: Tensor | None = None
-    """(B, L, N, K) soft role assignments, or None."""
-
-
 class Encoder(nn.Module):
-    """Base class: ``state_specs`` names the carried state; ``forward`` runs one window."""
+    """Base class: ``state_specs`` names the carried state; ``forward`` runs one window and
+    returns the coordination embeddings z (B, L, N, D) and the new state."""
 
     def state_specs(self) -> dict[str, StateSpec]:
         return {}
 
     def forward(self, x: Tensor, e: Tensor, observed: Tensor, state: RecurrentState
-                ) -> tuple[EncoderOutput, RecurrentState]:
+                ) -> tuple[Tensor, RecurrentState]:
         raise NotImplementedError
 
 
@@ -68,7 +57,7 @@ def _window_sequence(hist: Tensor, hist_valid: Tensor, new: Tensor, new_valid: T
 
 
 class TGNEncoder(Encoder):
-    """TGN encoder, optionally with the global meta-role module (MR-TGN).
+    """TGN encoder (the encoder of TGN and of MR-TGN; the role module is added by the model).
 
     Per sample t, strictly causal (paper "TGN for Coordination Representation Learning"):
     (i) s_i <- GRU(m_bar_i, s_i) for the observed nodes holding messages from their last
@@ -77,17 +66,14 @@ class TGNEncoder(Encoder):
     attention over the observed neighbours with edge-aware keys/values; (iii) m_{u->i} =
     MLP_m(z_u, z_i, e_ui) averaged per receiver and stored for the next sample. No memory update
     uses the messages of the current sample, so the output at t never sees t's own messages.
-    Then, for the whole window at once, h = MetaRoleModule(z, behaviour window) or h = z.
 
     Switches: ``use_node_memory`` False drops memory and messages (c_i = x_i);
-    ``use_attention`` False replaces attention by the mean of the same value projections;
-    ``use_role_memory`` False gives TGN.
+    ``use_attention`` False replaces attention by the mean of the same value projections.
     """
 
     def __init__(self, config: ModelConfig, node_dim: int, edge_dim: int):
         super().__init__()
         self.config = config
-        self.node_dim = node_dim
         node_in = node_dim + (config.memory_dim if config.use_node_memory else 0)
         edge_encoder = EdgeEncoder(edge_dim, config.edge_embed_dim, config.edge_encoder)
         self.aggregator = AGGREGATORS[config.use_attention](node_in, edge_encoder, config.embed_dim,
@@ -95,21 +81,13 @@ class TGNEncoder(Encoder):
         if config.use_node_memory:
             self.message = MessageFunction(config.embed_dim, edge_dim, config.message_dim)
             self.memory = NodeMemory(config.message_dim, config.memory_dim)
-        self.roles = None
-        if config.use_role_memory:
-            self.roles = MetaRoleModule(node_dim, config.embed_dim, config.num_prototypes,
-                                        config.behaviour_window, config.behaviour_descriptor,
-                                        config.role_similarity, config.role_temperature, config.fuse)
 
     def state_specs(self) -> dict[str, StateSpec]:
         cfg = self.config
-        specs: dict[str, StateSpec] = {}
-        if cfg.use_node_memory:
-            specs.update(memory=StateSpec((cfg.memory_dim,)), pending=StateSpec((cfg.message_dim,)),
-                         pending_mask=StateSpec((), torch.bool))
-        if self.roles is not None:
-            specs.update(MetaRoleModule.state_specs(self.node_dim, cfg.behaviour_window))
-        return specs
+        if not cfg.use_node_memory:
+            return {}
+        return {"memory": StateSpec((cfg.memory_dim,)), "pending": StateSpec((cfg.message_dim,)),
+                "pending_mask": StateSpec((), torch.bool)}
 
     def forward(self, x, e, observed, state):
         use_memory = self.config.use_node_memory
@@ -134,10 +112,7 @@ class TGNEncoder(Encoder):
         z = torch.stack(zs, dim=1)                                             # (B, L, N, D)
         if use_memory:
             state = state.replace(memory=memory, pending=pending, pending_mask=pending_mask)
-        if self.roles is None:
-            return EncoderOutput(z, z), state
-        h, alpha, state = self.roles.run(z, x, observed, state)
-        return EncoderOutput(z, h, alpha), state
+        return z, state
 
 
 class GATEncoder(Encoder):
@@ -162,7 +137,7 @@ class GATEncoder(Encoder):
             if i < len(self.layers) - 1:
                 y = F.elu(y)
         z = y.view(b, lq, *y.shape[1:])
-        return EncoderOutput(z, z), state
+        return z, state
 
 
 class AttentionLSTMEncoder(Encoder):
@@ -198,7 +173,7 @@ class AttentionLSTMEncoder(Encoder):
         z = self.attention(seq, seq_valid, lq).transpose(1, 2)                 # (B, L, N, D)
         state = state.replace(lstm_h=hx.view(b, n, -1), lstm_c=cx.view(b, n, -1), hist=hist,
                               hist_valid=hist_valid)
-        return EncoderOutput(z, z), state
+        return z, state
 
 
 class GNNBiLSTMEncoder(Encoder):
@@ -229,7 +204,7 @@ class GNNBiLSTMEncoder(Encoder):
         windows = seq.unfold(2, w, 1).transpose(-1, -2)                        # (B, N, L, W, D)
         _, (h_n, _) = self.bilstm(windows.reshape(b * n * lq, w, -1))          # (2, B*N*L, D/2)
         z = self.out(torch.cat([h_n[0], h_n[1]], dim=-1)).view(b, n, lq, -1).transpose(1, 2)
-        return EncoderOutput(z, z), state.replace(hist=hist, hist_valid=hist_valid)
+        return z, state.replace(hist=hist, hist_valid=hist_valid)
 
 
 class STGCNEncoder(Encoder):
@@ -260,7 +235,7 @@ class STGCNEncoder(Encoder):
         g = torch.relu(g).view(b, lq, n, -1).transpose(1, 2) * obs_t          # (B, N, L, D)
         y2, hist2 = causal_conv_window(self.temporal2, state["conv2_hist"], g)
         z = torch.relu(y2).transpose(1, 2)                                     # (B, L, N, D)
-        return EncoderOutput(z, z), state.replace(conv1_hist=hist1, conv2_hist=hist2)
+        return z, state.replace(conv1_hist=hist1, conv2_hist=hist2)
 
 
 class DySATEncoder(Encoder):
@@ -286,4 +261,4 @@ class DySATEncoder(Encoder):
         s = F.elu(s).view(b, lq, n, -1)
         seq, seq_valid, hist, hist_valid = _window_sequence(state["hist"], state["hist_valid"], s, observed)
         z = self.temporal(seq, seq_valid, lq).transpose(1, 2)                  # (B, L, N, D)
-        return EncoderOutput(z, z), state.replace(hist=hist, hist_valid=hist_valid)
+        return z, state.replace(hist=hist, hist_valid=hist_valid)

@@ -1,5 +1,6 @@
-"""``TeamIntentModel``: an encoder plus the sequential multi-task decoder (team head, team
-pooling, intent head), with the interface of docs/architecture.md section 4.
+"""``TeamIntentModel``: an encoder, the optional global meta-role module (MR-TGN = TGN encoder +
+role module) and the sequential multi-task decoder (team head, team pooling, intent head), with
+the interface of docs/architecture.md section 4.
 
 Decoder design (the partition is not differentiable):
 - Step 1, team assignment: pairwise same-team logits from z (``TeamHead``), trained with the
@@ -28,7 +29,7 @@ from mrtgn.model.config import ModelConfig
 from mrtgn.model.decode import PARTITIONERS, same_team_matrix
 from mrtgn.model.encoders import Encoder
 from mrtgn.model.losses import label_mask, role_balance_penalty, same_team_targets, total_loss
-from mrtgn.model.parts import IntentHead, TeamHead, team_pool
+from mrtgn.model.parts import IntentHead, MetaRoleModule, TeamHead, team_pool
 from mrtgn.model.state import RecurrentState
 
 
@@ -49,18 +50,30 @@ class ModelOutput:
 
 
 class TeamIntentModel(nn.Module):
-    """Encoder + team head + team pooling + intent head."""
+    """Encoder -> dropout -> [meta-role module] -> team head, team pooling, intent head.
 
-    def __init__(self, name: str, config: ModelConfig, encoder: Encoder, num_intents: int = 5):
+    Dropout is applied once, to z: the team head and the role module (hence h and the intent
+    head) see the same dropped embedding, and the recurrence itself stays dropout-free.
+    """
+
+    def __init__(self, name: str, config: ModelConfig, encoder: Encoder, node_dim: int = 10, num_intents: int = 5):
         super().__init__()
-        self.name, self.config, self.num_intents = name, config, num_intents
+        self.name, self.config, self.num_intents, self.node_dim = name, config, num_intents, node_dim
         self.encoder = encoder
         self.dropout = nn.Dropout(config.dropout)
+        self.roles = None
+        if config.use_role_memory:
+            self.roles = MetaRoleModule(node_dim, config.embed_dim, config.num_prototypes,
+                                        config.behaviour_window, config.behaviour_descriptor,
+                                        config.role_similarity, config.role_temperature, config.fuse)
         self.team_head = TeamHead(config.embed_dim, config.team_dim, config.team_score) if config.use_team_head else None
         self.intent_head = IntentHead(config.embed_dim, num_intents)
 
     def initial_state(self, batch_size: int, num_agents: int, device: torch.device | str = "cpu") -> RecurrentState:
-        return RecurrentState.zeros(self.encoder.state_specs(), batch_size, num_agents, device)
+        specs = dict(self.encoder.state_specs())
+        if self.roles is not None:
+            specs.update(MetaRoleModule.state_specs(self.node_dim, self.config.behaviour_window))
+        return RecurrentState.zeros(specs, batch_size, num_agents, device)
 
     def _pool_weights(self, team_logits: Tensor, window: Any, mask: Tensor) -> Tensor:
         p = torch.sigmoid(team_logits)
@@ -75,8 +88,11 @@ class TeamIntentModel(nn.Module):
         """One window (a ``WindowBatch`` or any object with its fields) -> outputs, new state."""
         state = state.reset(window.reset)
         observed = label_mask(window)
-        enc, state = self.encoder(window.node_features, window.edge_features, observed, state)
-        z, h = self.dropout(enc.z), self.dropout(enc.h)
+        z, state = self.encoder(window.node_features, window.edge_features, observed, state)
+        z = self.dropout(z)                                                   # (B, L, N, D)
+        h, role_probs = z, None
+        if self.roles is not None:
+            h, role_probs, state = self.roles.run(z, window.node_features, observed, state)
         team_logits = None
         u = h
         if self.team_head is not None:
@@ -84,9 +100,9 @@ class TeamIntentModel(nn.Module):
             u = team_pool(h, self._pool_weights(team_logits, window, observed), observed)
         intent_logits = self.intent_head(u)
         aux = h.new_zeros(())
-        if enc.role_probs is not None and self.config.role_balance_weight > 0:
-            aux = self.config.role_balance_weight * role_balance_penalty(enc.role_probs, observed)
-        return ModelOutput(team_logits, intent_logits, enc.role_probs, aux, h), state
+        if role_probs is not None and self.config.role_balance_weight > 0:
+            aux = self.config.role_balance_weight * role_balance_penalty(role_probs, observed)
+        return ModelOutput(team_logits, intent_logits, role_probs, aux, h), state
 
     def loss(self, out: ModelOutput, window: Any) -> tuple[Tensor, dict[str, Tensor]]:
         """Total loss and its named parts (see ``losses.total_loss``)."""

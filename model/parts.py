@@ -86,24 +86,23 @@ class NeighbourAggregator(nn.Module):
         nn.init.xavier_uniform_(self.value_edge)
 
     def weights(self, q: Tensor, c: Tensor, g: Tensor, mask: Tensor) -> Tensor:
-        """(B, N, N, H) aggregation weights, zero where ``mask`` is False."""
+        """(B, N_i, H, N_j) aggregation weights, zero where ``mask`` (B, N_i, N_j) is False."""
         raise NotImplementedError
 
     def forward(self, c: Tensor, e: Tensor, mask: Tensor) -> Tensor:
         """c (B, N, Dc) node contexts, e (B, N, N, E) edges, mask (B, N, N) -> z (B, N, D)."""
         b, n, _ = c.shape
         h, dk = self.num_heads, self.head_dim
-        g = self.edge_encoder.features(e)                                      # (B, N, N, G)
+        g = self.edge_encoder.features(e).reshape(b * n, n, -1)               # (B*N_i, N_j, G)
         q = self.query(c).view(b, n, h, dk)                                    # (B, N, H, dk)
-        alpha = self.weights(q, c, g, mask)                                    # (B, N, N, H)
+        alpha = self.weights(q, c, g, mask)                                    # (B, N_i, H, N_j)
         vc = self.value_node(c).view(b, n, h, dk)                              # (B, N, H, dk)
-        agg_node = torch.einsum("bijh,bjhd->bihd", alpha, vc)
+        agg_node = torch.einsum("bihj,bjhd->bihd", alpha, vc)
         w_v, b_v = self.edge_encoder.compose(self.value_edge)                  # (D, G), (D,)
-        agg_g = torch.matmul(alpha.reshape(b * n, n, h).transpose(1, 2),       # (B*N, H, G)
-                             g.reshape(b * n, n, -1))
+        agg_g = torch.bmm(alpha.reshape(b * n, h, n), g)                       # (B*N, H, G)
         agg_edge = torch.einsum("xhg,hdg->xhd", agg_g, w_v.view(h, dk, -1)).view(b, n, h, dk)
         if b_v is not None:
-            agg_edge = agg_edge + alpha.sum(2)[..., None] * b_v.view(h, dk)
+            agg_edge = agg_edge + alpha.sum(-1)[..., None] * b_v.view(h, dk)
         return (agg_node + agg_edge + q).reshape(b, n, h * dk)
 
 
@@ -125,14 +124,13 @@ class TemporalAttention(NeighbourAggregator):
     def weights(self, q: Tensor, c: Tensor, g: Tensor, mask: Tensor) -> Tensor:
         b, n, h, dk = q.shape
         kc = self.key_node(c).view(b, n, h, dk)
-        score_node = torch.einsum("bihd,bjhd->bijh", q, kc)                    # (B, N, N, H)
+        score_node = torch.einsum("bihd,bjhd->bihj", q, kc)                    # (B, N, H, N)
         w_k, _ = self.edge_encoder.compose(self.key_edge)                     # bias cancels
         qg = torch.einsum("bihd,hdg->bihg", q, w_k.view(h, dk, -1))           # (B, N, H, G)
-        score_edge = torch.matmul(g.reshape(b * n, n, -1),                    # (B*N, N, H)
-                                  qg.reshape(b * n, h, -1).transpose(1, 2)).view(b, n, n, h)
-        score = (score_node + score_edge) * (1.0 / math.sqrt(dk))
-        m = mask[..., None]
-        alpha = torch.softmax(score.masked_fill(~m, NEG_INF), dim=2)
+        score_edge = torch.bmm(qg.reshape(b * n, h, -1), g.transpose(1, 2))   # (B*N, H, N)
+        score = (score_node + score_edge.view(b, n, h, n)) * (1.0 / math.sqrt(dk))
+        m = mask[:, :, None, :]
+        alpha = torch.softmax(score.masked_fill(~m, NEG_INF), dim=-1)
         return alpha * m
 
 
@@ -143,7 +141,7 @@ class MeanAggregation(NeighbourAggregator):
     def weights(self, q: Tensor, c: Tensor, g: Tensor, mask: Tensor) -> Tensor:
         m = mask.to(q.dtype)
         w = m / m.sum(2, keepdim=True).clamp(min=1.0)
-        return w[..., None].expand(-1, -1, -1, q.shape[2])
+        return w[:, :, None, :].expand(-1, -1, q.shape[2], -1)
 
 
 AGGREGATORS: dict[bool, type[NeighbourAggregator]] = {True: TemporalAttention, False: MeanAggregation}
@@ -166,13 +164,17 @@ class MessageFunction(nn.Module):
         self.out = nn.Linear(message_dim, message_dim)
 
     def forward(self, z: Tensor, e: Tensor, mask: Tensor) -> tuple[Tensor, Tensor]:
-        """z (B, N, D), e (B, N, N, E) with e[b, u, i] = edge u -> i, mask (B, N, N)."""
-        hidden = torch.relu(self.edge(e) + self.sender(z)[:, :, None, :]      # (B, U, I, Dm)
-                            + self.receiver(z)[:, None, :, :])
-        m = mask.to(z.dtype)
-        count = m.sum(1)                                                      # (B, I)
-        w = m / count.clamp(min=1.0)[:, None, :]
-        mean_hidden = (hidden * w[..., None]).sum(1)                          # (B, I, Dm)
+        """z (B, N, D), e (B, N, N, E) with e[b, u, i] = edge u -> i, mask (B, N, N) symmetric."""
+        b, n, _ = z.shape
+        # receiver-major layout [b, i, u] so that the mean over senders is one batched matmul
+        hidden = self.edge(e.transpose(1, 2))                                 # (B, I, U, Dm)
+        hidden += self.sender(z)[:, None, :, :]
+        hidden += self.receiver(z)[:, :, None, :]
+        hidden = torch.relu_(hidden)
+        m = mask.to(z.dtype)                                                  # (B, I, U)
+        count = m.sum(2)                                                      # (B, I)
+        w = (m / count.clamp(min=1.0)[..., None]).reshape(b * n, 1, n)
+        mean_hidden = torch.bmm(w, hidden.reshape(b * n, n, -1)).view(b, n, -1)  # (B, I, Dm)
         return self.out(mean_hidden), count > 0
 
 
@@ -205,6 +207,22 @@ def behaviour_descriptor(diffs: Tensor, valid: Tensor, kind: str) -> Tensor:
     if kind in ("mean-abs-diff", "both"):
         parts.append((diffs.abs() * w).sum(-2) / count)
     return parts[0] if len(parts) == 1 else torch.cat(parts, dim=-1)
+
+
+def sliding_behaviour_descriptor(seq: Tensor, valid: Tensor, window: int, kind: str) -> Tensor:
+    """``behaviour_descriptor`` of every length-``window`` window ending at the last
+    S - window positions of seq (..., S, F) (invalid entries already zero), by differences of
+    a float64 cumulative sum: O(S) instead of O(S * window), and exact to float32 rounding.
+    Returns (..., S - window, Fd)."""
+    parts = []
+    if kind in ("mean-diff", "both"):
+        parts.append(seq)
+    if kind in ("mean-abs-diff", "both"):
+        parts.append(seq.abs())
+    vals = torch.cat(parts + [valid[..., None].to(seq.dtype)], dim=-1).to(torch.float64)
+    cs = torch.cumsum(vals, dim=-2)
+    sums = (cs[..., window:, :] - cs[..., :-window, :]).to(seq.dtype)     # windows (l, l + window]
+    return sums[..., :-1] / sums[..., -1:].clamp(min=1.0)
 
 
 class Fuse(nn.Module):
@@ -263,9 +281,7 @@ class MetaRoleModule(nn.Module):
         seq = torch.cat([hist, diffs.transpose(1, 2)], dim=2)                  # (B, N, W+L, F)
         seq_valid = torch.cat([hist_valid, valid.transpose(1, 2)], dim=2)
         w = self.window
-        win = seq[:, :, 1:].unfold(2, w, 1)                                    # (B, N, L, F, W)
-        win_valid = seq_valid[:, :, 1:].unfold(2, w, 1)                        # (B, N, L, W)
-        d = behaviour_descriptor(win.transpose(-1, -2), win_valid, self.descriptor)
+        d = sliding_behaviour_descriptor(seq, seq_valid, w, self.descriptor)     # (B, N, L, Fd)
         return (d.transpose(1, 2), x[:, -1], observed[:, -1],
                 seq[:, :, -w:], seq_valid[:, :, -w:])
 

@@ -69,4 +69,4 @@ def build_model(name: str, config: ModelConfig | None = None, node_dim: int = NO
     """Build registered model ``name`` (see ``MODELS``)."""
     config = resolve_config(name, config)
     encoder = MODELS[name].encoder(config, node_dim, edge_dim)
-    return TeamIntentModel(name, config, encoder, num_intents)
+    return TeamIntentModel(name, config, encoder, node_dim, num_intents)

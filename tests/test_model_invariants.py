@@ -175,11 +175,11 @@ def test_gradients_reach_memory_messages_attention_and_prototypes(window):
     loss.backward()
     enc = model.encoder
     for label, module in [("gru", enc.memory.gru), ("message", enc.message), ("key", enc.aggregator.key_node),
-                          ("phi_beh", enc.roles.phi_beh), ("team", model.team_head)]:
+                          ("phi_beh", model.roles.phi_beh), ("team", model.team_head)]:
         grads = [p.grad for p in module.parameters()]
         assert all(g is not None for g in grads) and sum(float(g.abs().sum()) for g in grads) > 0, label
     assert float(enc.aggregator.key_edge.grad.abs().sum()) > 0
-    assert enc.roles.prototypes.grad is not None and bool((enc.roles.prototypes.grad.abs().sum(1) > 0).all())
+    assert model.roles.prototypes.grad is not None and bool((model.roles.prototypes.grad.abs().sum(1) > 0).all())
 
 
 def test_second_window_backward_after_detach_works(window):

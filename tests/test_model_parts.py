@@ -238,3 +238,16 @@ def test_config_validation_names_the_field():
     with pytest.raises(MrtgnError, match="dropout"):
         ModelConfig(dropout=1.5)
     assert ModelConfig().head_dim == 8
+
+
+@pytest.mark.parametrize("kind", ["mean-diff", "mean-abs-diff", "both"])
+def test_sliding_descriptor_equals_per_window_descriptor(kind):
+    from mrtgn.model.parts import sliding_behaviour_descriptor
+
+    gen = torch.Generator().manual_seed(10)
+    valid = torch.rand(2, 3, 9, generator=gen) < 0.7
+    seq = torch.randn(2, 3, 9, 4, generator=gen) * valid[..., None]
+    got = sliding_behaviour_descriptor(seq, valid, 4, kind)                  # windows ending at 4..8
+    want = torch.stack([behaviour_descriptor(seq[:, :, l + 1:l + 5], valid[:, :, l + 1:l + 5], kind)
+                        for l in range(5)], dim=2)
+    assert torch.allclose(got, want, atol=1e-6)
