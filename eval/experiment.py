@@ -26,6 +26,7 @@ import csv
 import dataclasses
 import io
 import json
+import os
 import platform
 import shutil
 import time
@@ -765,16 +766,18 @@ def _epochs_trained(runs: Mapping[tuple[str, int], Path]) -> dict[str, list[int]
     return out
 
 
-def describe_device(device: str) -> str:
-    """Plain words for the device the runs trained on (CPU runs say so)."""
+def describe_device(train_config: Any) -> str:
+    """Plain words for the device the runs were configured to train on (CPU runs say so)."""
     import torch
 
-    dev = torch.device(device)
-    if dev.type == "cuda" and torch.cuda.is_available():
-        return f"GPU: {torch.cuda.get_device_name(dev)} (torch {torch.__version__}, `{device}`)"
-    threads = torch.get_num_threads()
+    dev = torch.device(train_config.device)
+    if dev.type == "cuda":
+        name = torch.cuda.get_device_name(dev) if torch.cuda.is_available() else "not visible to this process"
+        return f"GPU `{train_config.device}` ({name}; torch {torch.__version__})"
+    threads = train_config.num_threads or torch.get_num_threads()
     cpu = platform.processor() or platform.machine()
-    return f"CPU ({cpu}, {threads} torch thread(s), torch {torch.__version__}); no GPU was used"
+    return (f"CPU ({cpu}, {os.cpu_count()} core(s), {threads} torch thread(s) per run, torch "
+            f"{torch.__version__}); no GPU was used")
 
 
 def _data_description(plan: StudyPlan, study_dir: Path, split: str) -> str:
@@ -827,6 +830,13 @@ def _study_plots(plan: StudyPlan, study_dir: Path, rows: Sequence[ResultRow],
         figures.append((f"Validation intent accuracy per epoch (seed {seed0})", "plots/validation_accuracy.png"))
 
     by_variant = {(r.variant, r.seed): r for r in rows if r.split == split and r.observe == observe}
+    accuracy_curves = {label(v): by_variant[(v.name, seed0)].metrics["accuracy_by_observed_index"]
+                       for v in models if (v.name, seed0) in by_variant
+                       and "accuracy_by_observed_index" in by_variant[(v.name, seed0)].metrics}
+    if accuracy_curves:
+        plots.plot_accuracy_vs_samples(accuracy_curves, out_dir / "accuracy_vs_samples.png")
+        figures.append((f"Intent accuracy versus observed samples ({split}, {observe}, seed {seed0})",
+                        "plots/accuracy_vs_samples.png"))
     ecs_values, ttss_values = {}, {}
     for v in models:
         row = by_variant.get((v.name, seed0))
@@ -839,6 +849,14 @@ def _study_plots(plan: StudyPlan, study_dir: Path, rows: Sequence[ResultRow],
         figures.append((f"Cumulative ECS per model ({split}, {observe}, seed {seed0})", "plots/cumulative_ecs.png"))
         plots.plot_ttss_heatmap(ttss_values, out_dir / "ttss3_heatmap.png")
         figures.append((f"TTSS@3 per agent and model ({split}, {observe}, seed {seed0})", "plots/ttss3_heatmap.png"))
+
+    base = by_variant.get((BASE_MODEL, seed0))
+    roles = base.metrics.get("roles") if base else None
+    if isinstance(roles, Mapping):
+        plots.plot_role_usage(roles["contingency"], roles["role_names"], out_dir / "role_usage.png",
+                              title=f"MR-TGN role prototypes (K = {base.k})")
+        figures.append((f"MR-TGN argmax prototype x true role ({split}, {observe}, seed {seed0})",
+                        "plots/role_usage.png"))
 
     points = {}
     for v in sorted((v for v in plan.variants if "k_sweep" in v.tables), key=lambda v: v.k or 0):
@@ -872,7 +890,7 @@ def write_study_report(plan: StudyPlan, study_dir: str | Path, *, command: str =
         command=command or f"mrtgn experiment {spec.path} --out {study_dir}",
         code_version=code_version(),
         date=_now(),
-        device=describe_device(train_config.device),
+        device=describe_device(train_config),
         epochs=_epochs_trained(runs),
         configured_epochs=train_config.epochs,
         seeds=spec.seeds,

@@ -306,6 +306,28 @@ def early_table(table: ResultTable, observe: str, metric: str) -> str:
     return md_table(header, body)
 
 
+def roles_table(table: ResultTable, observe: str) -> str:
+    """What the latent prototypes learned, for every variant with a role module: how evenly they
+    are used (effective number = exp of the usage entropy, K at most) and how well the argmax
+    prototype matches the simulator's true roles (purity, NMI)."""
+    header = ["Variant", "K", "Effective prototypes", "Purity vs true roles (%)", "NMI vs true roles"]
+    body = []
+    reps = [r for r in table.rows if r.observe == observe and isinstance(r.metrics.get("roles"), Mapping)]
+    seen: list[str] = []
+    for r in reps:
+        if r.variant in seen:
+            continue
+        seen.append(r.variant)
+        rows = table.select(observe=observe, variant=r.variant)
+        body.append([
+            model_label(r), "--" if r.k is None else str(r.k),
+            fmt_stat(table.stat(rows, ("roles", "effective_number"))),
+            fmt_stat(table.stat(rows, ("roles", "purity"), 100.0)),
+            fmt_stat(table.stat(rows, ("roles", "nmi")), 3),
+        ])
+    return md_table(header, body) if body else ""
+
+
 # ----------------------------------------------------------------------------------------------
 # targets (from the evaluation issue; checked on the held-out split, never tuned on it)
 
@@ -461,6 +483,11 @@ def render_report(rows: Sequence[ResultRow], ctx: ReportContext) -> str:
                 "The paper shows this as a figure only (no numbers); it selects K = 8. ECS / TTSS@3 in "
                 "samples from each agent's first observed sample; medians over agents that get there.",
                 "", k_table(table, primary), ""]
+    roles = roles_table(table, primary)
+    if roles:
+        out += [f"## Latent roles ({primary})", "",
+                "The paper does not score its prototypes against true roles; these numbers say what the "
+                "role memory actually learned (agents with a known simulator role only).", "", roles, ""]
     if table.variants("models"):
         out += [f"## Early prediction ({primary})", "",
                 "Agents whose intent is first correct (ECS) / first stably correct for 3 samples "

@@ -204,7 +204,9 @@ def test_toy_study_end_to_end(toy_study):
                     "## Sensitivity to the number of role prototypes K", "### ECS", "### TTSS@3"):
         assert heading in report
     assert "mrtgn experiment" in report and "1 for every run" in report and "CPU" in report
-    for png in ("validation_accuracy", "cumulative_ecs", "ttss3_heatmap", "k_sweep_ecs_ttss"):
+    assert "## Latent roles (full)" in report
+    for png in ("validation_accuracy", "accuracy_vs_samples", "cumulative_ecs", "ttss3_heatmap", "role_usage",
+                "k_sweep_ecs_ttss"):
         path = out / "plots" / f"{png}.png"
         assert path.stat().st_size > 1000 and f"(plots/{png}.png)" in report
 
@@ -301,7 +303,12 @@ def test_report_cells_are_mean_and_std_over_seeds_by_hand(tmp_path, toy_graphs):
             ip -= 0.05
         path = out / job.folder / "metrics.json"
         path.parent.mkdir(parents=True)
-        path.write_text(json.dumps(fake_metrics(ip, ta, w5)))
+        metrics = fake_metrics(ip, ta, w5)
+        if job.variant == "mr-tgn":  # purity 0.5 / 0.7 -> 60.0 +- 14.1; NMI 0.2 / 0.4 -> 0.300 +- 0.141
+            metrics["roles"] = {"effective_number": 3.0, "purity": 0.5 + 0.2 * job.params["seed"],
+                                "nmi": 0.2 + 0.2 * job.params["seed"], "contingency": [[1, 0], [0, 1]],
+                                "role_names": ["striker", "decoy"]}
+        path.write_text(json.dumps(metrics))
         journal.mark_started(job)
         journal.mark_done(job, ["metrics.json"], 0.0)
     report_path, csv_path = ex.write_study_report(plan, out, command="mrtgn experiment x --out y")
@@ -328,6 +335,8 @@ def test_report_cells_are_mean_and_std_over_seeds_by_hand(tmp_path, toy_graphs):
     assert ecs[1] == "9.5 ± 2.1 (8/13)" and ecs[7] == "13"
     k8 = row("## Sensitivity to the number of role prototypes K (full)", "8 (paper's choice)")
     assert k8[1] == "92.0 ± 2.8"
+    assert row("## Latent roles (full)", "MR-TGN")[1:] == ["8", "3.0 ± 0.0", "60.0 ± 14.1", "0.300 ± 0.141"]
+    assert "| TGN |" not in report.split("## Latent roles")[1].split("##")[0]  # no role module
     # targets, stated plainly with the numbers
     assert "**missed**: MR-TGN intent accuracy >= 95 % (full history): 92.00 ± 2.83 %" in report
     assert "**met**: MR-TGN team-assignment accuracy >= 98 % (full history): 99.00 ± 1.41 %" in report
