@@ -333,21 +333,30 @@ class EscortMission(Mission):
 # --- Recon ---------------------------------------------------------------------------------------
 
 
+def recon_lane(k: int, n: int) -> int:
+    """Orbit lane of slot ``k`` of ``n``: 0 in the middle of the arc, +1 per step outwards."""
+    return int(math.floor(abs(k - (n - 1) / 2.0)))
+
+
 class ReconMission(Mission):
     """Recon. P1: search, each aircraft on its own heading of a fan ``spread_deg`` wide around
     the team's mean initial heading (trajectories diverge). P1 -> P2 when one aircraft has the
     target within ``sensor_range_m`` (event ``detect``). P2: all converge on the target, each
-    on its own *slot*: a point ``standoff_m`` from the moving target, the slots spread over the
-    arc of ``slot_arc_deg`` facing the team (assigned in the order the aircraft sit around the
-    target, so no paths cross). P2 -> P3 when the team's mean range to the target is below
-    ``track_range_m``. P3: tracking: each aircraft orbits its own slot (which moves with the
-    target) at ``orbit_radius_m``, neighbours in opposite directions, so the team keeps the
-    target within sensor range (``standoff_m + orbit_radius_m <= sensor_range_m``) from spaced
-    positions around it.
+    on its own *slot*: a point of the circle of radius ``standoff_m`` around the moving target,
+    the slots spread evenly over the arc of ``slot_arc_deg`` facing the team (assigned in the
+    order the aircraft sit around the target, so no paths cross). P2 -> P3 when the team's mean
+    range to the target is below ``track_range_m``. P3: coordinated tracking: the aircraft whose
+    slots lie on the counter-clockwise half of the arc orbit the target counter-clockwise, the
+    others clockwise, so the two halves fan out around it from the spaced points where they
+    joined; within a half, each aircraft flies its own *lane*, a concentric circle
+    ``lane_spacing_m`` further out per step away from the middle of the arc, so aircraft orbiting
+    the same way never share a circle. Slot ``k`` of ``n`` (in order around the target) is at
+    radius ``standoff_m + lane_spacing_m * floor(|k - (n - 1) / 2|)``.
 
-    Why slots and not one shared orbit around the target: an f16 at ~190 m/s needs ~110 s to
-    circle a 3.5 km orbit and ~2.5 km to turn onto it, so in a 50 s scenario a shared orbit
-    bunches the team up where it joins the circle; the slots fix the spacing by construction.
+    Why not one orbit per aircraft or one shared circle: an f16 at ~190 m/s needs ~110 s to
+    circle a 3.5 km orbit and ~2 km to turn, so small per-aircraft orbits overlap and cross, and
+    on one shared circle a single-sense orbit bunches the team where it joins; split senses and
+    lanes keep neighbours apart by construction.
     """
 
     intent = "Recon"
@@ -369,6 +378,7 @@ class ReconMission(Mission):
             agent_id: wrap_pi(mean_heading + spread * (k / (n - 1) - 0.5)) for k, agent_id in enumerate(left_to_right)
         }
         self.slot_angle: dict[int, float] = {}
+        self.slot_radius: dict[int, float] = {}
         self.orbit_clockwise: dict[int, bool] = {}
         self.detector: int | None = None
         self._goal_methods = {"recon": self._recon_goal}
@@ -399,12 +409,15 @@ class ReconMission(Mission):
         n = len(order)
         arc = math.radians(self.params.slot_arc_deg)
         self.slot_angle = {i: wrap_pi(base + arc * (k / (n - 1) - 0.5)) for k, i in enumerate(order)}
-        self.orbit_clockwise = {i: k % 2 == 0 for k, i in enumerate(order)}
+        self.slot_radius = {i: self.params.standoff_m + self.params.lane_spacing_m * recon_lane(k, n)
+                            for k, i in enumerate(order)}
+        # the middle slot of an odd team follows the clockwise half
+        self.orbit_clockwise = {i: k >= (n - 1) / 2.0 for k, i in enumerate(order)}
 
     def _slot_point(self, agent_id: int, time_s: float) -> tuple[float, float]:
         tx, ty = self.target.position(time_s)
         a = self.slot_angle[agent_id]
-        r = self.params.standoff_m
+        r = self.slot_radius[agent_id]
         return tx + r * math.sin(a), ty + r * math.cos(a)
 
     def _recon_goal(self, agent_id: int, state: Any, time_s: float, states: Mapping[int, Any]) -> Any:
@@ -414,9 +427,8 @@ class ReconMission(Mission):
         sx, sy = self._slot_point(agent_id, time_s)
         vx, vy = self.target.vx_mps, self.target.vy_mps
         if self.phase == 3:
-            return Orbit(center_x_m=sx, center_y_m=sy, center_vx_mps=vx, center_vy_mps=vy,
-                         radius_m=self.params.orbit_radius_m, alt_m=self.cruise_alt_m,
-                         speed_mps=self.cruise_speed_mps, clockwise=self.orbit_clockwise[agent_id])
+            return self._target_orbit(time_s, self.slot_radius[agent_id], self.cruise_alt_m, self.cruise_speed_mps,
+                                      clockwise=self.orbit_clockwise[agent_id])
         return Pursue(target_x_m=sx, target_y_m=sy, target_vx_mps=vx, target_vy_mps=vy,
                       alt_m=self.cruise_alt_m, speed_mps=self.cruise_speed_mps)
 

@@ -107,8 +107,10 @@ class GeometryConfig:
     recon_sensor_range_m: Range = Range(6000.0, 7000.0)
     recon_track_closure: float = 0.65
     """track_range = detection range - closure * v * p2 (the converge leg is not straight)."""
-    recon_standoff_m: Range = Range(3200.0, 3800.0)
-    recon_orbit_radius_m: Range = Range(2200.0, 2500.0)
+    recon_standoff_m: Range = Range(3000.0, 3500.0)
+    recon_lane_spacing_m: Range = Range(800.0, 1000.0)
+    recon_track_margin_m: float = 400.0
+    """track_range is at least the team's mean slot radius + this (so P3 is reached)."""
     recon_spacing_m: float = 400.0
     """Line-abreast spacing of a Recon team at the start."""
     moving_target_speed_mps: Range = Range(8.0, 20.0)
@@ -420,12 +422,12 @@ class _Builder:
                             y_m=round(target_y, 1), heading_deg=round(float(rng.uniform(0.0, 360.0)), 2),
                             speed_mps=round(_u(rng, g.moving_target_speed_mps), 2))
         self.targets.append(target)
-        standoff = _u(rng, g.recon_standoff_m)
-        orbit = min(_u(rng, g.recon_orbit_radius_m), sensor - standoff)
-        track = max(sensor - g.recon_track_closure * v * p2, standoff + 500.0)
         params = ReconParams(spread_deg=round(spread, 2), sensor_range_m=round(sensor, 1),
-                             track_range_m=round(track, 1), standoff_m=round(standoff, 1),
-                             orbit_radius_m=round(orbit, 1))
+                             standoff_m=round(_u(rng, g.recon_standoff_m), 1),
+                             lane_spacing_m=round(_u(rng, g.recon_lane_spacing_m), 1))
+        floor_m = params.mean_slot_radius_m(size) + g.recon_track_margin_m
+        track = min(max(sensor - g.recon_track_closure * v * p2, floor_m), sensor)
+        params = replace(params, track_range_m=round(track, 1))
         alt = _u(rng, g.recon_alt_m)
         aircraft = []
         for k in range(size):

@@ -95,15 +95,24 @@ class ReconParams:
     aircraft comes within ``sensor_range_m`` of the moving target (event ``detect``). P2: each
     flies to its own slot ``standoff_m`` from the target (slots spread over ``slot_arc_deg``
     facing the team). P2 -> P3 when the team's mean distance to the target is below
-    ``track_range_m``. P3: each orbits its slot (moving with the target) at ``orbit_radius_m``.
+    ``track_range_m``. P3: orbit the moving target, the two halves of the team in opposite
+    directions, each aircraft on its own lane (``standoff_m`` + a multiple of ``lane_spacing_m``).
     """
 
     spread_deg: float = 60.0
     sensor_range_m: float = 6500.0
-    track_range_m: float = 4500.0
-    standoff_m: float = 3500.0
-    orbit_radius_m: float = 2500.0
+    track_range_m: float = 4800.0
+    standoff_m: float = 3300.0
+    lane_spacing_m: float = 900.0
     slot_arc_deg: float = 120.0
+
+    def mean_slot_radius_m(self, n: int) -> float:
+        """Mean radius of the slots of an ``n``-aircraft team (lanes as in ReconMission)."""
+        lanes = [math.floor(abs(k - (n - 1) / 2.0)) for k in range(n)]
+        return self.standoff_m + self.lane_spacing_m * sum(lanes) / n
+
+    def outer_slot_radius_m(self, n: int) -> float:
+        return self.standoff_m + self.lane_spacing_m * math.floor((n - 1) / 2.0)
 
     lead_role: ClassVar[str] = "recon"
 
@@ -599,8 +608,17 @@ def _validate_params(team: TeamSpec, where: str, bad: Any) -> None:
     if isinstance(p, (StrikeParams, EscortParams)):
         if not p.wez_range_m < p.attack_range_m < p.separate_range_m:
             raise bad(f"{pw}.attack_range_m", "ranges must satisfy wez_range_m < attack_range_m < separate_range_m")
-    if isinstance(p, ReconParams) and not p.standoff_m + p.orbit_radius_m <= p.sensor_range_m:
-        raise bad(f"{pw}.orbit_radius_m", "standoff_m + orbit_radius_m must not exceed sensor_range_m (keep the target in view)")
+    if isinstance(p, ReconParams):
+        n = len(team.aircraft)
+        if not p.track_range_m <= p.sensor_range_m:
+            raise bad(f"{pw}.track_range_m", "must not exceed sensor_range_m")
+        if not p.track_range_m > p.mean_slot_radius_m(n):
+            raise bad(f"{pw}.track_range_m", f"must exceed the mean slot radius {p.mean_slot_radius_m(n):g} m "
+                      "(standoff_m + lanes), or P3 never starts")
+        if not p.outer_slot_radius_m(n) < p.sensor_range_m:
+            raise bad(f"{pw}.lane_spacing_m", f"the outer lane ({p.outer_slot_radius_m(n):g} m) must stay inside sensor_range_m")
+        if not 0.0 < p.slot_arc_deg <= 360.0:
+            raise bad(f"{pw}.slot_arc_deg", f"must be within (0, 360], got {p.slot_arc_deg}")
     if isinstance(p, NoMissionParams) and p.pattern not in NM_PATTERNS:
         raise bad(f"{pw}.pattern", f"unknown pattern {p.pattern!r} (expected one of: {', '.join(NM_PATTERNS)})")
 

@@ -140,8 +140,13 @@ def test_recon_detects_within_sensor_range_and_spreads_slots(scenario):
     # slots follow the aircraft's order around the target: the west-most aircraft (smallest x)
     # gets the west-most slot, so converging paths do not cross
     assert m._slot_point(ids[0], 0.1)[0] < m._slot_point(ids[-1], 0.1)[0]
-    for i in ids:
-        assert math.hypot(m._slot_point(i, 0.1)[0] - tx, m._slot_point(i, 0.1)[1] - ty) == pytest.approx(p.standoff_m)
+    # lanes: the middle slot on the standoff circle, the outer ones one lane further out; the
+    # counter-clockwise-most slot orbits counter-clockwise, the rest clockwise (n = 3)
+    assert len(ids) == 3
+    by_angle = sorted(ids, key=lambda i: wrap_pi(m.slot_angle[i] - base))
+    radii = [math.hypot(m._slot_point(i, 0.1)[0] - tx, m._slot_point(i, 0.1)[1] - ty) for i in by_angle]
+    assert radii == pytest.approx([p.standoff_m + p.lane_spacing_m, p.standoff_m, p.standoff_m + p.lane_spacing_m])
+    assert [m.orbit_clockwise[i] for i in by_angle] == [False, True, True]
 
 
 def test_nm_never_leaves_phase_zero(scenario):
