@@ -11,7 +11,7 @@ Predictor: ``Predictor.step`` latency per sample for 17, 30, 100 and 200 agents 
 thread (features + normalisation + one model step + decode), with the time split into those
 parts.
 
-    .venv/bin/python -m bench.bench_train [--batch-size 8] [--threads 1,2] [--repeats 2]
+    .venv/bin/python -m bench.bench_train [--batch-size 8] [--threads 1] [--repeats 2]
         [--groups G] [--profile]
 
 Goals (issue 4): an epoch <= 6 s on 2 CPU cores; MR-TGN / TGN <= 1.15; Predictor <= 1 ms per
@@ -169,7 +169,7 @@ def profile_step(batch_size: int) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--batch-size", type=int, default=8, help="scenarios per batch (TrainConfig default 8)")
-    parser.add_argument("--threads", default="1,2", help="comma-separated torch thread counts to try")
+    parser.add_argument("--threads", default="1", help="comma-separated torch thread counts to try, e.g. 1,2")
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--groups", type=int, default=None, help="time only the first G groups, extrapolate")
     parser.add_argument("--latency-samples", type=int, default=100)

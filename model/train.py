@@ -64,10 +64,12 @@ class TrainConfig:
     """Validation figure (higher is better) that selects ``checkpoints/best.pt``."""
     device: str = "cpu"
     """torch device; results are bit-reproducible on CPU."""
-    num_threads: int = 0
+    num_threads: int = 1
     """torch intra-op threads while training (0 keeps torch's default, one per core). The models
-    run many small per-sample ops, which are faster on 1 thread when cores are shared; results
-    may differ in the last bits between thread counts, so it is part of the resolved config."""
+    run many small per-sample ops: intra-op parallelism does not pay for them, and on shared
+    cores it collapses (bench/README.md: an epoch 15x slower with 2 threads under load), so the
+    default is 1 and parallelism comes from running several runs at once. Results may differ in
+    the last bits between thread counts, so it is part of the resolved config."""
 
     def __post_init__(self) -> None:
         for name in ("epochs", "batch_size"):
@@ -167,10 +169,14 @@ def _train(graph_dir: str | Path, out_dir: str | Path, model_name: str, model_co
                           batch_size=train_config.batch_size, observe=train_config.observe,
                           shuffle=True, seed=train_config.seed)
     start_epoch = ckpt.epoch
+    if start_epoch == 0:
+        append_log(paths.log, f"train {model_name} on {data.dataset.root}: {len(data.train)} train / "
+                              f"{len(data.val)} val scenarios, {len(loader)} steps per epoch, seed {train_config.seed}")
+    last_val = _bar_values(ckpt.metrics[-1]) if ckpt.metrics else {}
     for epoch in range(start_epoch, train_config.epochs):
         t0 = time.perf_counter()
         row: dict[str, float] = {"epoch": float(epoch + 1)}
-        row.update(_train_epoch(model, optimizer, loader, train_config, epoch, progress))
+        row.update(_train_epoch(model, optimizer, loader, train_config, epoch, progress, last_val))
         row.update(validate(model, data.val, data.normalization, model_config=model_config,
                             batch_size=train_config.batch_size, observe=train_config.observe,
                             device=device))
@@ -186,18 +192,31 @@ def _train(graph_dir: str | Path, out_dir: str | Path, model_name: str, model_co
         if improved:
             ckpt.best_value, ckpt.best_epoch = value, epoch + 1
             save_checkpoint(paths.best, ckpt)
+        # last.pt after best.pt: a run killed in between resumes from the previous epoch and
+        # redoes this one identically (the metrics rows live in the checkpoint, not the CSV).
         save_checkpoint(paths.last, ckpt)
         write_metrics_csv(paths.metrics, ckpt.metrics)
         line = _summary(row) + ("  *best*" if improved else "")
         append_log(paths.log, line)
         progress.log(line)
-    return TrainResult(paths.root, train_config.epochs - start_epoch if start_epoch < train_config.epochs else 0,
-                       ckpt.best_epoch, ckpt.best_value, list(ckpt.metrics))
+        last_val = _bar_values(row)
+        progress.advance(0, **last_val)
+    return TrainResult(paths.root, max(0, train_config.epochs - start_epoch), ckpt.best_epoch, ckpt.best_value,
+                       list(ckpt.metrics))
+
+
+def _bar_values(row: dict[str, float]) -> dict[str, float]:
+    """The validation figures shown on the progress bar next to the running loss."""
+    return {short: row[name] for short, name in (("val_ip", "val/ip_accuracy"), ("val_ta", "val/ta_accuracy"))
+            if not math.isnan(row.get(name, math.nan))}
 
 
 def _train_epoch(model, optimizer, loader: WindowLoader, train_config: TrainConfig, epoch: int,
-                 progress: Progress) -> dict[str, float]:
-    """One pass over the training split; returns the epoch means ``train/<loss name>``."""
+                 progress: Progress, shown: dict[str, float]) -> dict[str, float]:
+    """One pass over the training split; returns the epoch means ``train/<loss name>``.
+
+    The bar shows the running mean loss and ``shown`` (the previous epoch's validation figures).
+    """
     loader.epoch = epoch  # the shuffle of epoch e depends on (seed, e) only: resumable
     progress.start(len(loader), f"epoch {epoch + 1}/{train_config.epochs}")
     model.train()
@@ -213,7 +232,7 @@ def _train_epoch(model, optimizer, loader: WindowLoader, train_config: TrainConf
         steps += 1
         for name, value in {"loss": loss, **parts}.items():
             sums[name] = sums.get(name, 0.0) + float(value.detach())
-        progress.advance(1, loss=sums["loss"] / steps)
+        progress.advance(1, loss=sums["loss"] / steps, **shown)
     return {metric_name("train", name): total / max(steps, 1) for name, total in sums.items()}
 
 

@@ -119,6 +119,21 @@ def test_trained_run_predictor_equals_batch_and_resets(toy, tmp_path):
     assert intent.name == INTENT_NAMES[int(np.argmax(intent.probs))]
 
 
+def test_batch_prediction_does_not_depend_on_the_window_length(toy):
+    """State is carried across windows: 6-sample windows give the whole-scenario result."""
+    _, dataset, scenario, _ = toy
+    torch.manual_seed(0)
+    short = build_model("mr-tgn", SMALL).eval()
+    whole = build_model("mr-tgn", SMALL.replace(window=scenario.num_samples)).eval()
+    whole.load_state_dict(short.state_dict())
+    preds = [Run(None, "mr-tgn", m, RunConfig(m.config, TrainConfig()), dataset.normalization, {}, 0)
+             .predict_scenario(scenario) for m in (short, whole)]
+    assert scenario.num_samples > SMALL.window
+    np.testing.assert_allclose(preds[0].intent_prob, preds[1].intent_prob, rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(preds[0].team_pred, preds[1].team_pred)
+    np.testing.assert_array_equal(preds[0].observed, scenario.active)
+
+
 def test_predictor_rejects_bad_samples(toy):
     _, dataset, _, _ = toy
     model = build_model("tgn", SMALL)

@@ -86,7 +86,9 @@ def test_run_folder_contents(three_epochs):
     best = max(range(3), key=lambda i: (rows[i]["val/ip_accuracy"], -i))
     assert result.best_epoch == best + 1 == load_checkpoint(paths.best).epoch
     assert load_checkpoint(paths.last).epoch == 3
-    assert len(paths.log.read_text().splitlines()) == 3
+    log = paths.log.read_text().splitlines()
+    assert log[0].startswith("train mr-tgn on ") and "3 train / 1 val scenarios, 4 steps per epoch" in log[0]
+    assert [line.split()[:2] for line in log[1:]] == [["epoch", "1"], ["epoch", "2"], ["epoch", "3"]]
     # config.toml is the resolved config and parses back to the same dataclasses
     cfg = load_run_config(paths.config)
     assert cfg.model == SMALL and cfg.train == FAST
