@@ -421,9 +421,11 @@ def plan_study(spec: ExperimentSpec) -> StudyPlan:
     variants = plan_variants(spec)
     for v in variants:
         for seed in spec.seeds:
+            # resolved configs (every field): a changed default in the code is a changed job
+            train_config = dataclasses.asdict(_train_config_class()(**{**spec.train, "seed": seed}))
             jobs.append(Job(f"train/{v.name}/seed-{seed}", "train", f"runs/{v.name}/seed-{seed}",
-                            {"model": v.model, "model_config": {**spec.model, **v.overrides},
-                             "train_config": dict(spec.train), "seed": seed,
+                            {"model": v.model, "model_config": _resolved_model_config(spec, v.overrides),
+                             "train_config": train_config, "seed": seed,
                              "graphs": None if data_dep else {"dir": str(graph_dir), "fingerprint": data_fingerprint}},
                             depends=data_dep, variant=v.name))
     for v in variants:
@@ -562,7 +564,7 @@ def _kind_train(job: Job, ctx: JobContext) -> Sequence[str]:
 
     p = job.params
     model_config = _model_config_class()(**p["model_config"])
-    train_config = dataclasses.replace(_train_config_class()(**p["train_config"]), seed=p["seed"])
+    train_config = _train_config_class()(**p["train_config"])
     train(ctx.graph_dir(), ctx.folder(job), model_name=p["model"], model_config=model_config,
           train_config=train_config, resume=ctx.resume, progress=ctx.progress)
     return ("config.toml", "run.json", "metrics.csv", "checkpoints/best.pt", "checkpoints/last.pt")
@@ -590,7 +592,7 @@ def _train_can_continue(job: Job, folder: Path) -> bool:
     if not ((folder / "run.json").is_file() and (folder / "config.toml").is_file()):
         return False
     done = len(read_metrics_csv(folder / "metrics.csv")) if (folder / "metrics.csv").is_file() else 0
-    return done <= job.params["train_config"].get("epochs", _train_config_class()().epochs)
+    return done <= job.params["train_config"]["epochs"]
 
 
 def _train_resume_params(params: Mapping[str, Any]) -> Mapping[str, Any]:
