@@ -115,11 +115,9 @@ def load_run_config(path: Path) -> RunConfig:
 
 def prepare_run_folder(paths: RunPaths, *, model_name: str, model_config: ModelConfig, train_config: Any,
                        data: TrainingData, resume: bool) -> None:
-    """Create a new run folder, or check that an existing one matches before resuming.
-
-    Resuming may raise ``train.epochs`` (the resolved config.toml is rewritten); every other
-    difference from the stored config or dataset is an error.
-    """
+    """Create a new run folder, or check (writing nothing) that an existing one matches before
+    resuming: resuming may raise ``train.epochs``; every other difference from the stored config
+    or dataset is an error."""
     if not resume:
         if paths.root.exists() and any(paths.root.iterdir()):
             raise MrtgnError("run folder is not empty: pass --resume to continue it, or choose another --out",
@@ -151,6 +149,10 @@ def prepare_run_folder(paths: RunPaths, *, model_name: str, model_config: ModelC
     if stored.train.replace(epochs=train_config.epochs) != train_config:
         diff = sorted(k for k, v in train_config.to_dict().items() if stored.train.to_dict()[k] != v and k != "epochs")
         raise MrtgnError(f"train options differ from the run's ({', '.join(diff)})", path=paths.config, field="train")
+
+
+def record_config(paths: RunPaths, model_config: ModelConfig, train_config: Any) -> None:
+    """Rewrite the resolved ``config.toml`` (a resumed run may have raised ``train.epochs``)."""
     atomic_write_text(paths.config, config_toml(model_config, train_config))
 
 

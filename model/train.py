@@ -30,7 +30,7 @@ from mrtgn.model.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
 from mrtgn.model.config import ModelConfig
 from mrtgn.model.registry import build_model
 from mrtgn.model.runfolder import RunPaths, append_log, write_metrics_csv
-from mrtgn.model.run import load_training_data, prepare_run_folder
+from mrtgn.model.run import load_training_data, prepare_run_folder, record_config
 from mrtgn.model.seeding import restore_rng_state, rng_state, seed_everything
 from mrtgn.model.validation import VALIDATION_METRICS, metric_name, validate
 from mrtgn.model.windows import carried_windows
@@ -158,12 +158,17 @@ def _train(graph_dir: str | Path, out_dir: str | Path, model_name: str, model_co
     if resume and paths.last.is_file():
         ckpt = load_checkpoint(paths.last, model_name=model_name)
         _check_resumable(paths.last, ckpt, model_config, train_config, data.fingerprint)
+        if ckpt.epoch > train_config.epochs:
+            raise MrtgnError(f"run already trained {ckpt.epoch} epochs, more than the {train_config.epochs} asked for",
+                             path=paths.last, field="epoch")
         model.load_state_dict(ckpt.model_state)
         optimizer.load_state_dict(ckpt.optimizer_state)
         restore_rng_state(ckpt.rng_state)
         ckpt.train_config = train_config.to_dict()
         progress.log(f"resuming {paths.root} after epoch {ckpt.epoch}")
         append_log(paths.log, f"resume after epoch {ckpt.epoch}")
+    if resume:
+        record_config(paths, model_config, train_config)
 
     loader = WindowLoader(data.train, data.normalization, window=model_config.window,
                           batch_size=train_config.batch_size, observe=train_config.observe,

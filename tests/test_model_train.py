@@ -113,6 +113,15 @@ def test_resume_after_kill_equals_uninterrupted(graphs, three_epochs, tmp_path):
     assert "resume after epoch 2" in RunPaths(out_b).log.read_text()
 
 
+def test_resume_of_a_run_killed_in_its_first_epoch_starts_over(graphs, three_epochs, tmp_path):
+    out_a, _ = three_epochs
+    with pytest.raises(KeyboardInterrupt):
+        train(graphs, tmp_path / "k", model_name="mr-tgn", model_config=SMALL, train_config=FAST, progress=_KillAt(1))
+    assert (tmp_path / "k" / "run.json").is_file() and not RunPaths(tmp_path / "k").last.exists()
+    train(graphs, tmp_path / "k", model_name="mr-tgn", model_config=SMALL, train_config=FAST, resume=True)
+    assert _same_weights(_weights(RunPaths(tmp_path / "k").last), _weights(RunPaths(out_a).last))
+
+
 def test_fixed_seed_is_deterministic_and_seed_matters(graphs, three_epochs, tmp_path):
     """Same seed, separate run: identical weights and metrics; another seed: different."""
     out_a, _ = three_epochs
@@ -148,6 +157,9 @@ def test_resume_extends_a_finished_run_and_refuses_other_settings(graphs, tmp_pa
     assert load_run_config(RunPaths(out).config).train.epochs == 2
     done = train(graphs, out, model_name="tgn", model_config=SMALL, train_config=one.replace(epochs=2), resume=True)
     assert done.epochs_run == 0 and len(done.metrics) == 2
+    with pytest.raises(MrtgnError, match="last.pt: epoch: run already trained 2 epochs, more than the 1"):
+        train(graphs, out, model_name="tgn", model_config=SMALL, train_config=one, resume=True)
+    assert load_run_config(RunPaths(out).config).train.epochs == 2  # nothing rewritten
 
 
 def test_checkpoint_round_trip(tmp_path):
