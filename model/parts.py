@@ -75,18 +75,22 @@ class NeighbourAggregator(nn.Module):
     z_i = q_i); heads concatenated. Subclasses define the weights.
     """
 
+    num_node_maps = 2
+    """Node projections computed in one matmul: query, value (+ key for attention)."""
+
     def __init__(self, node_dim: int, edge_encoder: EdgeEncoder, embed_dim: int, num_heads: int):
         super().__init__()
         self.edge_encoder = edge_encoder
         self.embed_dim, self.num_heads = embed_dim, num_heads
         self.head_dim = embed_dim // num_heads
-        self.query = nn.Linear(node_dim, embed_dim)
-        self.value_node = nn.Linear(node_dim, embed_dim)
+        # rows [0, D) = W_Q, [D, 2D) = node part of W_V, [2D, 3D) = node part of W_K
+        self.node_maps = nn.Linear(node_dim, self.num_node_maps * embed_dim)
         self.value_edge = nn.Parameter(torch.empty(embed_dim, edge_encoder.embed_dim))
         nn.init.xavier_uniform_(self.value_edge)
 
-    def weights(self, q: Tensor, c: Tensor, g: Tensor, mask: Tensor) -> Tensor:
-        """(B, N_i, H, N_j) aggregation weights, zero where ``mask`` (B, N_i, N_j) is False."""
+    def weights(self, q: Tensor, node: Tensor, g: Tensor, mask: Tensor) -> Tensor:
+        """(B, N_i, H, N_j) aggregation weights, zero where ``mask`` (B, N_i, N_j) is False.
+        q (B, N, H, dk) queries, node (B, N, maps, H, dk) all node projections."""
         raise NotImplementedError
 
     def forward(self, c: Tensor, e: Tensor, mask: Tensor) -> Tensor:
@@ -94,16 +98,19 @@ class NeighbourAggregator(nn.Module):
         b, n, _ = c.shape
         h, dk = self.num_heads, self.head_dim
         g = self.edge_encoder.features(e).reshape(b * n, n, -1)               # (B*N_i, N_j, G)
-        q = self.query(c).view(b, n, h, dk)                                    # (B, N, H, dk)
-        alpha = self.weights(q, c, g, mask)                                    # (B, N_i, H, N_j)
-        vc = self.value_node(c).view(b, n, h, dk)                              # (B, N, H, dk)
-        agg_node = torch.einsum("bihj,bjhd->bihd", alpha, vc)
+        node = self.node_maps(c).view(b, n, self.num_node_maps, h, dk)
+        q = node[:, :, 0]                                                      # (B, N, H, dk)
+        alpha = self.weights(q, node, g, mask)                                 # (B, N_i, H, N_j)
+        vc = node[:, :, 1].transpose(1, 2)                                     # (B, H, N_j, dk)
+        agg_node = torch.matmul(alpha.transpose(1, 2), vc).transpose(1, 2)     # (B, N_i, H, dk)
         w_v, b_v = self.edge_encoder.compose(self.value_edge)                  # (D, G), (D,)
         agg_g = torch.bmm(alpha.reshape(b * n, h, n), g)                       # (B*N, H, G)
-        agg_edge = torch.einsum("xhg,hdg->xhd", agg_g, w_v.view(h, dk, -1)).view(b, n, h, dk)
+        # per head: agg_edge_h = W_V,h (sum_j alpha_ijh g_ij); einsum makes this one bmm over heads
+        agg_edge = torch.einsum("xhg,hdg->xhd", agg_g, w_v.view(h, dk, -1))   # (B*N, H, dk)
+        out = agg_node + agg_edge.view(b, n, h, dk) + q
         if b_v is not None:
-            agg_edge = agg_edge + alpha.sum(-1)[..., None] * b_v.view(h, dk)
-        return (agg_node + agg_edge + q).reshape(b, n, h * dk)
+            out = out + alpha.sum(-1, keepdim=True) * b_v.view(h, dk)
+        return out.reshape(b, n, h * dk)
 
 
 class TemporalAttention(NeighbourAggregator):
@@ -111,23 +118,24 @@ class TemporalAttention(NeighbourAggregator):
 
     k_ij = W_K [c_j || g_ij] (separate from W_V), psi_ij = q_i . k_ij / sqrt(d_k), alpha =
     softmax over the active neighbours j (masked with a large negative, then zeroed, so a node
-    without neighbours gets alpha = 0 and z_i = q_i, never NaN). The key bias would add
-    q_i . b_K, constant over j, which softmax cancels: the key maps have no bias.
+    without neighbours gets alpha = 0 and z_i = q_i, never NaN). A key bias adds q_i . b_K,
+    constant over j, which softmax cancels; the edge part of the key therefore needs none.
     """
+
+    num_node_maps = 3
 
     def __init__(self, node_dim: int, edge_encoder: EdgeEncoder, embed_dim: int, num_heads: int):
         super().__init__(node_dim, edge_encoder, embed_dim, num_heads)
-        self.key_node = nn.Linear(node_dim, embed_dim, bias=False)
         self.key_edge = nn.Parameter(torch.empty(embed_dim, edge_encoder.embed_dim))
         nn.init.xavier_uniform_(self.key_edge)
 
-    def weights(self, q: Tensor, c: Tensor, g: Tensor, mask: Tensor) -> Tensor:
+    def weights(self, q: Tensor, node: Tensor, g: Tensor, mask: Tensor) -> Tensor:
         b, n, h, dk = q.shape
-        kc = self.key_node(c).view(b, n, h, dk)
-        score_node = torch.einsum("bihd,bjhd->bihj", q, kc)                    # (B, N, H, N)
+        kc = node[:, :, 2]                                                     # (B, N, H, dk)
+        score_node = torch.matmul(q.transpose(1, 2), kc.permute(0, 2, 3, 1)).transpose(1, 2)  # (B, N_i, H, N_j)
         w_k, _ = self.edge_encoder.compose(self.key_edge)                     # bias cancels
         qg = torch.einsum("bihd,hdg->bihg", q, w_k.view(h, dk, -1))           # (B, N, H, G)
-        score_edge = torch.bmm(qg.reshape(b * n, h, -1), g.transpose(1, 2))   # (B*N, H, N)
+        score_edge = torch.bmm(qg.view(b * n, h, -1), g.transpose(1, 2))      # (B*N, H, N)
         score = (score_node + score_edge.view(b, n, h, n)) * (1.0 / math.sqrt(dk))
         m = mask[:, :, None, :]
         alpha = torch.softmax(score.masked_fill(~m, NEG_INF), dim=-1)
@@ -138,7 +146,7 @@ class MeanAggregation(NeighbourAggregator):
     """The "w/o attention" ablation (and the GNN layer of GNN+BiLSTM / STGCN): uniform weights
     1 / |N(i)| over the active neighbours, same query and value projections."""
 
-    def weights(self, q: Tensor, c: Tensor, g: Tensor, mask: Tensor) -> Tensor:
+    def weights(self, q: Tensor, node: Tensor, g: Tensor, mask: Tensor) -> Tensor:
         m = mask.to(q.dtype)
         w = m / m.sum(2, keepdim=True).clamp(min=1.0)
         return w[:, :, None, :].expand(-1, -1, q.shape[2], -1)
@@ -158,8 +166,9 @@ class MessageFunction(nn.Module):
 
     def __init__(self, embed_dim: int, edge_dim: int, message_dim: int):
         super().__init__()
-        self.sender = nn.Linear(embed_dim, message_dim)
-        self.receiver = nn.Linear(embed_dim, message_dim, bias=False)
+        self.message_dim = message_dim
+        # rows [0, Dm) = W_s, [Dm, 2Dm) = W_r, computed in one matmul; b_1 = sum of their biases
+        self.nodes = nn.Linear(embed_dim, 2 * message_dim)
         self.edge = nn.Linear(edge_dim, message_dim, bias=False)
         self.out = nn.Linear(message_dim, message_dim)
 
@@ -167,9 +176,10 @@ class MessageFunction(nn.Module):
         """z (B, N, D), e (B, N, N, E) with e[b, u, i] = edge u -> i, mask (B, N, N) symmetric."""
         b, n, _ = z.shape
         # receiver-major layout [b, i, u] so that the mean over senders is one batched matmul
+        sender, receiver = self.nodes(z).split(self.message_dim, dim=-1)      # (B, N, Dm) each
         hidden = self.edge(e.transpose(1, 2))                                 # (B, I, U, Dm)
-        hidden += self.sender(z)[:, None, :, :]
-        hidden += self.receiver(z)[:, :, None, :]
+        hidden += sender[:, None, :, :]
+        hidden += receiver[:, :, None, :]
         hidden = torch.relu_(hidden)
         m = mask.to(z.dtype)                                                  # (B, I, U)
         count = m.sum(2)                                                      # (B, I)

@@ -174,7 +174,7 @@ def test_gradients_reach_memory_messages_attention_and_prototypes(window):
     assert set(parts) >= {"loss/intent", "loss/team", "loss/role_reg", "role/usage_entropy"}
     loss.backward()
     enc = model.encoder
-    for label, module in [("gru", enc.memory.gru), ("message", enc.message), ("key", enc.aggregator.key_node),
+    for label, module in [("gru", enc.memory.gru), ("message", enc.message), ("node_maps", enc.aggregator.node_maps),
                           ("phi_beh", model.roles.phi_beh), ("team", model.team_head)]:
         grads = [p.grad for p in module.parameters()]
         assert all(g is not None for g in grads) and sum(float(g.abs().sum()) for g in grads) > 0, label

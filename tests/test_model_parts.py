@@ -25,17 +25,26 @@ from mrtgn.model.parts import (
 from mrtgn.model.state import RecurrentState, StateSpec
 
 
+def _node_maps(agg):
+    """(W_Q, b_Q), (W_V node part, b_V), (W_K node part, b_K) out of the fused node projection."""
+    d = agg.embed_dim
+    w, b = agg.node_maps.weight, agg.node_maps.bias
+    return [(w[k * d:(k + 1) * d], b[k * d:(k + 1) * d]) for k in range(agg.num_node_maps)]
+
+
 def _reference_attention(att: TemporalAttention, c, e, mask):
-    """Paper eqs: q = W_Q c_i; k_ij = W_K [c_j || g_ij]; v_ij = W_V [c_j || g_ij]; softmax over
-    neighbours; z = sum alpha v + q per head; heads concatenated. Loops over i, j, heads."""
+    """Paper eqs: q = W_Q c_i; k_ij = W_K [c_j || g_ij] + b_K; v_ij = W_V [c_j || g_ij] + b_V;
+    softmax over neighbours; z = sum alpha v + q per head; heads concatenated. Loops over i, j,
+    heads."""
     b, n, _ = c.shape
     h, dk = att.num_heads, att.head_dim
-    w_k = torch.cat([att.key_node.weight, att.key_edge], dim=1)        # W_K acting on [c || g]
-    w_v = torch.cat([att.value_node.weight, att.value_edge], dim=1)
+    (wq, bq), (wvn, bv), (wkn, bk) = _node_maps(att)
+    w_k = torch.cat([wkn, att.key_edge], dim=1)                         # W_K acting on [c || g]
+    w_v = torch.cat([wvn, att.value_edge], dim=1)
     z = torch.zeros(b, n, h * dk)
     for bi in range(b):
         for i in range(n):
-            q = att.query(c[bi, i])
+            q = wq @ c[bi, i] + bq
             neigh = [j for j in range(n) if mask[bi, i, j]]
             for k in range(h):
                 sl = slice(k * dk, (k + 1) * dk)
@@ -44,8 +53,8 @@ def _reference_attention(att: TemporalAttention, c, e, mask):
                     keys, vals = [], []
                     for j in neigh:
                         cg = torch.cat([c[bi, j], att.edge_encoder(e[bi, i, j])])
-                        keys.append(w_k[sl] @ cg)
-                        vals.append(w_v[sl] @ cg + att.value_node.bias[sl])
+                        keys.append(w_k[sl] @ cg + bk[sl])
+                        vals.append(w_v[sl] @ cg + bv[sl])
                     scores = torch.stack([q[sl] @ kk for kk in keys]) / math.sqrt(dk)
                     alpha = torch.softmax(scores, 0)
                     out = out + sum(a * v for a, v in zip(alpha, vals))
@@ -87,7 +96,8 @@ def test_isolated_agent_gets_its_query_and_no_nan():
         c, e = torch.randn(1, 3, 4, requires_grad=True), torch.randn(1, 3, 3, 3)
         observed = torch.tensor([[True, False, False]])  # agent 0 alone
         z = att(c, e, pair_mask(observed))
-        assert torch.allclose(z[0, 0], att.query(c[0, 0]))
+        (wq, bq) = _node_maps(att)[0]
+        assert torch.allclose(z[0, 0], wq @ c[0, 0] + bq)
         z[0, 0].sum().backward()
         assert torch.isfinite(c.grad).all()
 
@@ -98,9 +108,10 @@ def test_mean_aggregation_is_uniform_average_of_values():
     c, e = torch.randn(1, 3, 4), torch.randn(1, 3, 3, 3)
     mask = pair_mask(torch.ones(1, 3, dtype=torch.bool))
     z = agg(c, e, mask)
-    w_v = torch.cat([agg.value_node.weight, agg.value_edge], dim=1)
-    vals = [w_v @ torch.cat([c[0, j], agg.edge_encoder(e[0, 0, j])]) + agg.value_node.bias for j in (1, 2)]
-    assert torch.allclose(z[0, 0], agg.query(c[0, 0]) + 0.5 * (vals[0] + vals[1]), atol=1e-6)
+    (wq, bq), (wvn, bv) = _node_maps(agg)
+    w_v = torch.cat([wvn, agg.value_edge], dim=1)
+    vals = [w_v @ torch.cat([c[0, j], agg.edge_encoder(e[0, 0, j])]) + bv for j in (1, 2)]
+    assert torch.allclose(z[0, 0], wq @ c[0, 0] + bq + 0.5 * (vals[0] + vals[1]), atol=1e-6)
 
 
 def test_message_function_is_mean_of_mlp_over_senders():
@@ -109,10 +120,12 @@ def test_message_function_is_mean_of_mlp_over_senders():
     z, e = torch.randn(1, 4, 6), torch.randn(1, 4, 4, 3)
     observed = torch.tensor([[True, True, False, True]])
     msg, has = fn(z, e, pair_mask(observed))
-    w1 = torch.cat([fn.sender.weight, fn.receiver.weight, fn.edge.weight], dim=1)
+    w_s, w_r = fn.nodes.weight.split(5)
+    b_1 = fn.nodes.bias[:5] + fn.nodes.bias[5:]
+    w1 = torch.cat([w_s, w_r, fn.edge.weight], dim=1)                   # MLP_m's first layer on [z_u || z_i || e_ui]
     for i in (0, 1, 3):
         senders = [u for u in (0, 1, 3) if u != i]
-        ms = [fn.out(torch.relu(w1 @ torch.cat([z[0, u], z[0, i], e[0, u, i]]) + fn.sender.bias)) for u in senders]
+        ms = [fn.out(torch.relu(w1 @ torch.cat([z[0, u], z[0, i], e[0, u, i]]) + b_1)) for u in senders]
         assert torch.allclose(msg[0, i], sum(ms) / len(ms), atol=1e-5)
     assert has.tolist() == [[True, True, False, True]]
 
