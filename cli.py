@@ -211,7 +211,7 @@ def train_command(
     with progress_bar() as bar:
         result = train_from_options(options, progress=RichBar(bar))
     typer.echo(f"{result.epochs_run} epoch(s) run; best epoch {result.best_epoch} "
-               f"({options.model}, best value {result.best_value:.4f}) -> {result.run_dir}")
+               f"({result.best_metric} {result.best_value:.4f}) -> {result.run_dir}")
 
 
 # --- eval stage: evaluate, experiment --------------------------------------------------------------

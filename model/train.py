@@ -108,6 +108,8 @@ class TrainResult:
     best_epoch: int
     """1-based epoch of ``checkpoints/best.pt``."""
     best_value: float
+    """``best_metric`` at ``best_epoch``."""
+    best_metric: str
     metrics: list[dict[str, float]]
     """Every epoch's metrics row (also in metrics.csv)."""
 
@@ -201,13 +203,13 @@ def _train(graph_dir: str | Path, out_dir: str | Path, model_name: str, model_co
         # redoes this one identically (the metrics rows live in the checkpoint, not the CSV).
         save_checkpoint(paths.last, ckpt)
         write_metrics_csv(paths.metrics, ckpt.metrics)
-        line = _summary(row) + ("  *best*" if improved else "")
-        append_log(paths.log, line)
-        progress.log(line)
+        mark = "  *best*" if improved else ""
+        append_log(paths.log, _summary(row) + mark)
+        progress.log(_summary(row, SHORT_SUMMARY) + mark)
         last_val = _bar_values(row)
         progress.advance(0, **last_val)
     return TrainResult(paths.root, max(0, train_config.epochs - start_epoch), ckpt.best_epoch, ckpt.best_value,
-                       list(ckpt.metrics))
+                       train_config.best_metric, list(ckpt.metrics))
 
 
 def _bar_values(row: dict[str, float]) -> dict[str, float]:
@@ -260,7 +262,12 @@ def _check_resumable(path: Path, ckpt: Checkpoint, model_config: ModelConfig, tr
         raise MrtgnError("checkpoint lacks the optimiser or RNG state needed to resume", path=path)
 
 
-def _summary(row: dict[str, float]) -> str:
+SHORT_SUMMARY = ("train/loss", "val/loss", "val/ip_accuracy", "val/ta_accuracy", "val/role_perplexity", "time/epoch_s")
+"""The figures of an epoch printed on the console (train.log gets all of them)."""
+
+
+def _summary(row: dict[str, float], keys: tuple[str, ...] | None = None) -> str:
     parts = [f"epoch {int(row['epoch'])}"]
-    parts += [f"{k}={v:.4f}" for k, v in row.items() if k != "epoch" and not (isinstance(v, float) and math.isnan(v))]
+    parts += [f"{k}={v:.4f}" for k, v in row.items()
+              if k != "epoch" and (keys is None or k in keys) and not math.isnan(v)]
     return "  ".join(parts)
