@@ -142,9 +142,6 @@ class Mission:
         """The guidance goal of ``agent_id`` for the current phase."""
         return self._goal_methods[self.roles[agent_id]](agent_id, states[agent_id], time_s, states)
 
-    def recorded_phase(self) -> int:
-        return self.phase
-
     # ---- shared pieces
     def _lead_range_m(self, time_s: float, members: Mapping[int, Any]) -> float:
         """Range from the lead to the target; the team centroid's when the lead is not active."""
