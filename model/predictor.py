@@ -7,7 +7,10 @@ sample. Agents may appear and disappear at any sample:
 - every agent id gets a *slot* the first time it is seen and keeps it for the rest of the
   stream, so its memory survives a gap exactly as in batch evaluation (an absent agent is simply
   not observed at that sample); the model state grows by zero-initialised slots
-  (``RecurrentState.pad_agents``) when a new agent appears;
+  (``RecurrentState.pad_agents``) when a new agent appears. A long-running stream may bound
+  its slots with ``max_absence_samples``: the slot (and memory) of an agent absent for more
+  samples than that is released, and the agent starts afresh if it comes back (unobserved slots
+  never influence the others, so this changes nothing for the agents present);
 - features come from the dataset's :class:`~mrtgn.dataset.features.OnlineFeatures` (the same
   formulas as the graph builder) normalised with the run's statistics, and are zeroed outside the
   present agents as the loader does;
@@ -68,10 +71,14 @@ class PredictorOutput:
 class Predictor:
     """Stateful, sample-by-sample inference with a trained model (see the module docstring)."""
 
-    def __init__(self, model: nn.Module, normalization: Normalization, device: torch.device | str = "cpu"):
+    def __init__(self, model: nn.Module, normalization: Normalization, device: torch.device | str = "cpu",
+                 max_absence_samples: int | None = None):
+        if max_absence_samples is not None and max_absence_samples < 0:
+            raise MrtgnError(f"must be >= 0 or None, got {max_absence_samples}", field="max_absence_samples")
         self.model = model.eval()
         self.normalization = normalization
         self.device = torch.device(device)
+        self.max_absence_samples = max_absence_samples
         self.reset()
 
     def reset(self) -> None:
@@ -79,6 +86,7 @@ class Predictor:
         self._features = OnlineFeatures()
         self._slots: dict[int, int] = {}
         self._slot_ids: list[int] = []
+        self._last_seen: list[int] = []  # sample index at which each slot's agent was last present
         self._state = self.model.initial_state(1, 0, self.device)
         self._samples = 0
 
@@ -116,13 +124,31 @@ class Predictor:
         )
 
     def _assign_slots(self, ids: np.ndarray) -> np.ndarray:
+        if self.max_absence_samples is not None:
+            self._release_absent()
         for agent in ids:
             if int(agent) not in self._slots:
                 self._slots[int(agent)] = len(self._slot_ids)
                 self._slot_ids.append(int(agent))
+                self._last_seen.append(self._samples)
         if self.num_slots > self._state.num_agents:
             self._state = self._state.pad_agents(self.num_slots)
-        return np.array([self._slots[int(a)] for a in ids], dtype=np.int64)
+        slots = np.array([self._slots[int(a)] for a in ids], dtype=np.int64)
+        for k in slots:
+            self._last_seen[k] = self._samples
+        return slots
+
+    def _release_absent(self) -> None:
+        """Drop the slots of agents absent for more than ``max_absence_samples`` samples."""
+        keep = [k for k, seen in enumerate(self._last_seen)
+                if self._samples - 1 - seen <= self.max_absence_samples]
+        if len(keep) == self.num_slots:
+            return
+        self._slot_ids = [self._slot_ids[k] for k in keep]
+        self._last_seen = [self._last_seen[k] for k in keep]
+        self._slots = {agent: k for k, agent in enumerate(self._slot_ids)}
+        if self._state.num_agents:
+            self._state = self._state.select_agents(torch.tensor(keep, dtype=torch.long))
 
     def _window(self, nodes: np.ndarray, edges: np.ndarray, slots: np.ndarray) -> WindowBatch:
         """A B = 1, L = 1 WindowBatch over every slot; only the present agents are observed."""
@@ -134,7 +160,7 @@ class Predictor:
         off_diagonal = ~np.eye(n, dtype=bool)
         edge_x[0, 0, slots[:, None], slots[None, :]] = self.normalization.apply_edges(edges) * off_diagonal[..., None]
         observed[0, 0, slots] = True
-        unlabelled = torch.full((1, 1, s), -1, dtype=torch.long)
+        unlabelled = torch.full((1, 1, s), -1, dtype=torch.long, device=self.device)
         return WindowBatch(
             node_features=torch.from_numpy(node_x).to(self.device),
             edge_features=torch.from_numpy(edge_x).to(self.device),
@@ -142,7 +168,7 @@ class Predictor:
             team=unlabelled, intent=unlabelled, phase=unlabelled, role=unlabelled,
             valid_time=torch.ones((1, 1), dtype=torch.bool, device=self.device),
             reset=torch.tensor([self._samples == 0], device=self.device),
-            time_index=torch.tensor([[self._samples]], dtype=torch.long),
-            agent_ids=torch.tensor([self._slot_ids], dtype=torch.long),
+            time_index=torch.tensor([[self._samples]], dtype=torch.long, device=self.device),
+            agent_ids=torch.tensor([self._slot_ids], dtype=torch.long, device=self.device),
             scenario_ids=["stream"],
         )

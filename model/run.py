@@ -30,6 +30,7 @@ from mrtgn.io import atomic_write_json, atomic_write_text, spec_hash
 from mrtgn.labels import INTENT_NAMES
 from mrtgn.model.checkpoint import load_checkpoint
 from mrtgn.model.config import ModelConfig
+from mrtgn.model.predictor import Predictor
 from mrtgn.model.registry import MODELS, build_model
 from mrtgn.model.runfolder import RUN_FORMAT, RunPaths, code_version, read_run_json
 from mrtgn.model.tomlconfig import (
@@ -213,11 +214,10 @@ class Run:
             observed=observed,
         )
 
-    def predictor(self) -> "Predictor":  # noqa: F821 (imported lazily: predictor imports run)
-        """A streaming :class:`~mrtgn.model.predictor.Predictor` over this run's model."""
-        from mrtgn.model.predictor import Predictor
-
-        return Predictor(self.model, self.normalization)
+    def predictor(self, max_absence_samples: int | None = None) -> Predictor:
+        """A streaming :class:`~mrtgn.model.predictor.Predictor` over this run's model (see there
+        for ``max_absence_samples``; the default keeps every agent's memory, like batch)."""
+        return Predictor(self.model, self.normalization, max_absence_samples=max_absence_samples)
 
 
 def load_run(run_dir: str | Path, checkpoint: str = "best") -> Run:

@@ -134,6 +134,27 @@ def test_batch_prediction_does_not_depend_on_the_window_length(toy):
     np.testing.assert_array_equal(preds[0].observed, scenario.active)
 
 
+def test_released_slots_change_nothing_for_the_agents_present(toy):
+    """max_absence_samples=2: the gap agent (absent at samples 5..8) loses its slot at sample 8;
+    until it returns (sample 9) every output still equals batch, with one slot fewer."""
+    _, dataset, scenario, edited = toy
+    torch.manual_seed(0)
+    model = build_model("mr-tgn", SMALL).eval()
+    run = Run(None, "mr-tgn", model, RunConfig(model.config, TrainConfig()), dataset.normalization, {}, 0)
+    batch = run.predict_scenario(scenario)
+    col = {int(a): k for k, a in enumerate(scenario.agent_ids)}
+    bounded, unbounded = run.predictor(max_absence_samples=2), run.predictor()
+    for (t, out), (_, ref) in zip(_stream(bounded, edited, 3), _stream(unbounded, edited, 3)):
+        if t == 9:
+            break
+        cols = np.array([col[int(a)] for a in out.agent_ids])
+        np.testing.assert_allclose(out.intent_prob, batch.intent_prob[t, cols], rtol=0, atol=2e-5)
+        expected_slots = unbounded.num_slots - (1 if t == 8 else 0)
+        assert bounded.num_slots == expected_slots, t
+    with pytest.raises(MrtgnError, match="max_absence_samples"):
+        run.predictor(max_absence_samples=-1)
+
+
 def test_predictor_rejects_bad_samples(toy):
     _, dataset, _, _ = toy
     model = build_model("tgn", SMALL)
