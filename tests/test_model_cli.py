@@ -147,6 +147,10 @@ def test_bad_resumes(setup, trained, tmp_path):
                     "last.pt: model_name: checkpoint is from model 'gat', not 'mr-tgn'")
     with pytest.raises(MrtgnError, match="checkpoint is from model 'gat'"):
         load_run(copy, checkpoint="last")
+    # the same through a command that loads a run (evaluate reads best.pt)
+    shutil.copy(other / "checkpoints" / "best.pt", copy / "checkpoints" / "best.pt")
+    _one_line_error(CliRunner().invoke(app, ["evaluate", str(copy), "--data", str(setup / "graphs")]),
+                    "best.pt: model_name: checkpoint is from model 'gat', not 'mr-tgn'")
     # a checkpoint file that is not one
     (copy / "checkpoints" / "last.pt").write_bytes(b"\0" * 10)
     _one_line_error(_train(setup, "mr-tgn", copy, "--resume", "--epochs", "9", config=False),
