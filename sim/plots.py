@@ -2,13 +2,15 @@
 
 Left: top view (x east, y north, km), one line per aircraft coloured by team, a dot at each
 aircraft's first sample and a marker wherever its team's phase changes (circle -> P2, star ->
-P3). Right: altitude versus time with the same colours and dashed vertical lines at each team's
+P3); targets as their straight tracks, an X at their final position. Mission teams get distinct
+colours, NM aircraft (each its own team) shades of grey. Right: altitude versus time with the same colours and dashed vertical lines at each team's
 phase changes. Enough to see at a glance whether flankers split, the ASS attacker goes low,
 Recon spreads then converges.
 """
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 from mrtgn.errors import MrtgnError
@@ -37,8 +39,13 @@ def plot_scenario(trajectory_file: str | Path, out_png: str | Path) -> Path:
         raise MrtgnError(f"missing columns {sorted(missing)}: not a mrtgn trajectory file", path=path)
 
     teams = sorted(df.team_id.unique())
-    cmap = plt.get_cmap("tab20")
-    colour = {t: cmap(k % 20) for k, t in enumerate(teams)}
+    intent_of = df.groupby("team_id").intent.first()
+    mission_teams = [t for t in teams if intent_of[t] != "NM"]
+    nm_teams = [t for t in teams if intent_of[t] == "NM"]
+    # mission teams in distinct colours; NM aircraft (each its own team) in shades of grey
+    tab10 = plt.get_cmap("tab10")
+    colour = {t: tab10(k % 10) for k, t in enumerate(mission_teams)}
+    colour.update({t: str(0.25 + 0.45 * k / max(1, len(nm_teams) - 1)) for k, t in enumerate(nm_teams)})
     fig, (top, alt) = plt.subplots(1, 2, figsize=(15, 6.5), gridspec_kw={"width_ratios": [1.1, 1.0]})
     labelled: set[int] = set()
     for agent, g in df.groupby("agent_id", sort=True):
@@ -59,9 +66,16 @@ def plot_scenario(trajectory_file: str | Path, out_png: str | Path) -> Path:
         g = df[df.team_id == team].drop_duplicates("time")
         for row in g[g.phase.diff().fillna(0) != 0].itertuples(index=False):
             alt.axvline(row.time, color=colour[team], ls="--", lw=0.8)
+    duration_s = float(df.time.max()) if len(df) else 0.0
     for target in meta.get("scenario", {}).get("targets", []):
-        top.plot(target["x_m"] / 1000.0, target["y_m"] / 1000.0, "kX", ms=9)
-        top.annotate(target["id"], (target["x_m"] / 1000.0, target["y_m"] / 1000.0), fontsize=8)
+        # straight track at constant speed, as flown (mrtgn.sim.missions.TargetTrack)
+        h = math.radians(target.get("heading_deg", 0.0))
+        v = target.get("speed_mps", 0.0)
+        x0, y0 = target["x_m"] / 1000.0, target["y_m"] / 1000.0
+        x1, y1 = x0 + v * math.sin(h) * duration_s / 1000.0, y0 + v * math.cos(h) * duration_s / 1000.0
+        top.plot([x0, x1], [y0, y1], "k:", lw=1.0)
+        top.plot(x1, y1, "kX", ms=9)
+        top.annotate(f"{target['id']} ({target['kind']})", (x1, y1), fontsize=8)
     scenario_id = df.scenario_id.iloc[0] if len(df) else path.stem
     top.set(xlabel="x east (km)", ylabel="y north (km)", title=f"{scenario_id}: top view (o: P2, *: P3)")
     top.set_aspect("equal", adjustable="datalim")
