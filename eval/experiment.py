@@ -22,6 +22,7 @@ Design:
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import io
@@ -34,7 +35,7 @@ import tomllib
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Iterator, Mapping, Sequence
 
 from mrtgn.errors import MrtgnError
 from mrtgn.eval.report import MODEL_LABELS, ReportContext, ResultRow, metric_value, write_report
@@ -622,6 +623,46 @@ class StudyResult:
     skipped: tuple[str, ...]  # job ids already done
 
 
+LOCK = ".lock"
+
+
+@contextlib.contextmanager
+def study_lock(study_dir: Path) -> Iterator[None]:
+    """One ``mrtgn experiment`` per study folder at a time: ``DIR/.lock`` holds the owner's pid.
+    A lock left by a killed run (its pid no longer alive) is taken over, so resuming just works."""
+    path = study_dir / LOCK
+    for _attempt in range(2):
+        try:
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            break
+        except FileExistsError:
+            try:
+                pid = int(path.read_text().strip() or 0)
+            except (OSError, ValueError):
+                pid = 0
+            if pid > 0 and _alive(pid):
+                raise MrtgnError(f"another experiment (pid {pid}) is running in this folder", path=study_dir) from None
+            path.unlink(missing_ok=True)  # stale: its owner was killed
+    else:
+        raise MrtgnError("cannot take the study lock", path=path)
+    try:
+        os.write(fd, str(os.getpid()).encode())
+        os.close(fd)
+        yield
+    finally:
+        path.unlink(missing_ok=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
 def _clear(folder: Path, study_dir: Path) -> None:
     """Remove a job folder's stale partial output (only ever inside the study folder)."""
     folder = folder.resolve()
@@ -638,9 +679,16 @@ def run_study(spec: ExperimentSpec, study_dir: str | Path, *, command: str = "",
     ``progress`` gets one step per job; ``job_progress`` is handed to each job's library call.
     Jobs already finished with the same parameters (journal + outputs) are skipped.
     """
+    plan = plan_study(spec)  # validates the data before anything is written
     study_dir = Path(study_dir).resolve()
     study_dir.mkdir(parents=True, exist_ok=True)
-    plan = plan_study(spec)
+    with study_lock(study_dir):
+        return _run_locked(plan, study_dir, command, progress, job_progress)
+
+
+def _run_locked(plan: StudyPlan, study_dir: Path, command: str, progress: Progress,
+                job_progress: Progress) -> StudyResult:
+    spec = plan.spec
     _write_study_files(plan, study_dir)
     journal = Journal(study_dir)
     progress.start(len(plan.jobs), f"study {spec.name}")

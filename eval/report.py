@@ -92,6 +92,8 @@ PHASE_COLUMNS_FULL: tuple[tuple[str, str], ...] = (("1", "Phase 1"), ("2", "Phas
                                                     ("NM", "NM"), ("overall", "Overall"))
 PHASE_COLUMNS_P2: tuple[tuple[str, str], ...] = (("2", "Phase 2"), ("3", "Phase 3"), ("NM", "NM"),
                                                   ("overall", "Overall"))
+PROTOCOL_LABELS: dict[str, str] = {"full": "full history", "from-phase-2": "observation from phase 2"}
+
 EARLY_COLUMNS: tuple[str, ...] = ("within_5", "within_10", "within_15", "within_20", "median", "never", "agents")
 
 
@@ -470,26 +472,27 @@ def render_report(rows: Sequence[ResultRow], ctx: ReportContext) -> str:
             "NM aircraft are shown on their own and are included in Overall.", ""]
     out += ["## Targets", "", targets_section(table), ""]
     if "full" in observes:
-        out += ["## Phase-wise TA and IP accuracy, full history", "",
+        out += [f"## Phase-wise TA and IP accuracy, {PROTOCOL_LABELS['full']}", "",
                 phase_table(table, "full", PHASE_COLUMNS_FULL, PAPER_FULL_HISTORY), ""]
     if "from-phase-2" in observes:
-        out += ["## Phase-wise TA and IP accuracy, observation from phase 2", "",
+        out += [f"## Phase-wise TA and IP accuracy, {PROTOCOL_LABELS['from-phase-2']}", "",
                 phase_table(table, "from-phase-2", PHASE_COLUMNS_P2, PAPER_FROM_PHASE_2), ""]
     primary = "full" if "full" in observes else next(iter(sorted(observes)), "full")
+    where = PROTOCOL_LABELS.get(primary, primary)
     if table.variants("ablations"):
-        out += [f"## Ablation ({primary})", "", ablation_table(table, primary), ""]
+        out += [f"## Ablation ({where})", "", ablation_table(table, primary), ""]
     if table.variants("k_sweep"):
-        out += [f"## Sensitivity to the number of role prototypes K ({primary})", "",
+        out += [f"## Sensitivity to the number of role prototypes K ({where})", "",
                 "The paper shows this as a figure only (no numbers); it selects K = 8. ECS / TTSS@3 in "
                 "samples from each agent's first observed sample; medians over agents that get there.",
                 "", k_table(table, primary), ""]
     roles = roles_table(table, primary)
     if roles:
-        out += [f"## Latent roles ({primary})", "",
+        out += [f"## Latent roles ({where})", "",
                 "The paper does not score its prototypes against true roles; these numbers say what the "
                 "role memory actually learned (agents with a known simulator role only).", "", roles, ""]
     if table.variants("models"):
-        out += [f"## Early prediction ({primary})", "",
+        out += [f"## Early prediction ({where})", "",
                 "Agents whose intent is first correct (ECS) / first stably correct for 3 samples "
                 "(TTSS@3) within 5, 10, 15, 20 samples of their first observed sample; `never` agents "
                 f"are counted, not dropped. Paper counts are out of its {PAPER_ECS_AGENTS} agents.", "",

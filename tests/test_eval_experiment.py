@@ -6,7 +6,9 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import os
 import re
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -204,7 +206,7 @@ def test_toy_study_end_to_end(toy_study):
                     "## Sensitivity to the number of role prototypes K", "### ECS", "### TTSS@3"):
         assert heading in report
     assert "mrtgn experiment" in report and "1 for every run" in report and "CPU" in report
-    assert "## Latent roles (full)" in report
+    assert "## Latent roles (full history)" in report
     for png in ("validation_accuracy", "accuracy_vs_samples", "cumulative_ecs", "ttss3_heatmap", "role_usage",
                 "k_sweep_ecs_ttss"):
         path = out / "plots" / f"{png}.png"
@@ -214,9 +216,19 @@ def test_toy_study_end_to_end(toy_study):
 def test_rerun_of_finished_study_does_nothing(toy_study):
     spec, out, _ = toy_study
     before = {p: p.stat().st_mtime_ns for p in out.rglob("metrics.json")}
+    # a lock left by a killed run (dead pid) is taken over ...
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    (out / ex.LOCK).write_text(str(dead.pid))
     res = CliRunner().invoke(app, ["experiment", str(spec), "--out", str(out)])
     assert res.exit_code == 0 and "0 job(s) run, 9 already done" in res.output
     assert {p: p.stat().st_mtime_ns for p in out.rglob("metrics.json")} == before
+    assert not (out / ex.LOCK).exists()
+    # ... a live one is not: two studies never write one folder at once
+    (out / ex.LOCK).write_text(str(os.getpid()))
+    res = CliRunner().invoke(app, ["experiment", str(spec), "--out", str(out)])
+    assert res.exit_code == 2 and "another experiment" in res.output
+    (out / ex.LOCK).unlink()
 
 
 def test_resume_after_interrupted_study(toy_graphs, toy_study, tmp_path, monkeypatch):
@@ -328,14 +340,14 @@ def test_report_cells_are_mean_and_std_over_seeds_by_hand(tmp_path, toy_graphs):
     assert tgn[-1] == "80.5 ± 0.7 (91.5)"
     p2 = row("## Phase-wise TA and IP accuracy, observation from phase 2", "MR-TGN")
     assert p2[2] == "87.0 ± 2.8 (90.6)" and len(p2) == 1 + 2 * 4
-    ablation = row("## Ablation (full)", "w/o Team Assignment Head")
+    ablation = row("## Ablation (full history)", "w/o Team Assignment Head")
     assert ablation[1:] == ["94.00 ± 1.41", "89.43 ± 0.56", "--", "84.00 ± 1.41"]
-    assert row("## Ablation (full)", "MR-TGN (Full)")[1:3] == ["92.00 ± 2.83", "92.73 ± 0.37"]
+    assert row("## Ablation (full history)", "MR-TGN (Full)")[1:3] == ["92.00 ± 2.83", "92.73 ± 0.37"]
     ecs = row("### ECS", "MR-TGN")
     assert ecs[1] == "9.5 ± 2.1 (8/13)" and ecs[7] == "13"
-    k8 = row("## Sensitivity to the number of role prototypes K (full)", "8 (paper's choice)")
+    k8 = row("## Sensitivity to the number of role prototypes K (full history)", "8 (paper's choice)")
     assert k8[1] == "92.0 ± 2.8"
-    assert row("## Latent roles (full)", "MR-TGN")[1:] == ["8", "3.0 ± 0.0", "60.0 ± 14.1", "0.300 ± 0.141"]
+    assert row("## Latent roles (full history)", "MR-TGN")[1:] == ["8", "3.0 ± 0.0", "60.0 ± 14.1", "0.300 ± 0.141"]
     assert "| TGN |" not in report.split("## Latent roles")[1].split("##")[0]  # no role module
     # targets, stated plainly with the numbers
     assert "**missed**: MR-TGN intent accuracy >= 95 % (full history): 92.00 ± 2.83 %" in report
