@@ -43,10 +43,19 @@ class ModelOutput:
     """(B, L, N, I) per-agent intent logits (from the team-pooled embedding while training)."""
     role_probs: Tensor | None
     """(B, L, N, K) soft role assignments, or None without a role module."""
-    aux_loss: Tensor
-    """Scalar, already weighted: the prototype-usage regulariser (0 without a role module)."""
     embeddings: Tensor
     """(B, L, N, D) h, the embeddings the intent head pools (used by ``decode``)."""
+    observed: Tensor
+    """(B, L, N) bool, the agent-samples the outputs are meaningful for."""
+    role_balance_weight: float = 0.0
+
+    @property
+    def aux_loss(self) -> Tensor:
+        """Scalar, already weighted: the prototype-usage regulariser (0 without a role module).
+        Computed on access, so streaming inference does not pay for it."""
+        if self.role_probs is None or self.role_balance_weight == 0.0:
+            return self.intent_logits.new_zeros(())
+        return self.role_balance_weight * role_balance_penalty(self.role_probs, self.observed)
 
 
 class TeamIntentModel(nn.Module):
@@ -99,10 +108,8 @@ class TeamIntentModel(nn.Module):
             team_logits = self.team_head(z)                                   # (B, L, N, N)
             u = team_pool(h, self._pool_weights(team_logits, window, observed), observed)
         intent_logits = self.intent_head(u)
-        aux = h.new_zeros(())
-        if role_probs is not None and self.config.role_balance_weight > 0:
-            aux = self.config.role_balance_weight * role_balance_penalty(role_probs, observed)
-        return ModelOutput(team_logits, intent_logits, role_probs, aux, h), state
+        out = ModelOutput(team_logits, intent_logits, role_probs, h, observed, self.config.role_balance_weight)
+        return out, state
 
     def loss(self, out: ModelOutput, window: Any) -> tuple[Tensor, dict[str, Tensor]]:
         """Total loss and its named parts (see ``losses.total_loss``)."""

@@ -12,6 +12,7 @@ edge part is contracted in the small edge space, so attention never builds a (B,
 
 from __future__ import annotations
 
+import functools
 import math
 
 import torch
@@ -24,11 +25,22 @@ NEG_INF = -1e9
 """Score of a masked pair: large and finite, so a row without neighbours gives no NaN."""
 
 
+@functools.lru_cache(maxsize=64)
+def _eye(n: int, dtype: torch.dtype, device: torch.device) -> Tensor:
+    """Cached identity (read-only; built outside inference mode so autograd may use it)."""
+    with torch.inference_mode(False):
+        return torch.eye(n, dtype=dtype, device=device)
+
+
+@functools.lru_cache(maxsize=64)
+def _off_diagonal(n: int, device: torch.device) -> Tensor:
+    with torch.inference_mode(False):
+        return ~torch.eye(n, dtype=torch.bool, device=device)
+
+
 def pair_mask(observed: Tensor) -> Tensor:
     """(..., N) bool -> (..., N, N): both ends observed and i != j."""
-    n = observed.shape[-1]
-    eye = torch.eye(n, dtype=torch.bool, device=observed.device)
-    return observed[..., :, None] & observed[..., None, :] & ~eye
+    return observed[..., :, None] & observed[..., None, :] & _off_diagonal(observed.shape[-1], observed.device)
 
 
 class EdgeEncoder(nn.Module):
@@ -353,10 +365,8 @@ def team_pool(h: Tensor, weights: Tensor, observed: Tensor) -> Tensor:
     h (..., N, D), weights (..., N, N) same-team probabilities (soft) or a 0/1 partition (hard:
     then u_i is the mean of h over i's team), observed (..., N).
     """
-    n = h.shape[-2]
-    eye = torch.eye(n, dtype=h.dtype, device=h.device)
-    p = weights * observed[..., None, :].to(h.dtype)
-    p = p * (1.0 - eye) + eye
+    eye = _eye(h.shape[-2], h.dtype, h.device)
+    p = torch.where(observed[..., None, :], weights, 0.0) * (1.0 - eye) + eye
     return (p @ h) / p.sum(-1, keepdim=True)
 
 

@@ -222,3 +222,18 @@ def test_decode_gives_every_team_member_the_same_intent(window):
     same = (team[..., :, None] == team[..., None, :]) & obs[..., :, None] & obs[..., None, :]
     diff = (prob[..., :, None, :] - prob[..., None, :, :]).abs().amax(-1)
     assert bool((diff[same] < 1e-6).all())
+
+
+def test_inference_mode_then_training_in_one_process(window):
+    """Cached helpers built under inference_mode (the streaming Predictor) must not break a later
+    training step in the same process."""
+    from mrtgn.model import parts
+
+    parts._eye.cache_clear()
+    parts._off_diagonal.cache_clear()
+    model = _model("mr-tgn", {})
+    with torch.inference_mode():
+        model(window, model.initial_state(2, 5))
+    model.train()
+    out, _ = model(window, model.initial_state(2, 5))
+    model.loss(out, window)[0].backward()
