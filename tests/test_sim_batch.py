@@ -116,7 +116,13 @@ def test_trajectory_written_but_manifest_missing_is_adopted(recipe, tmp_path):
     (out / "manifest.json").unlink()  # killed between the trajectory and the manifest write
     resumed = batch.simulate(recipe, out)
     assert (resumed.ran, resumed.skipped) == (0, 3)
-    assert manifest(out) == [{k: v for k, v in e.items()} for e in before]
+    assert manifest(out) == before
+    # the opposite: the manifest lists a scenario whose file was deleted -> flown again
+    reference = tables(out, "tiny_001")[0]
+    (out / "tiny_001.parquet").unlink()
+    again = batch.simulate(recipe, out)
+    assert (again.ran, again.skipped) == (1, 2) and manifest(out) == before
+    assert tables(out, "tiny_001")[0].equals(reference)
 
 
 def test_changed_spec_is_flown_again(recipe, tmp_path):
