@@ -15,7 +15,8 @@ from mrtgn.model.config import ModelConfig
 from mrtgn.model.registry import resolve_config
 from mrtgn.model.run import RunConfig, load_run_config
 from mrtgn.model.runfolder import RunPaths
-from mrtgn.model.train import TrainConfig, TrainResult, train
+from mrtgn.model.train import TrainResult, train
+from mrtgn.model.trainconfig import TrainConfig
 from mrtgn.progress import NullProgress, Progress
 
 ABLATIONS: dict[str, str] = {

@@ -40,6 +40,7 @@ from mrtgn.model.tomlconfig import (
     dump_toml,
     read_toml,
 )
+from mrtgn.model.trainconfig import TrainConfig
 from mrtgn.model.windows import carried_windows
 
 
@@ -48,7 +49,7 @@ class RunConfig:
     """The resolved configuration of a run (``config.toml``)."""
 
     model: ModelConfig
-    train: Any  # mrtgn.model.train.TrainConfig (not imported here: train imports this module)
+    train: TrainConfig
 
 
 @dataclass(frozen=True)
@@ -99,14 +100,12 @@ def load_training_data(graph_dir: str | Path, observe: str) -> TrainingData:
     return TrainingData(dataset, train, val, dataset.normalization, dataset_fingerprint(dataset.normalization))
 
 
-def config_toml(model_config: ModelConfig, train_config: Any) -> str:
+def config_toml(model_config: ModelConfig, train_config: TrainConfig) -> str:
     return dump_toml({"model": dataclass_to_table(model_config), "train": dataclass_to_table(train_config)})
 
 
 def load_run_config(path: Path) -> RunConfig:
     """Parse a config file into a RunConfig (unknown keys / wrong types -> MrtgnError)."""
-    from mrtgn.model.train import TrainConfig
-
     sections = config_sections(read_toml(path), path)
     return RunConfig(
         model=dataclass_from_table(ModelConfig, sections["model"], path=path, section="model"),
@@ -114,7 +113,7 @@ def load_run_config(path: Path) -> RunConfig:
     )
 
 
-def prepare_run_folder(paths: RunPaths, *, model_name: str, model_config: ModelConfig, train_config: Any,
+def prepare_run_folder(paths: RunPaths, *, model_name: str, model_config: ModelConfig, train_config: TrainConfig,
                        data: TrainingData, resume: bool) -> None:
     """Create a new run folder, or check (writing nothing) that an existing one matches before
     resuming: resuming may raise ``train.epochs``; every other difference from the stored config
@@ -152,7 +151,7 @@ def prepare_run_folder(paths: RunPaths, *, model_name: str, model_config: ModelC
         raise MrtgnError(f"train options differ from the run's ({', '.join(diff)})", path=paths.config, field="train")
 
 
-def record_config(paths: RunPaths, model_config: ModelConfig, train_config: Any) -> None:
+def record_config(paths: RunPaths, model_config: ModelConfig, train_config: TrainConfig) -> None:
     """Rewrite the resolved ``config.toml`` (a resumed run may have raised ``train.epochs``)."""
     atomic_write_text(paths.config, config_toml(model_config, train_config))
 

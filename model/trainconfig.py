@@ -1,0 +1,75 @@
+"""``TrainConfig``: the optimisation settings of a training run (``[train]`` in config.toml).
+
+Kept apart from :mod:`mrtgn.model.train` so that run folders (:mod:`mrtgn.model.run`) and
+experiment specs can read and validate it without importing the training loop.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+
+from mrtgn.dataset.protocols import PROTOCOLS
+from mrtgn.errors import MrtgnError
+from mrtgn.model.validation import VALIDATION_METRICS
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Optimisation settings of a run (model hyper-parameters live in ModelConfig).
+
+    The TBPTT window is ``ModelConfig.window`` (one source of truth for the 20-sample window the
+    windowed baselines also use); the loss weights are ModelConfig fields too.
+    """
+
+    epochs: int = 100
+    """Passes over the training split (paper: 100)."""
+    lr: float = 0.001
+    """Adam learning rate (paper: 0.001)."""
+    batch_size: int = 8
+    """Scenarios per batch: 52 training scenarios x 500 samples -> 7 groups x 25 windows = 175
+    batched steps per epoch."""
+    seed: int = 0
+    """Seeds parameter init, dropout and the per-epoch scenario shuffle."""
+    grad_clip_norm: float = 1.0
+    """Clip the global gradient norm to this (0 disables clipping)."""
+    observe: str = "full"
+    """Observation protocol of the training and validation windows (``full`` | ``from-phase-2``)."""
+    best_metric: str = "val/ip_accuracy"
+    """Validation figure (higher is better) that selects ``checkpoints/best.pt``."""
+    device: str = "cpu"
+    """torch device; results are bit-reproducible on CPU."""
+    num_threads: int = 1
+    """torch intra-op threads while training (0 keeps torch's default, one per core). The models
+    run many small per-sample ops: intra-op parallelism does not pay for them, and on shared
+    cores it collapses (bench/README.md: an epoch 15x slower with 2 threads under load), so the
+    default is 1 and parallelism comes from running several runs at once. Results may differ in
+    the last bits between thread counts, so it is part of the resolved config."""
+
+    def __post_init__(self) -> None:
+        for name in ("epochs", "batch_size"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise MrtgnError(f"must be a positive integer, got {value!r}", field=name)
+        if isinstance(self.num_threads, bool) or not isinstance(self.num_threads, int) or self.num_threads < 0:
+            raise MrtgnError(f"must be an integer >= 0, got {self.num_threads!r}", field="num_threads")
+        if not self.lr > 0.0:
+            raise MrtgnError(f"must be > 0, got {self.lr!r}", field="lr")
+        if not self.grad_clip_norm >= 0.0:
+            raise MrtgnError(f"must be >= 0, got {self.grad_clip_norm!r}", field="grad_clip_norm")
+        if self.observe not in PROTOCOLS:
+            raise MrtgnError(f"unknown protocol {self.observe!r} (allowed: {', '.join(PROTOCOLS)})", field="observe")
+        if self.best_metric not in VALIDATION_METRICS:
+            raise MrtgnError(f"unknown metric {self.best_metric!r} (allowed: {', '.join(VALIDATION_METRICS)})", field="best_metric")
+        try:
+            torch.device(self.device)
+        except (RuntimeError, TypeError):
+            raise MrtgnError(f"not a torch device: {self.device!r}", field="device") from None
+
+    def replace(self, **changes: Any) -> "TrainConfig":
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
