@@ -147,7 +147,8 @@ def bench_dataset(workers: int, out: Path | None) -> None:
         print(f"phase shares of the {len(shares)} mission teams (share of each team's samples):")
         print(agg.round(3).to_string())
         low = shares[shares[["P1", "P2", "P3"]].min(axis=1) < 0.2]
-        print(f"teams with a phase under 20 %: {len(low)}; all teams min share {shares[['P1', 'P2', 'P3']].min().min():.3f}")
+        smallest = shares[["P1", "P2", "P3"]].min().min()
+        print(f"teams with a phase under 20 %: {len(low)}; smallest share of any team {smallest:.3f}")
 
 
 def main() -> None:

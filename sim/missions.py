@@ -183,7 +183,8 @@ class Mission:
 class StrikeMission(Mission):
     """SSS. P1: formation on the striker toward the target. P2: the striker holds the approach
     axis, the flankers fly to points ``flank_offset_m`` either side of the axis, 0.75 x the
-    attack range short of the target (far enough along that they reach the WEZ in P3), the decoy weaves around a heading ``decoy_divert_deg`` off the axis. P3: striker and
+    attack range short of the target (far enough along that they reach the WEZ in P3), the
+    decoy weaves around a heading ``decoy_divert_deg`` off the axis. P3: striker and
     flankers fly at the target, engage in the WEZ, then break away; the decoy keeps weaving.
 
     P1 -> P2 when the striker is within ``separate_range_m`` of the target, P2 -> P3 within
@@ -321,7 +322,10 @@ class EscortMission(Mission):
                                       self._orbit_clockwise[k])
         if self.lead_id not in states:
             return FlyTo(x_m=tx, y_m=ty, alt_m=self.cruise_alt_m, speed_mps=self.cruise_speed_mps)
-        slots, scale = (self._close_slots, p.formation_spacing_m) if self.phase == 1 else (self._station_slots, p.station_distance_m)
+        if self.phase == 1:
+            slots, scale = self._close_slots, p.formation_spacing_m
+        else:
+            slots, scale = self._station_slots, p.station_distance_m
         right, back, up = slots[k]
         return Formation(leader_id=self.lead_id, forward_m=-back * scale, right_m=right * scale, up_m=up * scale,
                          base_speed_mps=self.cruise_speed_mps)

@@ -3,9 +3,9 @@
 Left: top view (x east, y north, km), one line per aircraft coloured by team, a dot at each
 aircraft's first sample and a marker wherever its team's phase changes (circle -> P2, star ->
 P3); targets as their straight tracks, an X at their final position. Mission teams get distinct
-colours, NM aircraft (each its own team) shades of grey. Right: altitude versus time with the same colours and dashed vertical lines at each team's
-phase changes. Enough to see at a glance whether flankers split, the ASS attacker goes low,
-Recon spreads then converges.
+colours, NM aircraft (each its own team) shades of grey. Right: altitude versus time with the
+same colours and dashed vertical lines at each team's phase changes. Enough to see at a glance
+whether flankers split, the ASS attacker goes low, Recon spreads then converges.
 """
 
 from __future__ import annotations

@@ -154,7 +154,8 @@ _SUBTABLES = ("origin", "rates", "mix", "geometry")
 def recipe_from_dict(doc: Mapping[str, Any], path: str | Path) -> Recipe:
     for key in doc:
         if key != "recipe":
-            raise MrtgnError("unknown table (a recipe file holds only [recipe] and its sub-tables)", path=path, field=key)
+            raise MrtgnError("unknown table (a recipe file holds only [recipe] and its sub-tables)",
+                             path=path, field=key)
     table = doc["recipe"]
     if not isinstance(table, Mapping):
         raise MrtgnError("expected a table", path=path, field="recipe")
@@ -369,7 +370,10 @@ class _Builder:
             wez_range_m=round(_u(rng, g.wez_range_m), 1), formation_spacing_m=round(spacing, 1),
             flank_offset_m=round(_u(rng, g.flank_offset_m), 1),
         )
-        params = AntiShipParams(low_alt_m=round(_u(rng, g.ass_low_alt_m), 1), **common) if is_ass else StrikeParams(**common)
+        if is_ass:
+            params = AntiShipParams(low_alt_m=round(_u(rng, g.ass_low_alt_m), 1), **common)
+        else:
+            params = StrikeParams(**common)
         lead_role = params.lead_role
         # the lead starts `start` metres from the target, on a random approach bearing
         approach = float(rng.uniform(-math.pi, math.pi))

@@ -411,7 +411,8 @@ def scenario_from_dict(doc: Mapping[str, Any], path: str | Path) -> Scenario:
     origin = build_dataclass(Origin, doc["origin"], path, "origin")
     rates = build_dataclass(Rates, doc.get("rates", {}), path, "rates")
     targets = tuple(
-        build_dataclass(TargetSpec, t, path, f"targets[{i}]") for i, t in enumerate(_array(doc, "targets", path, "", False))
+        build_dataclass(TargetSpec, t, path, f"targets[{i}]")
+        for i, t in enumerate(_array(doc, "targets", path, "", False))
     )
     teams = tuple(_team(t, path, f"teams[{i}]") for i, t in enumerate(_array(doc, "teams", path, "")))
     scenario = Scenario(
@@ -510,7 +511,8 @@ def validate(s: Scenario, path: str | Path) -> None:
         if t.kind not in TARGET_KINDS:
             raise bad(f"{where}.kind", f"unknown target kind {t.kind!r} (expected one of: {', '.join(TARGET_KINDS)})")
         if not 0.0 <= t.speed_mps <= TARGET_KINDS[t.kind]:
-            raise bad(f"{where}.speed_mps", f"a {t.kind} target moves at 0..{TARGET_KINDS[t.kind]:g} m/s, got {t.speed_mps}")
+            raise bad(f"{where}.speed_mps",
+                      f"a {t.kind} target moves at 0..{TARGET_KINDS[t.kind]:g} m/s, got {t.speed_mps}")
 
     if not s.teams:
         raise bad("teams", "a scenario needs at least one team")
@@ -535,7 +537,8 @@ def validate(s: Scenario, path: str | Path) -> None:
             if ac.role not in MISSION_ROLES[team.mission]:
                 raise bad(
                     f"{aw}.role",
-                    f"unknown role {ac.role!r} for {team.mission} (expected one of: {', '.join(MISSION_ROLES[team.mission])})",
+                    f"unknown role {ac.role!r} for {team.mission} "
+                    f"(expected one of: {', '.join(MISSION_ROLES[team.mission])})",
                 )
             spec = airframe_spec(ac.airframe, path=path, field=f"{aw}.airframe")
             floor_m = s.terrain_elevation_m + s.min_agl_m
@@ -545,11 +548,13 @@ def validate(s: Scenario, path: str | Path) -> None:
                     f"{ac.alt_m:g} m is below terrain ({s.terrain_elevation_m:g} m) + min_agl_m ({s.min_agl_m:g} m)",
                 )
             if not spec.min_alt_m <= ac.alt_m <= spec.max_alt_m:
-                raise bad(f"{aw}.alt_m", f"outside the {ac.airframe} envelope {spec.min_alt_m:g}..{spec.max_alt_m:g} m, got {ac.alt_m:g}")
+                raise bad(f"{aw}.alt_m", f"outside the {ac.airframe} envelope "
+                          f"{spec.min_alt_m:g}..{spec.max_alt_m:g} m, got {ac.alt_m:g}")
             if not spec.min_speed_mps <= ac.speed_mps <= spec.max_speed_mps:
                 raise bad(
                     f"{aw}.speed_mps",
-                    f"outside the {ac.airframe} envelope {spec.min_speed_mps:g}..{spec.max_speed_mps:g} m/s, got {ac.speed_mps:g}",
+                    f"outside the {ac.airframe} envelope {spec.min_speed_mps:g}..{spec.max_speed_mps:g} m/s, "
+                    f"got {ac.speed_mps:g}",
                 )
             if not 0.0 <= ac.spawn_s < s.duration_s:
                 raise bad(f"{aw}.spawn_s", f"must be within [0, duration_s), got {ac.spawn_s}")
@@ -616,7 +621,8 @@ def _validate_params(team: TeamSpec, where: str, bad: Any) -> None:
             raise bad(f"{pw}.track_range_m", f"must exceed the mean slot radius {p.mean_slot_radius_m(n):g} m "
                       "(standoff_m + lanes), or P3 never starts")
         if not p.outer_slot_radius_m(n) < p.sensor_range_m:
-            raise bad(f"{pw}.lane_spacing_m", f"the outer lane ({p.outer_slot_radius_m(n):g} m) must stay inside sensor_range_m")
+            raise bad(f"{pw}.lane_spacing_m",
+                      f"the outer lane ({p.outer_slot_radius_m(n):g} m) must stay inside sensor_range_m")
         if not 0.0 < p.slot_arc_deg <= 360.0:
             raise bad(f"{pw}.slot_arc_deg", f"must be within (0, 360], got {p.slot_arc_deg}")
     if isinstance(p, NoMissionParams) and p.pattern not in NM_PATTERNS:

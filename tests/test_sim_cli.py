@@ -113,14 +113,19 @@ def _bad(edit):
 BAD_SCENARIOS = {
     "unknown mission": (_bad(lambda d: d["teams"][0].update(mission="CAS")), "teams[0].mission"),
     "unknown role": (_bad(lambda d: d["teams"][0]["aircraft"][1].update(role="wingman")), "teams[0].aircraft[1].role"),
-    "unknown airframe": (_bad(lambda d: d["teams"][0]["aircraft"][0].update(airframe="a10")), "teams[0].aircraft[0].airframe"),
-    "untuned airframe": (_bad(lambda d: d["teams"][1]["aircraft"][0].update(airframe="f15")), "teams[1].aircraft[0].airframe"),
-    "missing field": (_bad(lambda d: d["teams"][0]["aircraft"][2].pop("heading_deg")), "teams[0].aircraft[2].heading_deg"),
+    "unknown airframe": (
+        _bad(lambda d: d["teams"][0]["aircraft"][0].update(airframe="a10")), "teams[0].aircraft[0].airframe"),
+    "untuned airframe": (
+        _bad(lambda d: d["teams"][1]["aircraft"][0].update(airframe="f15")), "teams[1].aircraft[0].airframe"),
+    "missing field": (
+        _bad(lambda d: d["teams"][0]["aircraft"][2].pop("heading_deg")), "teams[0].aircraft[2].heading_deg"),
     "mistyped field": (_bad(lambda d: d["teams"][0]["aircraft"][0].update(alt_m="high")), "teams[0].aircraft[0].alt_m"),
     "negative duration": (_bad(lambda d: d["scenario"].update(duration_s=-1.0)), "scenario.duration_s"),
     "below terrain": (_bad(lambda d: d["scenario"].update(terrain_elevation_m=3500.0)), "teams[0].aircraft[0].alt_m"),
-    "too slow": (_bad(lambda d: d["teams"][0]["aircraft"][3].update(speed_mps=100.0)), "teams[0].aircraft[3].speed_mps"),
-    "too fast": (_bad(lambda d: d["teams"][1]["aircraft"][0].update(speed_mps=600.0)), "teams[1].aircraft[0].speed_mps"),
+    "too slow": (
+        _bad(lambda d: d["teams"][0]["aircraft"][3].update(speed_mps=100.0)), "teams[0].aircraft[3].speed_mps"),
+    "too fast": (
+        _bad(lambda d: d["teams"][1]["aircraft"][0].update(speed_mps=600.0)), "teams[1].aircraft[0].speed_mps"),
 }
 
 

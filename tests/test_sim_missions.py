@@ -63,7 +63,8 @@ def test_target_track_moves_in_a_straight_line(scenario):
     x1, y1 = track.position(10.0)
     assert (x0, y0) == (ship.x_m, ship.y_m)
     assert math.hypot(x1 - x0, y1 - y0) == pytest.approx(10.0 * ship.speed_mps)
-    assert bearing_rad(x0, y0, x1, y1) == pytest.approx(math.radians(ship.heading_deg) - 2 * math.pi * (ship.heading_deg > 180))
+    expected = math.radians(ship.heading_deg) - 2 * math.pi * (ship.heading_deg > 180)  # in (-pi, pi]
+    assert bearing_rad(x0, y0, x1, y1) == pytest.approx(expected)
 
 
 # --- phase machines on hand-placed states ----------------------------------------------------------
@@ -85,7 +86,8 @@ def test_strike_phases_advance_on_lead_range_and_engage_in_the_wez(scenario):
     assert m.update(0.0, _along_axis(m, team, p.separate_range_m + 100)) == [] and m.phase == 1
     events = m.update(1.0, _along_axis(m, team, p.separate_range_m - 100))
     assert m.phase == 2 and m.phase_start_s[2] == 1.0
-    assert [(e.kind, e.agent_id, e.detail) for e in events] == [("phase", a.id, "1->2") for a in sorted(team.aircraft, key=lambda a: a.id)]
+    members = sorted(a.id for a in team.aircraft)
+    assert [(e.kind, e.agent_id, e.detail) for e in events] == [("phase", i, "1->2") for i in members]
     # one phase per tick even when both thresholds are crossed at once
     events = m.update(2.0, _along_axis(m, team, p.wez_range_m - 100))
     assert m.phase == 3  # engagement is checked right after the P3 transition, same tick

@@ -124,7 +124,8 @@ def test_mission_team_composition_is_enforced():
     doc["targets"] = [{"id": "T1", "kind": "ground", "x_m": 0.0, "y_m": 20000.0}]
     ac = dict(doc["teams"][0]["aircraft"][0])
     doc["teams"] = [{"id": 1, "mission": "SSS", "target": "T1", "aircraft": [
-        {**ac, "id": k, "role": role, "x_m": 300.0 * k} for k, role in enumerate(["striker", "left_flanker", "decoy", "decoy"])
+        {**ac, "id": k, "role": role, "x_m": 300.0 * k}
+        for k, role in enumerate(["striker", "left_flanker", "decoy", "decoy"])
     ]}]
     with pytest.raises(MrtgnError, match=r"teams\[0\].aircraft: SSS teams have 1..1 right_flanker, got 0"):
         scenario_from_dict(doc, "bad.toml")
@@ -145,7 +146,8 @@ def test_mission_params_registry_covers_every_intent():
 
 def test_dumps_toml_nesting():
     text = dumps_toml({"a": {"x": 1, "y": [1.5, 2.0]}, "t": [{"k": "v", "sub": {"z": True}, "items": [{"n": 1}]}]})
-    assert tomllib.loads(text) == {"a": {"x": 1, "y": [1.5, 2.0]}, "t": [{"k": "v", "sub": {"z": True}, "items": [{"n": 1}]}]}
+    assert tomllib.loads(text) == {"a": {"x": 1, "y": [1.5, 2.0]},
+                                   "t": [{"k": "v", "sub": {"z": True}, "items": [{"n": 1}]}]}
 
 
 # --- recipes -----------------------------------------------------------------------------------
