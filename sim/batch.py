@@ -112,10 +112,15 @@ def _run_all(todo: list[Scenario], out: Path, hashes: dict[str, str], workers: i
         return
     # spawn: the parent may hold threads (the progress bar); forking those is unsafe.
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx) as pool:
+    pool = ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx)
+    try:
         futures = [pool.submit(run_one, s.to_dict(), str(out), hashes[s.id]) for s in todo]
         for fut in as_completed(futures):
             yield fut.result()
+    finally:
+        # on an interrupt, do not start the queued scenarios; running ones finish their atomic
+        # writes (their files are adopted by the next run)
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def run_one(scenario_doc: dict[str, Any], out_dir: str, hash_: str) -> dict[str, Any]:

@@ -3,6 +3,11 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -169,3 +174,31 @@ def test_a_retry_with_a_new_sub_seed_can_succeed(recipe, tmp_path, monkeypatch):
     plain = tmp_path / "plain"
     batch.simulate(recipe, plain, count=1)
     assert not tables(out, "tiny_000")[0].column("x").equals(tables(plain, "tiny_000")[0].column("x"))
+
+
+def test_resume_after_sigkill_of_the_cli(recipe, tmp_path):
+    """A real kill: SIGKILL the `mrtgn simulate` process once its first scenario is recorded."""
+    longer = tmp_path / "longer.toml"
+    longer.write_text(recipe.read_text().replace("duration_s = 3.0", "duration_s = 12.0").replace(
+        "nm_exit_s = [2.0, 2.8]", "nm_exit_s = [8.0, 11.0]"))
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "mrtgn.cli", "simulate", str(longer), "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 60.0
+    while time.monotonic() < deadline and proc.poll() is None:
+        if (out / "manifest.json").exists() and manifest(out):
+            os.kill(proc.pid, signal.SIGKILL)
+            break
+        time.sleep(0.05)
+    proc.wait(timeout=60)
+    done_before = [e["scenario_id"] for e in manifest(out)]
+    assert 1 <= len(done_before) <= 3
+    resumed = batch.simulate(longer, out)
+    assert resumed.skipped >= len(done_before) and resumed.ran == 3 - resumed.skipped
+    assert [e["scenario_id"] for e in manifest(out)] == ["tiny_000", "tiny_001", "tiny_002"]
+    reference = tmp_path / "ref"
+    batch.simulate(longer, reference)
+    assert manifest(out) == manifest(reference)
+    for e in manifest(out):
+        assert tables(out, e["scenario_id"])[0].equals(tables(reference, e["scenario_id"])[0])
+    assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]
