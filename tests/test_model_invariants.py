@@ -237,3 +237,62 @@ def test_inference_mode_then_training_in_one_process(window):
     model.train()
     out, _ = model(window, model.initial_state(2, 5))
     model.loss(out, window)[0].backward()
+
+
+def test_same_seed_same_model_and_outputs(window):
+    a, b = _model("mr-tgn", {}, seed=7), _model("mr-tgn", {}, seed=7)
+    for (na, pa), (nb, pb) in zip(a.state_dict().items(), b.state_dict().items()):
+        assert na == nb and torch.equal(pa, pb)
+    oa, ob = _run(a, window)[0], _run(b, window)[0]
+    assert torch.equal(oa.intent_logits, ob.intent_logits) and torch.equal(oa.team_logits, ob.team_logits)
+
+
+def test_teacher_pooling_uses_true_teams_in_training_only(window):
+    from mrtgn.model.decode import same_team_matrix
+    from mrtgn.model.parts import team_pool
+
+    model = _model("mr-tgn", {"intent_pooling": "teacher", "dropout": 0.0}).train()
+    out, _ = model(window, model.initial_state(2, 5))
+    true = same_team_matrix(torch.where(window.observed, window.team, -1))
+    want = model.intent_head(team_pool(out.embeddings, true, window.observed))
+    obs = window.observed
+    assert torch.allclose(out.intent_logits[obs], want[obs], atol=1e-6)
+    model.eval()                                               # eval: the predicted soft teams
+    out, _ = _run(model, window)
+    soft = model.intent_head(team_pool(out.embeddings, torch.sigmoid(out.team_logits), obs))
+    assert torch.allclose(out.intent_logits[obs], soft[obs], atol=1e-6)
+
+
+@pytest.mark.parametrize("through", [True, False])
+def test_intent_loss_reaches_team_head_only_through_soft_pooling(through, window):
+    model = _model("mr-tgn", {"pool_grad_to_team": through, "team_loss_weight": 0.0}).train()
+    out, _ = model(window, model.initial_state(2, 5))
+    model.loss(out, window)[0].backward()
+    grad = float(model.team_head.proj.weight.grad.abs().sum())
+    assert (grad > 0) == through
+
+
+def test_balance_regulariser_spreads_collapsed_prototypes():
+    """All agents start on one prototype; minimising the usage regulariser alone spreads them
+    (the regulariser's gradient reaches the unused prototypes too)."""
+    from mrtgn.model.losses import prototype_usage_entropy, role_balance_penalty
+    from mrtgn.model.parts import MetaRoleModule
+
+    torch.manual_seed(0)
+    role = MetaRoleModule(3, 8, 4, window=2, descriptor="mean-diff", similarity="cosine", temperature=0.1,
+                          fuse="concat")
+    v = torch.randn(8)
+    z = v.abs() + 0.3 * torch.randn(40, 8)                    # every agent points roughly along |v|
+    d = torch.randn(40, 3)
+    with torch.no_grad():
+        role.prototypes[0] = v.abs()
+    mask = torch.ones(40, dtype=torch.bool)
+    before = float(prototype_usage_entropy(role(z, d)[1].detach(), mask))
+    opt = torch.optim.Adam([role.prototypes], lr=0.05)
+    for _ in range(40):
+        loss = role_balance_penalty(role(z, d)[1], mask)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    after = float(prototype_usage_entropy(role(z, d)[1].detach(), mask))
+    assert before < 0.3 and after > before + 0.5
