@@ -202,3 +202,22 @@ def test_resume_after_sigkill_of_the_cli(recipe, tmp_path):
     for e in manifest(out):
         assert tables(out, e["scenario_id"])[0].equals(tables(reference, e["scenario_id"])[0])
     assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]
+
+
+def test_recording_rate_is_configurable():
+    """record_hz = 5 with control at 10 Hz: every second control tick, time step 0.2 s."""
+    from mrtgn.sim.scenario import scenario_from_dict
+
+    doc = {
+        "scenario": {"id": "rates", "seed": 1, "duration_s": 2.0},
+        "origin": {"lat_deg": 36.0, "lon_deg": -115.0},
+        "rates": {"physics_hz": 120.0, "control_hz": 10.0, "record_hz": 5.0},
+        "teams": [{"id": 1, "mission": "NM", "params": {"pattern": "transit"},
+                   "aircraft": [{"id": 1, "role": "nm", "x_m": 0.0, "y_m": 0.0, "alt_m": 3000.0,
+                                 "heading_deg": 90.0, "speed_mps": 220.0}]}],
+    }
+    out = world.run_scenario(scenario_from_dict(doc, "rates.toml"))
+    df = out.trajectory.to_pandas()
+    assert list(df.time) == [k / 5.0 for k in range(10)]
+    # heading east at ~220 m/s: about 0.2 s x 220 m/s = 44 m per recorded sample
+    assert abs(df.x.diff().dropna().median() - 44.0) < 2.0 and abs(df.y.iloc[-1] - df.y.iloc[0]) < 5.0
