@@ -205,6 +205,35 @@ def test_load_run_refuses_a_checkpoint_of_another_model(graphs, tmp_path):
         load_run(tmp_path / "m")
 
 
+def test_state_resets_between_groups_and_carries_within(graphs):
+    """carried_windows: scenario A then B (two groups) gives B's outputs exactly as B alone;
+    within a group the state is carried (B in one long window == B in short windows)."""
+    from mrtgn.dataset.folder import load_graphs
+    from mrtgn.dataset.loader import WindowLoader
+    from mrtgn.model.registry import build_model
+    from mrtgn.model.windows import carried_windows
+
+    dataset = load_graphs(graphs)
+    a, b = dataset[0], dataset[1]
+    torch.manual_seed(0)
+    model = build_model("mr-tgn", SMALL).eval()
+
+    def intent_logits(scenarios, window):
+        loader = WindowLoader(scenarios, dataset.normalization, window=window, batch_size=1, shuffle=False)
+        with torch.no_grad():
+            return [(batch.scenario_ids[0], out.intent_logits) for batch, out in carried_windows(model, loader)]
+
+    both = intent_logits([a, b], SMALL.window)
+    alone = [x for _, x in intent_logits([b], SMALL.window)]
+    b_after_a = [x for sid, x in both if sid == b.scenario_id]
+    assert len(b_after_a) == len(alone) == 2 and len(both) == 4
+    for x, y in zip(b_after_a, alone):
+        assert torch.equal(x, y)
+    long_window = intent_logits([b], b.num_samples)[0][1]
+    short = torch.cat(alone, dim=1)[:, :b.num_samples]
+    torch.testing.assert_close(short, long_window, rtol=0, atol=1e-5)
+
+
 def test_pairwise_team_accuracy_by_hand():
     pred = torch.tensor([[0, 0, 1, 2]])
     true = torch.tensor([[5, 5, 5, 7]])
