@@ -51,13 +51,15 @@ class ModelConfig:
     num_heads: int = 4
     """Attention heads (paper: 4); ``embed_dim`` must be divisible by it."""
     dropout: float = 0.3
-    """Dropout on the embeddings fed to the team and intent heads (paper: 0.3). Not applied
-    inside the recurrence, so memory and messages are deterministic given the inputs."""
+    """Dropout on the encoder output z (paper: 0.3), applied once: the team head and the role
+    module (hence h and the intent head) see the same dropped z. Not applied inside the
+    recurrence, so memory, messages and carried state do not depend on the dropout draw."""
     num_prototypes: int = 8
     """K, the number of global role prototypes (paper: 8)."""
     window: int = 20
     """Temporal window length in samples (paper: 20): the training window (TBPTT) and the past
-    window [t-window+1, t] seen by the windowed baselines (GNN+BiLSTM, DySAT)."""
+    window [t-window+1, t] seen by the windowed baselines (GNN+BiLSTM, DySAT, and the temporal
+    attention of Attention-LSTM)."""
 
     # --- ablations of MR-TGN ---------------------------------------------------------------------
     use_role_memory: bool = True
