@@ -105,6 +105,8 @@ class Predictor:
                              f"got {states.shape}", field="states")
         if len(np.unique(ids)) != len(ids):
             raise MrtgnError("an agent id appears twice in one sample", field="agent_ids")
+        if not np.isfinite(states).all():
+            raise MrtgnError("non-finite agent state", field="states")
         try:
             nodes, edges, _ = self._features.update(float(time_s), ids, states)  # (n, 10), (n, n, 11)
         except ValueError as err:

@@ -165,9 +165,14 @@ def test_predictor_rejects_bad_samples(toy):
         predictor.step(0.0, [1, 2], np.zeros((2, 5)))
     with pytest.raises(MrtgnError, match="agent_ids"):
         predictor.step(0.0, [1, 1], states)
+    with pytest.raises(MrtgnError, match="states: non-finite"):
+        predictor.step(0.0, [1, 2], np.full((2, 6), np.nan))
     predictor.step(0.0, [1, 2], states)
     with pytest.raises(MrtgnError, match="time_s"):
         predictor.step(0.0, [1, 2], states)
-    # an agent alone (no neighbour) gives finite outputs
+    # an agent alone (no neighbour) gives finite outputs; an empty sample gives empty outputs
     out = predictor.step(0.1, [7], np.ones((1, 6)))
     assert np.isfinite(out.intent_prob).all() and out.team.tolist() == [0]
+    empty = predictor.step(0.2, [], np.zeros((0, 6)))
+    assert empty.intent_prob.shape == (0, 5) and empty.teams == {}
+    assert predictor.num_slots == 3
