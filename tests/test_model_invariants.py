@@ -296,3 +296,17 @@ def test_balance_regulariser_spreads_collapsed_prototypes():
         opt.step()
     after = float(prototype_usage_entropy(role(z, d)[1].detach(), mask))
     assert before < 0.3 and after > before + 0.5
+
+
+def test_memory_of_unobserved_agents_is_untouched():
+    w = synthetic_scenarios(1, 4, 6, seed=8)
+    obs = w.observed.clone()
+    obs[:, :, 3] = False                                        # never observed
+    obs[:, 3:, 2] = False                                       # leaves after sample 2
+    w = replace(w, observed=obs)
+    model = _model("tgn", {})
+    _, early = _run(model, w.slice_time(0, 4))                  # memory updated at samples 1..3
+    _, late = _run(model, w.slice_time(4, 6), early)
+    assert float(late["memory"][0, 3].abs().sum()) == 0.0 and not bool(late["pending_mask"][0, 3])
+    assert torch.equal(late["memory"][0, 2], early["memory"][0, 2])   # absent since sample 3
+    assert not torch.equal(late["memory"][0, 0], early["memory"][0, 0])
