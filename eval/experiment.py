@@ -37,7 +37,10 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping, Sequence
 
+from mrtgn.dataset.protocols import PROTOCOLS as PROTOCOL_REGISTRY
 from mrtgn.errors import MrtgnError
+from mrtgn.eval import plots
+from mrtgn.eval.evaluate import SPLITS, evaluate_run, validation_curve
 from mrtgn.eval.report import MODEL_LABELS, ReportContext, ResultRow, metric_value, write_report
 from mrtgn.io import atomic_write_json, atomic_write_text, file_hash, spec_hash
 from mrtgn.progress import NullProgress, Progress
@@ -45,8 +48,8 @@ from mrtgn.progress import NullProgress, Progress
 BASE_MODEL = "mr-tgn"
 """The model the ablations and the K sweep modify (the paper's proposed model)."""
 
-PROTOCOLS: tuple[str, ...] = ("full", "from-phase-2")
-SPLITS: tuple[str, ...] = ("train", "val", "test", "all")
+PROTOCOLS: tuple[str, ...] = tuple(PROTOCOL_REGISTRY)
+"""Observation protocols (the dataset stage's registry); a study evaluates each run under each."""
 
 
 ABLATIONS: dict[str, Mapping[str, Any]] = {
@@ -263,7 +266,7 @@ def _model_names() -> tuple[str, ...]:
 
 
 def _train_config_class() -> type:
-    from mrtgn.model.train import TrainConfig
+    from mrtgn.model.trainconfig import TrainConfig
 
     return TrainConfig
 
@@ -324,7 +327,7 @@ class StudyPlan:
     spec: ExperimentSpec
     variants: tuple[Variant, ...]
     jobs: tuple[Job, ...]
-    graph_dir: Path  # absolute
+    graph_dir: Path  # absolute, or relative to the study folder (data simulated by the study)
 
     def job(self, job_id: str) -> Job:
         return next(j for j in self.jobs if j.job_id == job_id)
@@ -572,8 +575,6 @@ def _kind_train(job: Job, ctx: JobContext) -> Sequence[str]:
 
 
 def _kind_evaluate(job: Job, ctx: JobContext) -> Sequence[str]:
-    from mrtgn.eval.evaluate import evaluate_run
-
     p = job.params
     run_dir = ctx.study_dir / ctx.plan.job(job.depends[0]).folder
     evaluate_run(run_dir, ctx.graph_dir(), split=p["split"], observe=p["observe"], out_dir=ctx.folder(job),
@@ -857,9 +858,6 @@ def _study_plots(plan: StudyPlan, study_dir: Path, rows: Sequence[ResultRow],
     the K-sweep scatter pools every seed's agents. A figure whose inputs are not finished yet is
     left out (the report lists the pending jobs).
     """
-    from mrtgn.eval import plots  # matplotlib only when figures are drawn
-    from mrtgn.eval.evaluate import validation_curve
-
     out_dir = study_dir / "plots"
     spec = plan.spec
     seed0 = spec.seeds[0]
