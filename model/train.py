@@ -150,6 +150,10 @@ def _train(graph_dir: str | Path, out_dir: str | Path, model_name: str, model_co
                        train_config.best_metric, list(ckpt.metrics))
 
 
+BAR_LOSSES = (("loss", "loss"), ("intent", "loss/intent"), ("team", "loss/team"))
+"""Running epoch-mean losses shown on the progress bar: (label, name in the loss parts)."""
+
+
 def _bar_values(row: dict[str, float]) -> dict[str, float]:
     """The validation figures shown on the progress bar next to the running loss."""
     return {short: row[name] for short, name in (("val_ip", "val/ip_accuracy"), ("val_ta", "val/ta_accuracy"))
@@ -177,7 +181,8 @@ def _train_epoch(model, optimizer, loader: WindowLoader, train_config: TrainConf
         steps += 1
         for name, value in {"loss": loss, **parts}.items():
             sums[name] = sums.get(name, 0.0) + float(value.detach())
-        progress.advance(1, loss=sums["loss"] / steps, **shown)
+        running = {short: sums[name] / steps for short, name in BAR_LOSSES if name in sums}
+        progress.advance(1, **running, **shown)
     return {metric_name("train", name): total / max(steps, 1) for name, total in sums.items()}
 
 
