@@ -145,7 +145,9 @@ def _train(graph_dir: str | Path, out_dir: str | Path, model_name: str, model_co
         append_log(paths.log, _summary(row) + mark)
         progress.log(_summary(row, SHORT_SUMMARY) + mark)
         last_val = _bar_values(row)
-        progress.advance(0, **last_val)
+        epoch_losses = {short: row[metric_name("train", name)] for short, name in BAR_LOSSES
+                        if metric_name("train", name) in row}
+        progress.advance(0, **epoch_losses, **last_val)
     return TrainResult(paths.root, max(0, train_config.epochs - start_epoch), ckpt.best_epoch, ckpt.best_value,
                        train_config.best_metric, list(ckpt.metrics))
 
