@@ -168,19 +168,9 @@ class ResultTable:
         self.split = split
         self.rows = [r for r in rows if r.split == split]
 
-    def select(self, *, observe: str, variant: str | None = None, model: str | None = None,
-               table: str | None = None, ablation: str | None = None) -> list[ResultRow]:
-        out = []
-        for r in self.rows:
-            if r.observe != observe or (variant is not None and r.variant != variant):
-                continue
-            if model is not None and r.model != model:
-                continue
-            if table is not None and table not in r.tables:
-                continue
-            if ablation is not None and r.ablation != ablation:
-                continue
-            out.append(r)
+    def select(self, *, observe: str, variant: str | None = None) -> list[ResultRow]:
+        """The rows of one protocol (and one variant), by seed."""
+        out = [r for r in self.rows if r.observe == observe and variant in (None, r.variant)]
         return sorted(out, key=lambda r: r.seed)
 
     def stat(self, rows: Sequence[ResultRow], path: Sequence[str], scale: float = 1.0) -> Stat | None:
