@@ -22,11 +22,14 @@ Design:
 
 from __future__ import annotations
 
+import concurrent.futures
 import contextlib
 import csv
 import dataclasses
+import functools
 import io
 import json
+import multiprocessing
 import os
 import platform
 import shutil
@@ -673,59 +676,123 @@ def _clear(folder: Path, study_dir: Path) -> None:
         shutil.rmtree(folder)
 
 
-def run_study(spec: ExperimentSpec, study_dir: str | Path, *, command: str = "",
+def run_study(spec: ExperimentSpec, study_dir: str | Path, *, workers: int = 1, command: str = "",
               progress: Progress = NullProgress(), job_progress: Progress = NullProgress()) -> StudyResult:
     """Run (or resume) every job of ``spec`` into ``study_dir``, then write results and report.
 
-    ``progress`` gets one step per job; ``job_progress`` is handed to each job's library call.
-    Jobs already finished with the same parameters (journal + outputs) are skipped.
+    ``progress`` gets one step per job; ``job_progress`` is handed to each job's library call
+    (with ``workers == 1``). Jobs already finished with the same parameters (journal + outputs)
+    are skipped. ``workers > 1`` runs that many jobs at once in separate processes, each as soon
+    as the jobs it depends on are done; every job's result is the same as in a sequential run
+    (jobs are independent and seeded; set ``[train] num_threads`` so they share the cores).
     """
+    if workers < 1:
+        raise MrtgnError(f"must be >= 1, got {workers}", field="workers")
     plan = plan_study(spec)  # validates the data before anything is written
     study_dir = Path(study_dir).resolve()
     study_dir.mkdir(parents=True, exist_ok=True)
     with study_lock(study_dir):
-        return _run_locked(plan, study_dir, command, progress, job_progress)
-
-
-def _run_locked(plan: StudyPlan, study_dir: Path, command: str, progress: Progress,
-                job_progress: Progress) -> StudyResult:
-    spec = plan.spec
-    _write_study_files(plan, study_dir)
-    journal = Journal(study_dir)
-    progress.start(len(plan.jobs), f"study {spec.name}")
-    ran, skipped = [], []
-    for job in plan.jobs:
-        if journal.is_done(job):
-            skipped.append(job.job_id)
-            progress.advance(1, job=job.job_id, status="done earlier")
-            continue
-        kind = JOB_KINDS[job.kind]
-        folder = study_dir / job.folder
-        resume = journal.may_continue(job) and folder.is_dir() and kind.can_continue(job, folder)
-        if not resume:
-            _clear(folder, study_dir)
-        journal.mark_started(job)
-        progress.log(f"{'continuing' if resume else 'running'} {job.job_id}")
-        t0 = time.perf_counter()
-        outputs = kind.run(job, JobContext(study_dir, plan, job_progress, resume))
-        missing = [name for name in outputs if not (study_dir / job.folder / name).is_file()]
-        if missing:
-            raise MrtgnError(f"job {job.job_id} finished without writing {', '.join(missing)}",
-                             path=study_dir / job.folder)
-        journal.mark_done(job, outputs, time.perf_counter() - t0)
-        ran.append(job.job_id)
-        progress.advance(1, job=job.job_id, status="done")
-    report, results_csv = write_study_report(plan, study_dir, command=command)
+        _write_study_files(plan, study_dir)
+        journal = Journal(study_dir)
+        progress.start(len(plan.jobs), f"study {spec.name}")
+        skipped = [job.job_id for job in plan.jobs if journal.is_done(job)]
+        if skipped:
+            progress.advance(len(skipped), status=f"{len(skipped)} done earlier")
+        pending = [job for job in plan.jobs if job.job_id not in skipped]
+        runner = _run_sequential if workers == 1 else functools.partial(_run_parallel, workers=workers)
+        ran = runner(plan, study_dir, journal, pending, progress, job_progress)
+        report, results_csv = write_study_report(plan, study_dir, command=command)
     return StudyResult(study_dir, report, results_csv, tuple(ran), tuple(skipped))
 
 
+def _prepare(job: Job, study_dir: Path, journal: Journal, progress: Progress) -> bool:
+    """Clear a job's stale folder unless its kind can continue it; record it started.
+    Returns whether the job continues partial output."""
+    kind = JOB_KINDS[job.kind]
+    folder = study_dir / job.folder
+    resume = journal.may_continue(job) and folder.is_dir() and kind.can_continue(job, folder)
+    if not resume:
+        _clear(folder, study_dir)
+    journal.mark_started(job)
+    progress.log(f"{'continuing' if resume else 'running'} {job.job_id}")
+    return resume
+
+
+def _finish(job: Job, outputs: Sequence[str], wall_s: float, study_dir: Path, journal: Journal,
+            progress: Progress) -> None:
+    missing = [name for name in outputs if not (study_dir / job.folder / name).is_file()]
+    if missing:
+        raise MrtgnError(f"job {job.job_id} finished without writing {', '.join(missing)}", path=study_dir / job.folder)
+    journal.mark_done(job, outputs, wall_s)
+    progress.advance(1, job=job.job_id, status="done")
+
+
+def _run_sequential(plan: StudyPlan, study_dir: Path, journal: Journal, pending: Sequence[Job],
+                    progress: Progress, job_progress: Progress) -> list[str]:
+    ran = []
+    for job in pending:
+        resume = _prepare(job, study_dir, journal, progress)
+        t0 = time.perf_counter()
+        outputs = JOB_KINDS[job.kind].run(job, JobContext(study_dir, plan, job_progress, resume))
+        _finish(job, outputs, time.perf_counter() - t0, study_dir, journal, progress)
+        ran.append(job.job_id)
+    return ran
+
+
+def _run_in_worker(job: Job, study_dir: Path, plan: StudyPlan, resume: bool) -> tuple[list[str], float]:
+    """One job in a worker process (no progress: bars live in the parent)."""
+    t0 = time.perf_counter()
+    outputs = JOB_KINDS[job.kind].run(job, JobContext(study_dir, plan, NullProgress(), resume))
+    return list(outputs), time.perf_counter() - t0
+
+
+def _run_parallel(plan: StudyPlan, study_dir: Path, journal: Journal, pending: Sequence[Job],
+                  progress: Progress, job_progress: Progress, *, workers: int) -> list[str]:
+    """Up to ``workers`` jobs at once, in plan order as their dependencies finish. Only this
+    process writes the journal. A failing job stops new submissions; the jobs already running
+    are finished and recorded, then the error is raised."""
+    done = {job.job_id for job in plan.jobs if journal.is_done(job)}
+    waiting = list(pending)
+    running: dict[concurrent.futures.Future, Job] = {}
+    ran: list[str] = []
+    error: BaseException | None = None
+    # spawn: a fresh interpreter per worker (forking a process that loaded torch is unsafe)
+    context = multiprocessing.get_context("spawn")
+    with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        while (waiting and error is None) or running:
+            while error is None and len(running) < workers:
+                ready = next((j for j in waiting if all(d in done for d in j.depends)), None)
+                if ready is None:
+                    break
+                waiting.remove(ready)
+                resume = _prepare(ready, study_dir, journal, progress)
+                running[pool.submit(_run_in_worker, ready, study_dir, plan, resume)] = ready
+            if not running:
+                raise MrtgnError(f"jobs wait on unfinished dependencies: {', '.join(j.job_id for j in waiting)}")
+            finished, _ = concurrent.futures.wait(running, return_when=concurrent.futures.FIRST_COMPLETED)
+            for future in finished:
+                job = running.pop(future)
+                try:
+                    outputs, wall_s = future.result()
+                    _finish(job, outputs, wall_s, study_dir, journal, progress)
+                except BaseException as err:  # noqa: BLE001 - re-raised once the running jobs end
+                    error = error or err
+                    continue
+                done.add(job.job_id)
+                ran.append(job.job_id)
+    if error is not None:
+        raise error
+    return ran
+
+
 def run_experiment(spec_path: str | Path, out_dir: str | Path, *, epochs: int | None = None,
-                   device: str | None = None, graphs: str | Path | None = None, command: str = "",
-                   progress: Progress = NullProgress(), job_progress: Progress = NullProgress()) -> StudyResult:
+                   device: str | None = None, graphs: str | Path | None = None, workers: int = 1,
+                   command: str = "", progress: Progress = NullProgress(),
+                   job_progress: Progress = NullProgress()) -> StudyResult:
     """``mrtgn experiment SPEC --out DIR``: load the spec, apply the command-line overrides
     (``[train]`` ``epochs`` and ``device``; ``graphs`` replaces ``[data]``), run or resume."""
     spec = load_spec(spec_path).with_train_overrides(epochs=epochs, device=device).with_graphs(graphs)
-    return run_study(spec, out_dir, command=command, progress=progress, job_progress=job_progress)
+    return run_study(spec, out_dir, workers=workers, command=command, progress=progress, job_progress=job_progress)
 
 
 def _write_study_files(plan: StudyPlan, study_dir: Path) -> None:

@@ -286,6 +286,16 @@ def test_resume_after_interrupted_study(toy_graphs, toy_study, tmp_path, monkeyp
     assert "2 for every run (configured 2)" in (out / "REPORT.md").read_text()
 
 
+def test_parallel_study_gives_the_same_results(toy_graphs, toy_study, tmp_path):
+    spec = ex.load_spec(write_spec(tmp_path, TOY_SPEC.format(graphs=toy_graphs)))
+    result = ex.run_study(spec, tmp_path / "out", workers=2)
+    assert len(result.ran) == 9 and not result.skipped
+    _, full_out, _ = toy_study
+    assert read_results(tmp_path / "out") == read_results(full_out)
+    with pytest.raises(MrtgnError, match="workers"):
+        ex.run_study(spec, tmp_path / "out", workers=0)
+
+
 # --- REPORT.md from fake metrics ----------------------------------------------------------------
 
 
