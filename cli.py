@@ -252,6 +252,7 @@ def experiment_command(
     epochs: Annotated[Optional[int], typer.Option("--epochs", help="Override [train] epochs (e.g. a short CPU run).")] = None,
     device: Annotated[Optional[str], typer.Option("--device", help="Override [train] device (cpu, cuda).")] = None,
     graphs: Annotated[Optional[Path], typer.Option("--graphs", help="Use this graph folder instead of the spec's [data].")] = None,
+    workers: Annotated[int, typer.Option("--workers", help="Jobs run at once, in separate processes.")] = 1,
 ) -> None:
     """Run a whole study: train every model, ablation and K over the seeds, evaluate each run under
     every protocol, write results.csv and REPORT.md. Finished jobs are never redone."""
@@ -262,10 +263,11 @@ def experiment_command(
     command = " ".join(["mrtgn experiment", shlex.quote(str(spec)), "--out", shlex.quote(str(out)),
                         *([] if epochs is None else ["--epochs", str(epochs)]),
                         *([] if device is None else ["--device", shlex.quote(device)]),
-                        *([] if graphs is None else ["--graphs", shlex.quote(str(graphs))])])
+                        *([] if graphs is None else ["--graphs", shlex.quote(str(graphs))]),
+                        *([] if workers == 1 else ["--workers", str(workers)])])
     with progress_bar() as bar:
-        result = run_experiment(spec, out, epochs=epochs, device=device, graphs=graphs, command=command,
-                                progress=RichBar(bar), job_progress=RichBar(bar))
+        result = run_experiment(spec, out, epochs=epochs, device=device, graphs=graphs, workers=workers,
+                                command=command, progress=RichBar(bar), job_progress=RichBar(bar))
     typer.echo(f"{len(result.ran)} job(s) run, {len(result.skipped)} already done")
     typer.echo(f"report: {result.report}")
     typer.echo(f"results: {result.results_csv}")
