@@ -18,6 +18,8 @@ Design:
   rebuilt from the finished jobs' ``metrics.json`` files each time, so rows are never duplicated.
 - Variants that resolve to the same model configuration (the K sweep's ``K = 8`` and the full
   MR-TGN) are trained once and shared between the report's tables.
+- ``workers > 1`` runs independent jobs in parallel processes; only the parent writes the
+  journal, and each job's result does not depend on the schedule.
 """
 
 from __future__ import annotations
