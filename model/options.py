@@ -13,8 +13,7 @@ from pathlib import Path
 
 from mrtgn.model.config import ModelConfig
 from mrtgn.model.registry import resolve_config
-from mrtgn.model.run import RunConfig, load_run_config
-from mrtgn.model.runfolder import RunPaths
+from mrtgn.model.runfolder import RunConfig, RunPaths, load_run_config
 from mrtgn.model.train import TrainResult, train
 from mrtgn.model.trainconfig import TrainConfig
 from mrtgn.progress import NullProgress, Progress

@@ -1,16 +1,15 @@
-"""Run folders: creating one for training, and :func:`load_run` for prediction.
+"""Trained runs: :func:`load_run` and :class:`Run`, batch and streaming prediction.
 
 A :class:`Run` is a trained model with everything needed to feed it: its resolved configs, the
 training split's normalisation (copied into the run folder) and the dataset fingerprint it was
 trained on. ``Run.predict_scenario`` runs a whole scenario window by window (state carried, as
 in training) and returns numpy arrays over the scenario's (T, N); ``Run.predictor()`` gives the
 streaming :class:`~mrtgn.model.predictor.Predictor`, which returns the same outputs one sample
-at a time.
+at a time. The folder's layout and metadata files are :mod:`mrtgn.model.runfolder`.
 """
 
 from __future__ import annotations
 
-import datetime as _dt
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,141 +18,18 @@ import numpy as np
 import torch
 from torch import nn
 
-from mrtgn.dataset.features import EDGE_FEATURE_NAMES, NODE_FEATURE_NAMES
-from mrtgn.dataset.folder import GraphDataset, load_graphs
 from mrtgn.dataset.graphs import ScenarioGraph
 from mrtgn.dataset.loader import WindowLoader
-from mrtgn.dataset.normalization import Normalization, read_normalization, write_normalization
-from mrtgn.dataset.protocols import observation_mask
+from mrtgn.dataset.normalization import Normalization, read_normalization
 from mrtgn.errors import MrtgnError
-from mrtgn.io import atomic_write_json, atomic_write_text, spec_hash
-from mrtgn.labels import INTENT_NAMES
 from mrtgn.model.checkpoint import load_checkpoint
-from mrtgn.model.config import ModelConfig
 from mrtgn.model.predictor import Predictor
 from mrtgn.model.registry import MODELS, build_model
-from mrtgn.model.runfolder import RUN_FORMAT, RunPaths, code_version, read_run_json
-from mrtgn.model.tomlconfig import (
-    config_sections,
-    dataclass_from_table,
-    dataclass_to_table,
-    dump_toml,
-    read_toml,
-)
-from mrtgn.model.trainconfig import TrainConfig
+from mrtgn.model.runfolder import RunConfig, RunPaths, load_run_config, read_run_json
+from mrtgn.model.trainingdata import dataset_fingerprint
 from mrtgn.model.windows import carried_windows
 
-
-@dataclass(frozen=True)
-class RunConfig:
-    """The resolved configuration of a run (``config.toml``)."""
-
-    model: ModelConfig
-    train: TrainConfig
-
-
-@dataclass(frozen=True)
-class TrainingData:
-    """A loaded graph folder, split for training, with its fingerprint."""
-
-    dataset: GraphDataset
-    train: list[ScenarioGraph]
-    val: list[ScenarioGraph]
-    normalization: Normalization
-    fingerprint: dict[str, Any]
-
-
-def dataset_fingerprint(normalization: Normalization) -> dict[str, Any]:
-    """What a trained model depends on in its input: feature names and dims, intent names and
-    the normalisation statistics (hashed). Two graph folders with the same fingerprint feed a
-    model identically."""
-    return {
-        "node_features": list(NODE_FEATURE_NAMES),
-        "edge_features": list(EDGE_FEATURE_NAMES),
-        "node_dim": len(NODE_FEATURE_NAMES),
-        "edge_dim": len(EDGE_FEATURE_NAMES),
-        "intent_names": list(INTENT_NAMES),
-        "normalization_hash": spec_hash(normalization.to_json()),
-    }
-
-
-def load_training_data(graph_dir: str | Path, observe: str) -> TrainingData:
-    """Load a graph folder for training; empty splits or foreign feature sets raise MrtgnError."""
-    graph_dir = Path(graph_dir)
-    if not graph_dir.is_dir():
-        raise MrtgnError("graph folder not found", path=graph_dir)
-    dataset = load_graphs(graph_dir)
-    for sc in dataset:
-        if tuple(sc.node_feature_names) != NODE_FEATURE_NAMES:
-            raise MrtgnError(f"node features {list(sc.node_feature_names)} differ from {list(NODE_FEATURE_NAMES)}",
-                             path=sc.path, field="node_feature_names")
-        if tuple(sc.edge_feature_names) != EDGE_FEATURE_NAMES:
-            raise MrtgnError(f"edge features {list(sc.edge_feature_names)} differ from {list(EDGE_FEATURE_NAMES)}",
-                             path=sc.path, field="edge_feature_names")
-    train, val = dataset.split("train"), dataset.split("val")
-    for name, split in (("train", train), ("val", val)):
-        if not split:
-            raise MrtgnError(f"the {name} split has no built scenario", path=graph_dir / "splits.json", field=name)
-    if observe != "full":
-        for sc in train + val:
-            observation_mask(sc, observe)  # raises for a source the protocol does not apply to
-    return TrainingData(dataset, train, val, dataset.normalization, dataset_fingerprint(dataset.normalization))
-
-
-def config_toml(model_config: ModelConfig, train_config: TrainConfig) -> str:
-    return dump_toml({"model": dataclass_to_table(model_config), "train": dataclass_to_table(train_config)})
-
-
-def load_run_config(path: Path) -> RunConfig:
-    """Parse a config file into a RunConfig (unknown keys / wrong types -> MrtgnError)."""
-    sections = config_sections(read_toml(path), path)
-    return RunConfig(
-        model=dataclass_from_table(ModelConfig, sections["model"], path=path, section="model"),
-        train=dataclass_from_table(TrainConfig, sections["train"], path=path, section="train"),
-    )
-
-
-def prepare_run_folder(paths: RunPaths, *, model_name: str, model_config: ModelConfig, train_config: TrainConfig,
-                       data: TrainingData, resume: bool) -> None:
-    """Create a new run folder, or check (writing nothing) that an existing one matches before
-    resuming: resuming may raise ``train.epochs``; every other difference from the stored config
-    or dataset is an error."""
-    if not resume:
-        if paths.root.exists() and any(paths.root.iterdir()):
-            raise MrtgnError("run folder is not empty: pass --resume to continue it, or choose another --out",
-                             path=paths.root)
-        paths.root.mkdir(parents=True, exist_ok=True)
-        write_normalization(paths.normalization, data.normalization)
-        atomic_write_json(paths.run_json, {
-            "format": RUN_FORMAT,
-            "model": model_name,
-            "seed": train_config.seed,
-            "code_version": code_version(),
-            "torch_version": torch.__version__,
-            "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-            "graph_dir": str(data.dataset.root),
-            "dataset": data.fingerprint,
-        })
-        atomic_write_text(paths.config, config_toml(model_config, train_config))
-        return
-    info = read_run_json(paths)
-    if info["model"] != model_name:
-        raise MrtgnError(f"run folder holds model {info['model']!r}, not {model_name!r}", path=paths.run_json, field="model")
-    if info["dataset"] != data.fingerprint:
-        raise MrtgnError("run was trained on a graph folder with other features or normalisation",
-                         path=paths.run_json, field="dataset")
-    stored = load_run_config(paths.config)
-    if stored.model != model_config:
-        diff = sorted(k for k, v in model_config.to_dict().items() if stored.model.to_dict()[k] != v)
-        raise MrtgnError(f"model options differ from the run's ({', '.join(diff)})", path=paths.config, field="model")
-    if stored.train.replace(epochs=train_config.epochs) != train_config:
-        diff = sorted(k for k, v in train_config.to_dict().items() if stored.train.to_dict()[k] != v and k != "epochs")
-        raise MrtgnError(f"train options differ from the run's ({', '.join(diff)})", path=paths.config, field="train")
-
-
-def record_config(paths: RunPaths, model_config: ModelConfig, train_config: TrainConfig) -> None:
-    """Rewrite the resolved ``config.toml`` (a resumed run may have raised ``train.epochs``)."""
-    atomic_write_text(paths.config, config_toml(model_config, train_config))
+__all__ = ["Run", "RunConfig", "ScenarioPredictions", "load_run"]
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""The run folder layout (docs/architecture.md section 5) and its small metadata files.
+"""The run folder layout (docs/architecture.md section 5), its metadata files, and creating it.
 
 ::
 
@@ -17,6 +17,7 @@ last checkpoint, so a run killed between two writes never shows an epoch twice.
 from __future__ import annotations
 
 import csv
+import datetime as _dt
 import io
 import json
 import math
@@ -25,9 +26,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import torch
+
 from mrtgn import __version__
+from mrtgn.dataset.normalization import write_normalization
 from mrtgn.errors import MrtgnError
-from mrtgn.io import atomic_write_text
+from mrtgn.io import atomic_write_json, atomic_write_text
+from mrtgn.model.config import ModelConfig
+from mrtgn.model.tomlconfig import config_sections, dataclass_from_table, dataclass_to_table, dump_toml, read_toml
+from mrtgn.model.trainconfig import TrainConfig
+from mrtgn.model.trainingdata import TrainingData
 
 RUN_FORMAT = "mrtgn-run/1"
 
@@ -127,3 +135,67 @@ def append_log(path: Path, line: str) -> None:
     """Append one line to the run log (rewritten atomically: the log is small)."""
     old = path.read_text(encoding="utf-8") if path.is_file() else ""
     atomic_write_text(path, old + line.rstrip("\n") + "\n")
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """The resolved configuration of a run (``config.toml``)."""
+
+    model: ModelConfig
+    train: TrainConfig
+
+
+def config_toml(model_config: ModelConfig, train_config: TrainConfig) -> str:
+    return dump_toml({"model": dataclass_to_table(model_config), "train": dataclass_to_table(train_config)})
+
+
+def load_run_config(path: Path) -> RunConfig:
+    """Parse a config file into a RunConfig (unknown keys / wrong types -> MrtgnError)."""
+    sections = config_sections(read_toml(path), path)
+    return RunConfig(
+        model=dataclass_from_table(ModelConfig, sections["model"], path=path, section="model"),
+        train=dataclass_from_table(TrainConfig, sections["train"], path=path, section="train"),
+    )
+
+
+def prepare_run_folder(paths: RunPaths, *, model_name: str, model_config: ModelConfig, train_config: TrainConfig,
+                       data: TrainingData, resume: bool) -> None:
+    """Create a new run folder, or check (writing nothing) that an existing one matches before
+    resuming: resuming may raise ``train.epochs``; every other difference from the stored config
+    or dataset is an error."""
+    if not resume:
+        if paths.root.exists() and any(paths.root.iterdir()):
+            raise MrtgnError("run folder is not empty: pass --resume to continue it, or choose another --out",
+                             path=paths.root)
+        paths.root.mkdir(parents=True, exist_ok=True)
+        write_normalization(paths.normalization, data.normalization)
+        atomic_write_json(paths.run_json, {
+            "format": RUN_FORMAT,
+            "model": model_name,
+            "seed": train_config.seed,
+            "code_version": code_version(),
+            "torch_version": torch.__version__,
+            "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            "graph_dir": str(data.dataset.root),
+            "dataset": data.fingerprint,
+        })
+        atomic_write_text(paths.config, config_toml(model_config, train_config))
+        return
+    info = read_run_json(paths)
+    if info["model"] != model_name:
+        raise MrtgnError(f"run folder holds model {info['model']!r}, not {model_name!r}", path=paths.run_json, field="model")
+    if info["dataset"] != data.fingerprint:
+        raise MrtgnError("run was trained on a graph folder with other features or normalisation",
+                         path=paths.run_json, field="dataset")
+    stored = load_run_config(paths.config)
+    if stored.model != model_config:
+        diff = sorted(k for k, v in model_config.to_dict().items() if stored.model.to_dict()[k] != v)
+        raise MrtgnError(f"model options differ from the run's ({', '.join(diff)})", path=paths.config, field="model")
+    if stored.train.replace(epochs=train_config.epochs) != train_config:
+        diff = sorted(k for k, v in train_config.to_dict().items() if stored.train.to_dict()[k] != v and k != "epochs")
+        raise MrtgnError(f"train options differ from the run's ({', '.join(diff)})", path=paths.config, field="train")
+
+
+def record_config(paths: RunPaths, model_config: ModelConfig, train_config: TrainConfig) -> None:
+    """Rewrite the resolved ``config.toml`` (a resumed run may have raised ``train.epochs``)."""
+    atomic_write_text(paths.config, config_toml(model_config, train_config))

@@ -28,11 +28,11 @@ from mrtgn.errors import MrtgnError
 from mrtgn.model.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
 from mrtgn.model.config import ModelConfig
 from mrtgn.model.registry import build_model
-from mrtgn.model.runfolder import RunPaths, append_log, write_metrics_csv
-from mrtgn.model.run import load_training_data, prepare_run_folder, record_config
+from mrtgn.model.runfolder import RunPaths, append_log, prepare_run_folder, record_config, write_metrics_csv
 from mrtgn.model.seeding import restore_rng_state, rng_state, seed_everything
 from mrtgn.model.validation import metric_name, validate
 from mrtgn.model.trainconfig import TrainConfig
+from mrtgn.model.trainingdata import load_training_data
 from mrtgn.model.windows import carried_windows
 from mrtgn.progress import NullProgress, Progress
 

@@ -11,8 +11,8 @@ from typer.testing import CliRunner
 from mrtgn.cli import app
 from mrtgn.errors import MrtgnError
 from mrtgn.dataset.synthetic import write_toy_dataset
-from mrtgn.model.run import load_run, load_run_config
-from mrtgn.model.runfolder import RunPaths, read_metrics_csv
+from mrtgn.model.run import load_run
+from mrtgn.model.runfolder import RunPaths, load_run_config, read_metrics_csv
 
 SMALL_TOML = """\
 [model]

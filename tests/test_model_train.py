@@ -14,8 +14,8 @@ from mrtgn.dataset.synthetic import write_toy_dataset
 from mrtgn.errors import MrtgnError
 from mrtgn.model.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
 from mrtgn.model.config import ModelConfig
-from mrtgn.model.run import load_run, load_run_config
-from mrtgn.model.runfolder import RunPaths, read_metrics_csv
+from mrtgn.model.run import load_run
+from mrtgn.model.runfolder import RunPaths, load_run_config, read_metrics_csv
 from mrtgn.model.seeding import restore_rng_state, rng_state, seed_everything
 from mrtgn.model.tomlconfig import config_sections, dataclass_from_table, dump_toml, read_toml
 from mrtgn.model.train import TrainConfig, train

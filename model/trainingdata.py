@@ -1,0 +1,68 @@
+"""The training input of a run: a graph folder loaded, checked and split, with its fingerprint.
+
+The fingerprint (feature names and dims, intent names, a hash of the normalisation statistics)
+is recorded in ``run.json``; a run resumes, and a checkpoint loads, only against the same one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from mrtgn.dataset.features import EDGE_FEATURE_NAMES, NODE_FEATURE_NAMES
+from mrtgn.dataset.folder import GraphDataset, load_graphs
+from mrtgn.dataset.graphs import ScenarioGraph
+from mrtgn.dataset.normalization import Normalization
+from mrtgn.dataset.protocols import observation_mask
+from mrtgn.errors import MrtgnError
+from mrtgn.io import spec_hash
+from mrtgn.labels import INTENT_NAMES
+
+
+@dataclass(frozen=True)
+class TrainingData:
+    """A loaded graph folder, split for training, with its fingerprint."""
+
+    dataset: GraphDataset
+    train: list[ScenarioGraph]
+    val: list[ScenarioGraph]
+    normalization: Normalization
+    fingerprint: dict[str, Any]
+
+
+def dataset_fingerprint(normalization: Normalization) -> dict[str, Any]:
+    """What a trained model depends on in its input: feature names and dims, intent names and
+    the normalisation statistics (hashed). Two graph folders with the same fingerprint feed a
+    model identically."""
+    return {
+        "node_features": list(NODE_FEATURE_NAMES),
+        "edge_features": list(EDGE_FEATURE_NAMES),
+        "node_dim": len(NODE_FEATURE_NAMES),
+        "edge_dim": len(EDGE_FEATURE_NAMES),
+        "intent_names": list(INTENT_NAMES),
+        "normalization_hash": spec_hash(normalization.to_json()),
+    }
+
+
+def load_training_data(graph_dir: str | Path, observe: str) -> TrainingData:
+    """Load a graph folder for training; empty splits or foreign feature sets raise MrtgnError."""
+    graph_dir = Path(graph_dir)
+    if not graph_dir.is_dir():
+        raise MrtgnError("graph folder not found", path=graph_dir)
+    dataset = load_graphs(graph_dir)
+    for sc in dataset:
+        if tuple(sc.node_feature_names) != NODE_FEATURE_NAMES:
+            raise MrtgnError(f"node features {list(sc.node_feature_names)} differ from {list(NODE_FEATURE_NAMES)}",
+                             path=sc.path, field="node_feature_names")
+        if tuple(sc.edge_feature_names) != EDGE_FEATURE_NAMES:
+            raise MrtgnError(f"edge features {list(sc.edge_feature_names)} differ from {list(EDGE_FEATURE_NAMES)}",
+                             path=sc.path, field="edge_feature_names")
+    train, val = dataset.split("train"), dataset.split("val")
+    for name, split in (("train", train), ("val", val)):
+        if not split:
+            raise MrtgnError(f"the {name} split has no built scenario", path=graph_dir / "splits.json", field=name)
+    if observe != "full":
+        for sc in train + val:
+            observation_mask(sc, observe)  # raises for a source the protocol does not apply to
+    return TrainingData(dataset, train, val, dataset.normalization, dataset_fingerprint(dataset.normalization))
