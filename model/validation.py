@@ -19,7 +19,9 @@ from typing import Iterable
 import torch
 from torch import Tensor
 
+from mrtgn.dataset.graphs import ScenarioGraph
 from mrtgn.dataset.loader import WindowLoader
+from mrtgn.dataset.normalization import Normalization
 from mrtgn.model.config import ModelConfig
 from mrtgn.model.windows import carried_windows
 
@@ -43,7 +45,8 @@ def pairwise_team_counts(team_pred: Tensor, team_true: Tensor, observed: Tensor)
 
 
 @torch.no_grad()
-def validate(model: torch.nn.Module, scenarios: Iterable, normalization, *, model_config: ModelConfig,
+def validate(model: torch.nn.Module, scenarios: Iterable[ScenarioGraph], normalization: Normalization, *,
+             model_config: ModelConfig,
              batch_size: int, observe: str, device: torch.device | str = "cpu") -> dict[str, float]:
     """Score ``model`` (in eval mode) on ``scenarios``; returns ``val/...`` figures."""
     loader = WindowLoader(list(scenarios), normalization, window=model_config.window,
