@@ -93,18 +93,22 @@ class TGNEncoder(Encoder):
         use_memory = self.config.use_node_memory
         if use_memory:
             memory, pending, pending_mask = state["memory"], state["pending"], state["pending_mask"]
+        # everything that does not depend on the recurrence is computed once per window
+        masks = pair_mask(observed)                                            # (B, L, N, N)
+        maps = self.aggregator.edge_maps()
+        if use_memory:
+            msg_weights, has_msg = MessageFunction.mean_weights(masks)        # (B, L, N, N), (B, L, N)
         zs = []
         for t in range(x.shape[1]):
             obs = observed[:, t]                                               # (B, N)
-            mask = pair_mask(obs)                                              # (B, N, N)
             if use_memory:
                 memory = self.memory(memory, pending, pending_mask, obs)
                 c = torch.cat([memory, x[:, t]], dim=-1)                       # (B, N, M+F)
             else:
                 c = x[:, t]
-            z = self.aggregator(c, e[:, t], mask)                              # (B, N, D)
+            z = self.aggregator(c, e[:, t], masks[:, t], maps)                 # (B, N, D)
             if use_memory:
-                msg, has = self.message(z, e[:, t], mask)
+                msg, has = self.message.aggregate(z, e[:, t], msg_weights[:, t], has_msg[:, t])
                 # observed nodes consume their pending messages and store this sample's
                 pending = torch.where(obs[..., None], msg, pending)
                 pending_mask = torch.where(obs, has, pending_mask)

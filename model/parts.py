@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import NamedTuple
 
 import torch
 import torch.nn.functional as F
@@ -79,6 +80,14 @@ class EdgeEncoder(nn.Module):
         return self.net(e) if self.kind == "linear" else self.features(e)
 
 
+class EdgeMaps(NamedTuple):
+    """The edge parts of W_V and W_K composed with the edge encoder (constant over a window)."""
+
+    value_w: Tensor            # (D, G)
+    value_b: Tensor | None     # (D,)
+    key_w: Tensor | None       # (D, G); None without attention
+
+
 class NeighbourAggregator(nn.Module):
     """Shared body of TemporalAttention and MeanAggregation.
 
@@ -100,22 +109,28 @@ class NeighbourAggregator(nn.Module):
         self.value_edge = nn.Parameter(torch.empty(embed_dim, edge_encoder.embed_dim))
         nn.init.xavier_uniform_(self.value_edge)
 
-    def weights(self, q: Tensor, node: Tensor, g: Tensor, mask: Tensor) -> Tensor:
+    def edge_maps(self) -> EdgeMaps:
+        """Compose once per window (the recurrent encoders call this outside their time loop)."""
+        w_v, b_v = self.edge_encoder.compose(self.value_edge)
+        return EdgeMaps(w_v, b_v, None)
+
+    def weights(self, q: Tensor, node: Tensor, g: Tensor, mask: Tensor, maps: EdgeMaps) -> Tensor:
         """(B, N_i, H, N_j) aggregation weights, zero where ``mask`` (B, N_i, N_j) is False.
         q (B, N, H, dk) queries, node (B, N, maps, H, dk) all node projections."""
         raise NotImplementedError
 
-    def forward(self, c: Tensor, e: Tensor, mask: Tensor) -> Tensor:
+    def forward(self, c: Tensor, e: Tensor, mask: Tensor, maps: EdgeMaps | None = None) -> Tensor:
         """c (B, N, Dc) node contexts, e (B, N, N, E) edges, mask (B, N, N) -> z (B, N, D)."""
         b, n, _ = c.shape
         h, dk = self.num_heads, self.head_dim
+        maps = self.edge_maps() if maps is None else maps
         g = self.edge_encoder.features(e).reshape(b * n, n, -1)               # (B*N_i, N_j, G)
         node = self.node_maps(c).view(b, n, self.num_node_maps, h, dk)
         q = node[:, :, 0]                                                      # (B, N, H, dk)
-        alpha = self.weights(q, node, g, mask)                                 # (B, N_i, H, N_j)
+        alpha = self.weights(q, node, g, mask, maps)                           # (B, N_i, H, N_j)
         vc = node[:, :, 1].transpose(1, 2)                                     # (B, H, N_j, dk)
         agg_node = torch.matmul(alpha.transpose(1, 2), vc).transpose(1, 2)     # (B, N_i, H, dk)
-        w_v, b_v = self.edge_encoder.compose(self.value_edge)                  # (D, G), (D,)
+        w_v, b_v = maps.value_w, maps.value_b                                  # (D, G), (D,)
         agg_g = torch.bmm(alpha.reshape(b * n, h, n), g)                       # (B*N, H, G)
         # per head: agg_edge_h = W_V,h (sum_j alpha_ijh g_ij); einsum makes this one bmm over heads
         agg_edge = torch.einsum("xhg,hdg->xhd", agg_g, w_v.view(h, dk, -1))   # (B*N, H, dk)
@@ -141,12 +156,16 @@ class TemporalAttention(NeighbourAggregator):
         self.key_edge = nn.Parameter(torch.empty(embed_dim, edge_encoder.embed_dim))
         nn.init.xavier_uniform_(self.key_edge)
 
-    def weights(self, q: Tensor, node: Tensor, g: Tensor, mask: Tensor) -> Tensor:
+    def edge_maps(self) -> EdgeMaps:
+        w_v, b_v = self.edge_encoder.compose(self.value_edge)
+        w_k, _ = self.edge_encoder.compose(self.key_edge)                     # bias cancels
+        return EdgeMaps(w_v, b_v, w_k)
+
+    def weights(self, q: Tensor, node: Tensor, g: Tensor, mask: Tensor, maps: EdgeMaps) -> Tensor:
         b, n, h, dk = q.shape
         kc = node[:, :, 2]                                                     # (B, N, H, dk)
         score_node = torch.matmul(q.transpose(1, 2), kc.permute(0, 2, 3, 1)).transpose(1, 2)  # (B, N_i, H, N_j)
-        w_k, _ = self.edge_encoder.compose(self.key_edge)                     # bias cancels
-        qg = torch.einsum("bihd,hdg->bihg", q, w_k.view(h, dk, -1))           # (B, N, H, G)
+        qg = torch.einsum("bihd,hdg->bihg", q, maps.key_w.view(h, dk, -1))    # (B, N, H, G)
         score_edge = torch.bmm(qg.view(b * n, h, -1), g.transpose(1, 2))      # (B*N, H, N)
         score = (score_node + score_edge.view(b, n, h, n)) * (1.0 / math.sqrt(dk))
         m = mask[:, :, None, :]
@@ -158,7 +177,7 @@ class MeanAggregation(NeighbourAggregator):
     """The "w/o attention" ablation (and the GNN layer of GNN+BiLSTM / STGCN): uniform weights
     1 / |N(i)| over the active neighbours, same query and value projections."""
 
-    def weights(self, q: Tensor, node: Tensor, g: Tensor, mask: Tensor) -> Tensor:
+    def weights(self, q: Tensor, node: Tensor, g: Tensor, mask: Tensor, maps: EdgeMaps) -> Tensor:
         m = mask.to(q.dtype)
         w = m / m.sum(2, keepdim=True).clamp(min=1.0)
         return w[:, :, None, :].expand(-1, -1, q.shape[2], -1)
@@ -184,8 +203,21 @@ class MessageFunction(nn.Module):
         self.edge = nn.Linear(edge_dim, message_dim, bias=False)
         self.out = nn.Linear(message_dim, message_dim)
 
+    @staticmethod
+    def mean_weights(mask: Tensor) -> tuple[Tensor, Tensor]:
+        """(..., I, U) symmetric pair mask -> the receivers' averaging weights 1 / |N(i)| over
+        their senders (..., I, U) and has_message (..., I). Any leading shape: the recurrent
+        encoders compute them for a whole window at once."""
+        m = mask.to(torch.float32)
+        count = m.sum(-1)
+        return m / count.clamp(min=1.0)[..., None], count > 0
+
     def forward(self, z: Tensor, e: Tensor, mask: Tensor) -> tuple[Tensor, Tensor]:
         """z (B, N, D), e (B, N, N, E) with e[b, u, i] = edge u -> i, mask (B, N, N) symmetric."""
+        return self.aggregate(z, e, *self.mean_weights(mask))
+
+    def aggregate(self, z: Tensor, e: Tensor, weights: Tensor, has_message: Tensor) -> tuple[Tensor, Tensor]:
+        """``forward`` with precomputed ``mean_weights``."""
         b, n, _ = z.shape
         # receiver-major layout [b, i, u] so that the mean over senders is one batched matmul
         sender, receiver = self.nodes(z).split(self.message_dim, dim=-1)      # (B, N, Dm) each
@@ -193,11 +225,9 @@ class MessageFunction(nn.Module):
         hidden += sender[:, None, :, :]
         hidden += receiver[:, :, None, :]
         hidden = torch.relu_(hidden)
-        m = mask.to(z.dtype)                                                  # (B, I, U)
-        count = m.sum(2)                                                      # (B, I)
-        w = (m / count.clamp(min=1.0)[..., None]).reshape(b * n, 1, n)
+        w = weights.reshape(b * n, 1, n)                                      # (B*I, 1, U)
         mean_hidden = torch.bmm(w, hidden.reshape(b * n, n, -1)).view(b, n, -1)  # (B, I, Dm)
-        return self.out(mean_hidden), count > 0
+        return self.out(mean_hidden), has_message
 
 
 class NodeMemory(nn.Module):
@@ -266,6 +296,18 @@ class Fuse(nn.Module):
         a = torch.sigmoid(y)
         return a * z + (1.0 - a) * r
 
+    def soft(self, z: Tensor, alpha: Tensor, prototypes: Tensor) -> Tensor:
+        """``forward(z, alpha @ prototypes)`` without building [z || r]: W [z || r] =
+        W_z z + alpha (R W_r^T), the role part contracted in the K-dimensional space."""
+        if self.kind == "sum":
+            return z + alpha @ prototypes
+        w_z, w_r = self.linear.weight.split(z.shape[-1], dim=1)
+        y = F.linear(z, w_z, self.linear.bias) + alpha @ (prototypes @ w_r.T)
+        if self.kind == "concat":
+            return torch.relu(y)
+        a = torch.sigmoid(y)
+        return a * z + (1.0 - a) * (alpha @ prototypes)
+
 
 class MetaRoleModule(nn.Module):
     """Global meta-role module (paper section "Global Meta-Role Module").
@@ -327,12 +369,12 @@ class MetaRoleModule(nn.Module):
         b = z * gate
         protos = self.prototypes
         if self.similarity == "cosine":
-            sim = F.normalize(b, dim=-1) @ F.normalize(protos, dim=-1).T
+            # cos(b, r_k): normalise after the product, on K values instead of D
+            sim = (b @ F.normalize(protos, dim=-1).T) / b.norm(dim=-1, keepdim=True).clamp(min=1e-12)
         else:
             sim = b @ protos.T / math.sqrt(b.shape[-1])
         alpha = torch.softmax(sim / self.temperature, dim=-1)
-        r = alpha @ protos
-        return self.fuse(z, r), alpha
+        return self.fuse.soft(z, alpha, protos), alpha
 
 
 class TeamHead(nn.Module):

@@ -177,11 +177,13 @@ def test_role_assignment_equations():
 
 
 @pytest.mark.parametrize("kind", ["concat", "sum", "gate"])
-def test_fuse_shapes_and_gate_interpolates(kind):
+def test_fuse_shapes_soft_form_and_gate_interpolates(kind):
     fuse = Fuse(4, kind)
     z, r = torch.randn(3, 4), torch.randn(3, 4)
     out = fuse(z, r)
     assert out.shape == (3, 4)
+    alpha, protos = torch.softmax(torch.randn(3, 5), -1), torch.randn(5, 4)
+    assert torch.allclose(fuse.soft(z, alpha, protos), fuse(z, alpha @ protos), atol=1e-6)
     if kind == "gate":
         lo, hi = torch.minimum(z, r), torch.maximum(z, r)
         assert bool(((out >= lo - 1e-6) & (out <= hi + 1e-6)).all())
