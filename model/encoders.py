@@ -97,7 +97,7 @@ class TGNEncoder(Encoder):
         masks = pair_mask(observed)                                            # (B, L, N, N)
         maps = self.aggregator.edge_maps()
         if use_memory:
-            msg_weights, has_msg = MessageFunction.mean_weights(masks)        # (B, L, N, N), (B, L, N)
+            msg_weights, has_msg = MessageFunction.mean_weights(masks, x.dtype)  # (B, L, N, N), (B, L, N)
         zs = []
         for t in range(x.shape[1]):
             obs = observed[:, t]                                               # (B, N)

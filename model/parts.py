@@ -204,17 +204,17 @@ class MessageFunction(nn.Module):
         self.out = nn.Linear(message_dim, message_dim)
 
     @staticmethod
-    def mean_weights(mask: Tensor) -> tuple[Tensor, Tensor]:
+    def mean_weights(mask: Tensor, dtype: torch.dtype = torch.float32) -> tuple[Tensor, Tensor]:
         """(..., I, U) symmetric pair mask -> the receivers' averaging weights 1 / |N(i)| over
         their senders (..., I, U) and has_message (..., I). Any leading shape: the recurrent
         encoders compute them for a whole window at once."""
-        m = mask.to(torch.float32)
+        m = mask.to(dtype)
         count = m.sum(-1)
         return m / count.clamp(min=1.0)[..., None], count > 0
 
     def forward(self, z: Tensor, e: Tensor, mask: Tensor) -> tuple[Tensor, Tensor]:
         """z (B, N, D), e (B, N, N, E) with e[b, u, i] = edge u -> i, mask (B, N, N) symmetric."""
-        return self.aggregate(z, e, *self.mean_weights(mask))
+        return self.aggregate(z, e, *self.mean_weights(mask, z.dtype))
 
     def aggregate(self, z: Tensor, e: Tensor, weights: Tensor, has_message: Tensor) -> tuple[Tensor, Tensor]:
         """``forward`` with precomputed ``mean_weights``."""
