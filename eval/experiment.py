@@ -741,6 +741,14 @@ def _run_sequential(plan: StudyPlan, study_dir: Path, journal: Journal, pending:
     return ran
 
 
+def _init_worker(threads: int) -> None:
+    """Share the cores between the workers: torch's default (one thread per core in every
+    process) oversubscribes them and makes each job many times slower."""
+    import torch
+
+    torch.set_num_threads(threads)
+
+
 def _run_in_worker(job: Job, study_dir: Path, plan: StudyPlan, resume: bool) -> tuple[list[str], float]:
     """One job in a worker process (no progress: bars live in the parent)."""
     t0 = time.perf_counter()
@@ -760,7 +768,9 @@ def _run_parallel(plan: StudyPlan, study_dir: Path, journal: Journal, pending: S
     error: BaseException | None = None
     # spawn: a fresh interpreter per worker (forking a process that loaded torch is unsafe)
     context = multiprocessing.get_context("spawn")
-    with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+    threads = max(1, (os.cpu_count() or 1) // workers)
+    with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_init_worker,
+                                                initargs=(threads,)) as pool:
         while (waiting and error is None) or running:
             while error is None and len(running) < workers:
                 ready = next((j for j in waiting if all(d in done for d in j.depends)), None)

@@ -32,6 +32,7 @@ graphs = "{graphs}"
 [train]
 epochs = 1
 batch_size = 4
+num_threads = 1  # the same in sequential and parallel studies (bit-identical training)
 
 [model]
 embed_dim = 8
