@@ -180,6 +180,22 @@ def test_plan_merges_identical_variants_and_orders_jobs(tmp_path, toy_graphs):
     assert [a.job_id for a in plan.jobs] == [b.job_id for b in other.jobs]
 
 
+def test_plan_with_a_simulation_recipe(tmp_path):
+    recipe = Path(__file__).resolve().parent.parent / "scenarios" / "default.toml"
+    text = f'name = "r"\nmodels = ["tgn"]\n[data]\nrecipe = "{recipe}"\ncount = 4\nworkers = 2\n'
+    plan = ex.plan_study(ex.load_spec(write_spec(tmp_path, text)))
+    sim, graphs, train = plan.jobs[:3]
+    assert (sim.job_id, sim.folder, sim.params["count"]) == ("data/simulate", "data/raw", 4)
+    assert (graphs.job_id, graphs.folder, graphs.depends) == ("data/graphs", "data/graphs", ("data/simulate",))
+    assert train.depends == ("data/graphs",) and plan.graph_dir == Path("data/graphs")
+    assert all(j.depends[-1] == "data/graphs" for j in plan.jobs[2:])
+    # workers change the wall time, not the data: same hashes; a changed count changes them all
+    same = ex.plan_study(ex.load_spec(write_spec(tmp_path, text.replace("workers = 2", "workers = 1"), "b.toml")))
+    assert [j.hash for j in same.jobs] == [j.hash for j in plan.jobs]
+    other = ex.plan_study(ex.load_spec(write_spec(tmp_path, text.replace("count = 4", "count = 5"), "c.toml")))
+    assert all(a.hash != b.hash for a, b in zip(plan.jobs, other.jobs))
+
+
 # --- a toy study end to end ---------------------------------------------------------------------
 
 
