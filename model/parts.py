@@ -313,8 +313,8 @@ class MetaRoleModule(nn.Module):
     """Global meta-role module (paper section "Global Meta-Role Module").
 
     d_i = Pool(Delta X_i) over the last L samples of the agent's node features (its behaviour
-    window, carried in the state so it spans window boundaries); h_beh = phi_beh(d_i) (two
-    layers); gate g_i = sigmoid(W_b h_beh + b_b); b_i = z_i * g_i; alpha_ik = softmax_k(sim(b_i,
+    window, carried in the state so it spans window boundaries); h_beh = phi_beh(d_i) =
+    ReLU(W d_i + b) (the "lightweight projection"); gate g_i = sigmoid(W_b h_beh + b_b); b_i = z_i * g_i; alpha_ik = softmax_k(sim(b_i,
     r_k) / tau) over K learnable global prototypes; r_i = sum_k alpha_ik r_k; h_i = Fuse(z_i, r_i).
     All samples of a window are processed at once (the descriptor is a sliding mean).
     """
@@ -325,7 +325,8 @@ class MetaRoleModule(nn.Module):
         self.window, self.descriptor = window, descriptor
         self.similarity, self.temperature = similarity, temperature
         desc_dim = node_dim * (2 if descriptor == "both" else 1)
-        self.phi_beh = nn.Sequential(nn.Linear(desc_dim, embed_dim), nn.ReLU(), nn.Linear(embed_dim, embed_dim))
+        # phi_beh: one ReLU layer; a second linear layer would compose with W_b into one map
+        self.phi_beh = nn.Sequential(nn.Linear(desc_dim, embed_dim), nn.ReLU())
         self.gate = nn.Linear(embed_dim, embed_dim)
         self.prototypes = nn.Parameter(torch.randn(num_prototypes, embed_dim) / math.sqrt(embed_dim))
         self.fuse = Fuse(embed_dim, fuse)
@@ -369,11 +370,12 @@ class MetaRoleModule(nn.Module):
         b = z * gate
         protos = self.prototypes
         if self.similarity == "cosine":
-            # cos(b, r_k): normalise after the product, on K values instead of D
-            sim = (b @ F.normalize(protos, dim=-1).T) / b.norm(dim=-1, keepdim=True).clamp(min=1e-12)
+            # cos(b, r_k) / tau: normalise after the product, on K values instead of D
+            keys = F.normalize(protos, dim=-1) / self.temperature
+            logits = (b @ keys.T) / b.norm(dim=-1, keepdim=True).clamp(min=1e-12)
         else:
-            sim = b @ protos.T / math.sqrt(b.shape[-1])
-        alpha = torch.softmax(sim / self.temperature, dim=-1)
+            logits = b @ (protos.T / (math.sqrt(b.shape[-1]) * self.temperature))
+        alpha = torch.softmax(logits, dim=-1)
         return self.fuse.soft(z, alpha, protos), alpha
 
 
