@@ -46,7 +46,7 @@ from mrtgn.dataset.protocols import PROTOCOLS as PROTOCOL_REGISTRY
 from mrtgn.errors import MrtgnError
 from mrtgn.eval import plots
 from mrtgn.eval.evaluate import SPLITS, evaluate_run, validation_curve
-from mrtgn.eval.report import MODEL_LABELS, ReportContext, ResultRow, metric_value, write_report
+from mrtgn.eval.report import ReportContext, ResultRow, display_name, metric_value, write_report
 from mrtgn.io import atomic_write_json, atomic_write_text, file_hash, spec_hash
 from mrtgn.progress import NullProgress, Progress
 
@@ -944,7 +944,7 @@ def _study_plots(plan: StudyPlan, study_dir: Path, rows: Sequence[ResultRow],
     figures: list[tuple[str, str]] = []
 
     def label(v: Variant) -> str:
-        return MODEL_LABELS.get(v.model, v.model) if v.name == v.model else v.name
+        return display_name(v.model, v.name)
 
     models = [v for v in plan.variants if "models" in v.tables]
     curves = {}

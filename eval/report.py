@@ -218,8 +218,14 @@ def md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     return "\n".join(lines)
 
 
+def display_name(model: str, variant: str) -> str:
+    """The paper's name for a plain model (``gnn-bilstm`` -> ``GNN+LSTM``); a modified variant
+    (ablation, K) keeps its variant name."""
+    return MODEL_LABELS.get(model, model) if variant == model else variant
+
+
 def model_label(row: ResultRow) -> str:
-    return MODEL_LABELS.get(row.model, row.model) if row.variant == row.model else row.variant
+    return display_name(row.model, row.variant)
 
 
 # ----------------------------------------------------------------------------------------------
