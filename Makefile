@@ -16,7 +16,7 @@ test: $(STAMP)
 	$(VENV)/bin/python -m pytest -q
 
 demo: $(STAMP)
-	$(VENV)/bin/mrtgn pipeline scenarios/default.toml --out out/default
+	$(VENV)/bin/mrtgn experiment scenarios/experiments/quickstart.toml --out out/default --workers 2
 
 bench: $(STAMP)
 	$(VENV)/bin/python -m bench.run_all
