@@ -457,6 +457,11 @@ def render_report(rows: Sequence[ResultRow], ctx: ReportContext) -> str:
         ["Data", ctx.data],
         ["Split scored", f"`{ctx.split}` (held out; nothing was tuned on it)"],
     ]), ""]
+    used = sorted({e for per_seed in ctx.epochs.values() for e in per_seed})
+    if used and used[-1] < PAPER_EPOCHS:
+        out += [f"**Reduced training: at most {used[-1]} epoch(s) per run instead of the paper's {PAPER_EPOCHS}"
+                f"{' on CPU' if ctx.device.startswith('CPU') else ''}. The numbers below are what that budget "
+                "gives; they are not converged results and are not comparable to the paper's one for one.**", ""]
     if ctx.pending_jobs:
         out += [f"**Incomplete study: {ctx.pending_jobs} job(s) not finished; the tables show the "
                 "finished ones only.**", ""]

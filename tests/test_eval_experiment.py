@@ -223,6 +223,7 @@ def test_toy_study_end_to_end(toy_study):
                     "## Sensitivity to the number of role prototypes K", "### ECS", "### TTSS@3"):
         assert heading in report
     assert "mrtgn experiment" in report and "1 for every run" in report and "CPU" in report
+    assert "Reduced training: at most 1 epoch(s) per run instead of the paper's 100 on CPU" in report
     assert "## Latent roles (full history)" in report
     for png in ("validation_accuracy", "accuracy_vs_samples", "cumulative_ecs", "ttss3_heatmap", "role_usage",
                 "k_sweep_ecs_ttss"):
