@@ -9,6 +9,8 @@ import json
 import os
 import re
 import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -302,6 +304,37 @@ def test_resume_after_interrupted_study(toy_graphs, toy_study, tmp_path, monkeyp
     assert len(after) == 3 and after[:2] == before  # header + epoch 1 kept, epoch 2 added
     assert "resume after epoch 1" in (out / "runs/tgn/seed-0/train.log").read_text()
     assert "2 for every run (configured 2)" in (out / "REPORT.md").read_text()
+
+
+def test_study_killed_with_sigkill_resumes(toy_graphs, toy_study, tmp_path):
+    """A real ``kill -9`` of ``mrtgn experiment`` once some jobs are done: the re-run skips them,
+    takes over the dead process's lock and ends with the uninterrupted study's rows."""
+    spec = write_spec(tmp_path, TOY_SPEC.format(graphs=toy_graphs))
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "mrtgn.cli", "experiment", str(spec), "--out", str(out)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    journal = out / "journal.json"
+    deadline = time.monotonic() + 120
+    done_at_kill: set[str] = set()
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            if journal.is_file():
+                entries = json.loads(journal.read_text())["jobs"]
+                done_at_kill = {k for k, e in entries.items() if e["status"] == "done"}
+                if len(done_at_kill) >= 2:
+                    break
+            time.sleep(0.05)
+    finally:
+        proc.kill()
+        proc.wait()
+    assert proc.returncode == -9, "the study finished before it could be killed"
+    assert 2 <= len(done_at_kill) < 9 and (out / ex.LOCK).exists()
+    res = CliRunner().invoke(app, ["experiment", str(spec), "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    skipped = int(re.search(r"(\d+) already done", res.output).group(1))
+    assert skipped >= len(done_at_kill)
+    _, full_out, _ = toy_study
+    assert read_results(out) == read_results(full_out)
 
 
 def test_parallel_study_gives_the_same_results(toy_graphs, toy_study, tmp_path):
