@@ -469,7 +469,8 @@ def render_report(rows: Sequence[ResultRow], ctx: ReportContext) -> str:
         out += [note, ""]
     out += ["Cells: mean ± sample standard deviation over seeds (a bare number: one seed; `[n/m seeds]`: "
             "only n of the m seeds had a value, e.g. a median where no agent got there); "
-            "accuracies in percent; the paper's figure in parentheses where it reports one. "
+            "accuracies in percent; the paper's figure in parentheses where it reports one; `--`: not "
+            "applicable (a model without a team head has no TA) or no value. "
             "NM aircraft are shown on their own and are included in Overall.", ""]
     out += ["## Targets", "", targets_section(table), ""]
     if "full" in observes:
