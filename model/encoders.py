@@ -184,7 +184,8 @@ class GNNBiLSTMEncoder(Encoder):
     """GNN+BiLSTM baseline: a graph layer per sample (mean aggregation of edge-aware values, or
     attention if ``use_attention``), then a bidirectional LSTM over the agent's per-sample
     embeddings in the past window [t-W+1, t] (zeros where unobserved): z_t = [h_fwd || h_bwd]
-    of that window. The window ends at t, so the "backward" direction never sees the future."""
+    of that window. The window ends at t, so the "backward" direction never sees the future.
+    z is zero for unobserved agent-samples (the BiLSTM runs only for the observed ones)."""
 
     def __init__(self, config: ModelConfig, node_dim: int, edge_dim: int):
         super().__init__()
@@ -205,10 +206,13 @@ class GNNBiLSTMEncoder(Encoder):
         s = self.graph(_flatten_time(x), _flatten_time(e), pair_mask(_flatten_time(observed)))
         s = torch.relu(s).view(b, lq, n, -1)                                   # (B, L, N, D)
         seq, _, hist, hist_valid = _window_sequence(state["hist"], state["hist_valid"], s, observed)
-        windows = seq.unfold(2, w, 1).transpose(-1, -2)                        # (B, N, L, W, D)
-        _, (h_n, _) = self.bilstm(windows.reshape(b * n * lq, w, -1))          # (2, B*N*L, D/2)
-        z = self.out(torch.cat([h_n[0], h_n[1]], dim=-1)).view(b, n, lq, -1).transpose(1, 2)
-        return z, state.replace(hist=hist, hist_valid=hist_valid)
+        windows = seq.unfold(2, w, 1).transpose(-1, -2).reshape(b * n * lq, w, -1)  # (B*N*L, W, D)
+        # the BiLSTM dominates the cost: run it only for the observed (agent, sample) queries
+        keep = observed.transpose(1, 2).reshape(-1)                           # (B*N*L,)
+        _, (h_n, _) = self.bilstm(windows[keep])                               # (2, kept, D/2)
+        z = windows.new_zeros(b * n * lq, self.config.embed_dim)
+        z = z.index_put((keep,), self.out(torch.cat([h_n[0], h_n[1]], dim=-1)))
+        return z.view(b, n, lq, -1).transpose(1, 2), state.replace(hist=hist, hist_valid=hist_valid)
 
 
 class STGCNEncoder(Encoder):

@@ -67,8 +67,10 @@ def prototype_usage_entropy(role_probs: Tensor, mask: Tensor) -> Tensor:
 
 
 def role_balance_penalty(role_probs: Tensor, mask: Tensor) -> Tensor:
-    """log K - H(mean alpha): 0 for balanced usage, log K when all agents pick one prototype."""
-    return math.log(role_probs.shape[-1]) - prototype_usage_entropy(role_probs, mask)
+    """log K - H(mean alpha): 0 for balanced usage, log K when all agents pick one prototype,
+    0 when no agent is observed."""
+    penalty = math.log(role_probs.shape[-1]) - prototype_usage_entropy(role_probs, mask)
+    return penalty * mask.any().to(penalty.dtype)
 
 
 def total_loss(config: ModelConfig, out: Any, window: Any) -> tuple[Tensor, dict[str, Tensor]]:

@@ -91,6 +91,7 @@ def test_prototype_usage_entropy_and_penalty():
     collapsed = torch.zeros(2, 3, 4)
     collapsed[..., 1] = 1.0
     assert math.isclose(float(role_balance_penalty(collapsed, mask)), math.log(4), rel_tol=1e-5)
+    assert float(role_balance_penalty(collapsed, torch.zeros_like(mask))) == 0.0
     # two agents on different one-hot prototypes, an unobserved third ignored: H = log 2
     probs = torch.eye(4)[[0, 1, 1]][None]
     assert math.isclose(float(prototype_usage_entropy(probs, torch.tensor([[True, True, False]]))), math.log(2),

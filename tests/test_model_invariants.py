@@ -310,3 +310,17 @@ def test_memory_of_unobserved_agents_is_untouched():
     assert float(late["memory"][0, 3].abs().sum()) == 0.0 and not bool(late["pending_mask"][0, 3])
     assert torch.equal(late["memory"][0, 2], early["memory"][0, 2])   # absent since sample 3
     assert not torch.equal(late["memory"][0, 0], early["memory"][0, 0])
+
+
+@pytest.mark.parametrize("name", list(MODELS))
+def test_window_with_nobody_observed(name):
+    """A window of pure time padding (past every scenario's end) runs, gives finite outputs and
+    a zero loss with a usable backward."""
+    w = synthetic_scenarios(2, 3, 4, seed=2)
+    w = replace(w, observed=torch.zeros_like(w.observed), valid_time=torch.zeros_like(w.valid_time))
+    model = _model(name, {}).train()
+    out, _ = model(w, model.initial_state(2, 3))
+    assert torch.isfinite(out.intent_logits).all()
+    loss, _ = model.loss(out, w)
+    loss.backward()
+    assert float(loss.detach()) == 0.0
