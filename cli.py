@@ -249,9 +249,9 @@ def evaluate_command(
 def experiment_command(
     spec: Annotated[Path, typer.Argument(help="Experiment spec (TOML), e.g. scenarios/experiments/small.toml.")],
     out: Annotated[Path, typer.Option("--out", help="Study folder; run again into the same folder to resume.")],
-    epochs: Annotated[Optional[int], typer.Option("--epochs", help="Override [train] epochs (e.g. a short CPU run).")] = None,
-    device: Annotated[Optional[str], typer.Option("--device", help="Override [train] device (cpu, cuda).")] = None,
-    graphs: Annotated[Optional[Path], typer.Option("--graphs", help="Use this graph folder instead of the spec's [data].")] = None,
+    epochs: Annotated[Optional[int], typer.Option("--epochs", help="Replace the spec's train.epochs (e.g. a short CPU run).")] = None,
+    device: Annotated[Optional[str], typer.Option("--device", help="Replace the spec's train.device (cpu, cuda).")] = None,
+    graphs: Annotated[Optional[Path], typer.Option("--graphs", help="Use this graph folder instead of the spec's data table.")] = None,
     workers: Annotated[int, typer.Option("--workers", help="Jobs run at once, in separate processes.")] = 1,
 ) -> None:
     """Run a whole study: train every model, ablation and K over the seeds, evaluate each run under
