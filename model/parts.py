@@ -50,7 +50,7 @@ class EdgeEncoder(nn.Module):
     ``linear``: g = W_e e + b_e. Every later use of g is linear (W_K g, W_V g), so
     :meth:`compose` folds W_e into those maps and attention contracts in the E-dimensional raw
     edge space: exact, and no (B, N, N, d) tensor. ``mlp``: g = ReLU(W_2 ReLU(W_1 e)), built
-    explicitly (more expressive, ~3x slower attention).
+    explicitly (more expressive; TGN training step about 1.6x slower, measured at B=52, N=20).
     """
 
     def __init__(self, edge_dim: int, embed_dim: int, kind: str):
@@ -314,9 +314,10 @@ class MetaRoleModule(nn.Module):
 
     d_i = Pool(Delta X_i) over the last L samples of the agent's node features (its behaviour
     window, carried in the state so it spans window boundaries); h_beh = phi_beh(d_i) =
-    ReLU(W d_i + b) (the "lightweight projection"); gate g_i = sigmoid(W_b h_beh + b_b); b_i = z_i * g_i; alpha_ik = softmax_k(sim(b_i,
-    r_k) / tau) over K learnable global prototypes; r_i = sum_k alpha_ik r_k; h_i = Fuse(z_i, r_i).
-    All samples of a window are processed at once (the descriptor is a sliding mean).
+    ReLU(W d_i + b) (the "lightweight projection"); gate g_i = sigmoid(W_b h_beh + b_b);
+    b_i = z_i * g_i; alpha_ik = softmax_k(sim(b_i, r_k) / tau) over K learnable global
+    prototypes; r_i = sum_k alpha_ik r_k; h_i = Fuse(z_i, r_i). All samples of a window are
+    processed at once (the descriptor is a sliding mean).
     """
 
     def __init__(self, node_dim: int, embed_dim: int, num_prototypes: int, window: int,
