@@ -6,10 +6,11 @@ progress bars are drawn here with rich, fed through :class:`mrtgn.progress.Progr
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import sys
 from pathlib import Path
-from typing import Annotated, Any, Callable, Optional
+from typing import Annotated, Any, Callable, Iterator, Optional
 
 import typer
 from rich.console import Console
@@ -37,13 +38,19 @@ console = Console(stderr=True)
 
 
 class RichBar:
-    """:class:`mrtgn.progress.Progress` drawn as a rich progress bar on stderr."""
+    """:class:`mrtgn.progress.Progress` drawn as a rich progress bar on stderr.
+
+    The display starts with the first ``start`` call, i.e. after the library has validated its
+    input, so a bad input prints its one error line and nothing else.
+    """
 
     def __init__(self, bar: RichProgress):
         self._bar = bar
         self._task: Any = None
 
     def start(self, total: int, description: str) -> None:
+        if not self._bar.live.is_started:
+            self._bar.start()
         if self._task is not None:
             self._bar.update(self._task, visible=False)
         self._task = self._bar.add_task(description, total=total, info="")
@@ -55,9 +62,15 @@ class RichBar:
     def log(self, message: str) -> None:
         self._bar.console.print(message)
 
+    def child(self) -> "RichBar":
+        """A second bar on the same display (e.g. the current job under a study's bar)."""
+        return RichBar(self._bar)
 
-def progress_bar() -> RichProgress:
-    return RichProgress(
+
+@contextlib.contextmanager
+def progress_bar() -> Iterator[RichBar]:
+    """A lazily started rich progress display, stopped on exit."""
+    bar = RichProgress(
         TextColumn("[bold]{task.description}"),
         BarColumn(),
         MofNCompleteColumn(),
@@ -66,6 +79,11 @@ def progress_bar() -> RichProgress:
         TextColumn("{task.fields[info]}"),
         console=console,
     )
+    try:
+        yield RichBar(bar)
+    finally:
+        if bar.live.is_started:
+            bar.stop()
 
 
 def cli_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -101,16 +119,6 @@ def main(
 # --- sim stage: simulate, plot-scenario, export-acmi ------------------------------------------
 
 
-class _BarOnFirstUse(RichBar):
-    """A RichBar whose display starts with the first ``start`` call, i.e. after the input was
-    validated, so a bad SPEC prints its one error line and nothing else."""
-
-    def start(self, total: int, description: str) -> None:
-        if not self._bar.live.is_started:
-            self._bar.start()
-        super().start(total, description)
-
-
 @app.command()
 @cli_errors
 def simulate(
@@ -123,12 +131,8 @@ def simulate(
     """Fly the scenarios of SPEC on JSBSim and record them (resumes an interrupted run)."""
     from mrtgn.sim.batch import simulate as run_simulate
 
-    bar = progress_bar()
-    try:
-        summary = run_simulate(spec, out, count=count, seed=seed, workers=workers, progress=_BarOnFirstUse(bar))
-    finally:
-        if bar.live.is_started:
-            bar.stop()
+    with progress_bar() as bar:
+        summary = run_simulate(spec, out, count=count, seed=seed, workers=workers, progress=bar)
     typer.echo(
         f"{summary.total} scenarios in {summary.out_dir}: {summary.ran} flown, {summary.skipped} already done, "
         f"{summary.failed} failed"
@@ -177,7 +181,7 @@ def build_graphs_command(
 
     config = BuildConfig(source_format=source_format, workers=workers, splits=SplitConfig(seed=split_seed))
     with progress_bar() as bar:
-        report = build_graphs(raw_dir, out, config, progress=RichBar(bar))
+        report = build_graphs(raw_dir, out, config, progress=bar)
     typer.echo(f"{report.scenarios} scenario(s), {report.edges} directed edges: {len(report.built)} built, "
                f"{len(report.skipped)} unchanged, {report.seconds:.1f} s -> {out}")
 
@@ -209,7 +213,7 @@ def train_command(
     options = TrainOptions(graph_dir, model, out, config_file=config, epochs=epochs, seed=seed, resume=resume,
                            num_prototypes=k, ablations=frozenset(name for name, on in flags.items() if on))
     with progress_bar() as bar:
-        result = train_from_options(options, progress=RichBar(bar))
+        result = train_from_options(options, progress=bar)
     typer.echo(f"{result.epochs_run} epoch(s) run; best epoch {result.best_epoch} "
                f"({result.best_metric} {result.best_value:.4f}) -> {result.run_dir}")
 
@@ -233,7 +237,7 @@ def evaluate_command(
     from mrtgn.eval.evaluate import evaluate_runs
 
     with progress_bar() as bar:
-        result = evaluate_runs(run_dirs, data, split=split, observe=observe, out_dir=out, progress=RichBar(bar))
+        result = evaluate_runs(run_dirs, data, split=split, observe=observe, out_dir=out, progress=bar)
     typer.echo(result.table, nl=False)
     for folder in result.out_dirs:
         typer.echo(f"results: {folder}")
@@ -267,13 +271,10 @@ def experiment_command(
                         *([] if workers == 1 else ["--workers", str(workers)])])
     with progress_bar() as bar:
         result = run_experiment(spec, out, epochs=epochs, device=device, graphs=graphs, workers=workers,
-                                command=command, progress=RichBar(bar), job_progress=RichBar(bar))
+                                command=command, progress=bar, job_progress=bar.child())
     typer.echo(f"{len(result.ran)} job(s) run, {len(result.skipped)} already done")
     typer.echo(f"report: {result.report}")
     typer.echo(f"results: {result.results_csv}")
-
-
-# --- pipeline: the README's main job -------------------------------------------------------------
 
 
 if __name__ == "__main__":  # pragma: no cover
