@@ -60,9 +60,9 @@ class TGNEncoder(Encoder):
     """TGN encoder (the encoder of TGN and of MR-TGN; the role module is added by the model).
 
     Per sample t, strictly causal (paper "TGN for Coordination Representation Learning"):
-    (i) s_i <- GRU(m_bar_i, s_i) for the observed nodes holding messages from their last
-    observed sample (the raw message store keeps the mean message of that sample; a node is
-    updated only if it received one); (ii) c_i = [s_i || x_i^t], z_i = multi-head temporal
+    (i) s_i <- GRU(m_bar_i, s_i) for the nodes that interact at t (observed, with at least one
+    observed neighbour) and hold messages from their last interacting sample (the raw message
+    store keeps the mean message of that sample); every other memory is untouched; (ii) c_i = [s_i || x_i^t], z_i = multi-head temporal
     attention over the observed neighbours with edge-aware keys/values; (iii) m_{u->i} =
     MLP_m(z_u, z_i, e_ui) averaged per receiver and stored for the next sample. No memory update
     uses the messages of the current sample, so the output at t never sees t's own messages.
@@ -100,18 +100,19 @@ class TGNEncoder(Encoder):
             msg_weights, has_msg = MessageFunction.mean_weights(masks, x.dtype)  # (B, L, N, N), (B, L, N)
         zs = []
         for t in range(x.shape[1]):
-            obs = observed[:, t]                                               # (B, N)
             if use_memory:
-                memory = self.memory(memory, pending, pending_mask, obs)
+                interacting = has_msg[:, t]                                    # (B, N): >= 1 neighbour now
+                memory = self.memory(memory, pending, pending_mask, interacting)
                 c = torch.cat([memory, x[:, t]], dim=-1)                       # (B, N, M+F)
             else:
                 c = x[:, t]
             z = self.aggregator(c, e[:, t], masks[:, t], maps)                 # (B, N, D)
             if use_memory:
-                msg, has = self.message.aggregate(z, e[:, t], msg_weights[:, t], has_msg[:, t])
-                # observed nodes consume their pending messages and store this sample's
-                pending = torch.where(obs[..., None], msg, pending)
-                pending_mask = torch.where(obs, has, pending_mask)
+                msg, _ = self.message.aggregate(z, e[:, t], msg_weights[:, t], interacting)
+                # interacting nodes consume their pending messages and store this sample's;
+                # the others (absent, or alone) keep what they hold
+                pending = torch.where(interacting[..., None], msg, pending)
+                pending_mask = pending_mask | interacting
             zs.append(z)
         z = torch.stack(zs, dim=1)                                             # (B, L, N, D)
         if use_memory:

@@ -231,17 +231,19 @@ class MessageFunction(nn.Module):
 
 
 class NodeMemory(nn.Module):
-    """TGN memory updater: s_i <- GRU(m_bar_i, s_i) for the nodes that are observed now and hold
-    pending messages from an earlier sample; every other memory row is left untouched."""
+    """TGN memory updater: s_i <- GRU(m_bar_i, s_i) for the nodes that interact now (observed
+    with at least one observed neighbour: the paper updates "only nodes that participate in at
+    least one interaction event within the batch") and hold pending messages from an earlier
+    sample; every other memory row is left untouched."""
 
     def __init__(self, message_dim: int, memory_dim: int):
         super().__init__()
         self.gru = nn.GRUCell(message_dim, memory_dim)
 
-    def forward(self, memory: Tensor, pending: Tensor, pending_mask: Tensor, observed: Tensor) -> Tensor:
+    def forward(self, memory: Tensor, pending: Tensor, pending_mask: Tensor, interacting: Tensor) -> Tensor:
         b, n, d = memory.shape
         updated = self.gru(pending.reshape(b * n, -1), memory.reshape(b * n, d)).view(b, n, d)
-        return torch.where((pending_mask & observed)[..., None], updated, memory)
+        return torch.where((pending_mask & interacting)[..., None], updated, memory)
 
 
 def behaviour_descriptor(diffs: Tensor, valid: Tensor, kind: str) -> Tensor:

@@ -324,3 +324,19 @@ def test_window_with_nobody_observed(name):
     loss, _ = model.loss(out, w)
     loss.backward()
     assert float(loss.detach()) == 0.0
+
+
+def test_lone_agent_keeps_memory_and_pending_messages_until_it_interacts_again():
+    w = synthetic_scenarios(1, 3, 5, seed=9)
+    obs = torch.ones(1, 5, 3, dtype=torch.bool)
+    obs[:, 2:4, 1:] = False                                     # agent 0 alone at samples 2, 3
+    w = replace(w, observed=obs)
+    model = _model("tgn", {})
+    _, s2 = _run(model, w.slice_time(0, 2))
+    _, s4 = _run(model, w.slice_time(2, 4), s2)
+    assert torch.equal(s4["memory"][0, 0], s2["memory"][0, 0])
+    assert torch.equal(s4["pending"][0, 0], s2["pending"][0, 0]) and bool(s4["pending_mask"][0, 0])
+    _, s5 = _run(model, w.slice_time(4, 5), s4)
+    with torch.no_grad():
+        want = model.encoder.memory.gru(s2["pending"][0, :1], s2["memory"][0, :1])[0]
+    assert torch.allclose(s5["memory"][0, 0], want, atol=1e-6)
