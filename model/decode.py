@@ -43,7 +43,10 @@ def partition_components(prob: Tensor, observed: Tensor, threshold: float) -> Te
     adj = adj | torch.diag_embed(obs)
     reach = adj.to(torch.float32)
     for _ in range(max(1, math.ceil(math.log2(max(n, 2))))):
-        reach = (reach @ reach).clamp_(max=1.0)                              # stays 0/1: paths exist
+        grown = (reach @ reach).clamp_(max=1.0)                              # stays 0/1: paths exist
+        if torch.equal(grown, reach):                                        # closed: teams are small
+            break
+        reach = grown
     # lowest reachable slot = representative (argmax returns the first maximum)
     rep = torch.argmax(reach, dim=-1)
     return _relabel_by_representative(rep, obs)
