@@ -279,6 +279,17 @@ def sliding_behaviour_descriptor(seq: Tensor, valid: Tensor, window: int, kind: 
     return sums[..., :-1] / sums[..., -1:].clamp(min=1.0)
 
 
+def bounded_softmax(logits: Tensor, bound: float) -> Tensor:
+    """softmax over the last axis of logits known to lie in [-bound, bound] (cosine / tau):
+    exp(x - bound) / sum cannot overflow, and needs no max reduction, which over a short axis
+    (K = 8) is the slow part of ``torch.softmax`` on CPU (about 3x). Falls back to
+    ``torch.softmax`` where exp(-2 bound) could underflow."""
+    if bound > 40.0:
+        return torch.softmax(logits, dim=-1)
+    a = torch.exp(logits - bound)
+    return a / a.sum(-1, keepdim=True)
+
+
 class Fuse(nn.Module):
     """h = Fuse(z, r): ``concat`` ReLU(W [z || r] + b); ``sum`` z + r; ``gate`` a z + (1 - a) r,
     a = sigmoid(W [z || r] + b). Concat is the default: it lets the model weigh role against
@@ -376,9 +387,10 @@ class MetaRoleModule(nn.Module):
             # cos(b, r_k) / tau: normalise after the product, on K values instead of D
             keys = F.normalize(protos, dim=-1) / self.temperature
             logits = (b @ keys.T) / b.norm(dim=-1, keepdim=True).clamp(min=1e-12)
+            alpha = bounded_softmax(logits, 1.0 / self.temperature)
         else:
             logits = b @ (protos.T / (math.sqrt(b.shape[-1]) * self.temperature))
-        alpha = torch.softmax(logits, dim=-1)
+            alpha = torch.softmax(logits, dim=-1)
         return self.fuse.soft(z, alpha, protos), alpha
 
 

@@ -266,3 +266,12 @@ def test_sliding_descriptor_equals_per_window_descriptor(kind):
     want = torch.stack([behaviour_descriptor(seq[:, :, l + 1:l + 5], valid[:, :, l + 1:l + 5], kind)
                         for l in range(5)], dim=2)
     assert torch.allclose(got, want, atol=1e-6)
+
+
+def test_bounded_softmax_equals_softmax():
+    from mrtgn.model.parts import bounded_softmax
+
+    x = torch.rand(6, 8) * 20 - 10                               # cosine / tau with tau = 0.1
+    assert torch.allclose(bounded_softmax(x, 10.0), torch.softmax(x, -1), atol=1e-6)
+    y = torch.rand(6, 8) * 200 - 100                             # tau = 0.01: the fallback
+    assert torch.allclose(bounded_softmax(y, 100.0), torch.softmax(y, -1))
