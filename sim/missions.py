@@ -177,10 +177,23 @@ class Mission:
                      speed_mps=speed_mps, clockwise=clockwise)
 
 
+class RangePhasedMission(Mission):
+    """Phases driven by the lead's range to the target: P1 -> P2 at ``separate_range_m``,
+    P2 -> P3 at ``attack_range_m`` (SSS, ASS, EPS)."""
+
+    def _next_phase(self, time_s: float, members: Mapping[int, Any], events: list[MissionEvent]) -> int:
+        r = self._lead_range_m(time_s, members)
+        if self.phase == 1 and r <= self.params.separate_range_m:
+            return 2
+        if self.phase == 2 and r <= self.params.attack_range_m:
+            return 3
+        return self.phase
+
+
 # --- SSS ----------------------------------------------------------------------------------------
 
 
-class StrikeMission(Mission):
+class StrikeMission(RangePhasedMission):
     """SSS. P1: formation on the striker toward the target. P2: the striker holds the approach
     axis, the flankers fly to points ``flank_offset_m`` either side of the axis, 0.75 x the
     attack range short of the target (far enough along that they reach the WEZ in P3), the
@@ -214,13 +227,6 @@ class StrikeMission(Mission):
             "decoy": self._decoy_goal,
         }
 
-    def _next_phase(self, time_s: float, members: Mapping[int, Any], events: list[MissionEvent]) -> int:
-        r = self._lead_range_m(time_s, members)
-        if self.phase == 1 and r <= self.params.separate_range_m:
-            return 2
-        if self.phase == 2 and r <= self.params.attack_range_m:
-            return 3
-        return self.phase
 
     def _lead_alt_m(self) -> float:
         return self.cruise_alt_m
@@ -275,7 +281,7 @@ class AntiShipMission(StrikeMission):
 # --- EPS ----------------------------------------------------------------------------------------
 
 
-class EscortMission(Mission):
+class EscortMission(RangePhasedMission):
     """EPS. P1: escorts in close formation on the penetrator. P2: escorts move out to protective
     stations ``station_distance_m`` from it (left abeam, right abeam, behind and above). P3: the
     penetrator flies at the target and engages in the WEZ, then breaks away; the escorts stop
@@ -302,13 +308,6 @@ class EscortMission(Mission):
         self.slot = {agent_id: k for k, agent_id in enumerate(escorts)}
         self._goal_methods = {"penetrator": self._penetrator_goal, "escort": self._escort_goal}
 
-    def _next_phase(self, time_s: float, members: Mapping[int, Any], events: list[MissionEvent]) -> int:
-        r = self._lead_range_m(time_s, members)
-        if self.phase == 1 and r <= self.params.separate_range_m:
-            return 2
-        if self.phase == 2 and r <= self.params.attack_range_m:
-            return 3
-        return self.phase
 
     def _penetrator_goal(self, agent_id: int, state: Any, time_s: float, states: Mapping[int, Any]) -> Any:
         return self._attack_or_egress(agent_id, time_s, self.cruise_alt_m, side=1.0)
