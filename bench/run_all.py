@@ -10,6 +10,7 @@ import subprocess
 import sys
 
 BENCHMARKS = ("bench.bench_flight", "bench.bench_simulate", "bench.bench_graphs", "bench.bench_train")
+"""Run with their defaults; `bench.bench_models GRAPH_DIR` needs a graph folder and is run by hand."""
 
 
 def main() -> int:
