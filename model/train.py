@@ -120,7 +120,7 @@ def _train(graph_dir: str | Path, out_dir: str | Path, model_name: str, model_co
     last_val = _bar_values(ckpt.metrics[-1]) if ckpt.metrics else {}
     for epoch in range(start_epoch, train_config.epochs):
         t0 = time.perf_counter()
-        row: dict[str, float] = {"epoch": float(epoch + 1)}
+        row: dict[str, float] = {"epoch": epoch + 1}  # written as an integer in metrics.csv
         row.update(_train_epoch(model, optimizer, loader, train_config, epoch, progress, last_val))
         row.update(validate(model, data.val, data.normalization, model_config=model_config,
                             batch_size=train_config.batch_size, observe=train_config.observe,
