@@ -40,6 +40,19 @@ class Encoder(nn.Module):
                 ) -> tuple[Tensor, RecurrentState]:
         raise NotImplementedError
 
+    def stream_specs(self) -> dict[str, StateSpec] | None:
+        """The per-agent state of :meth:`stream_step`, or None: this encoder has no streaming
+        step, and streaming inference runs ``forward`` on one-sample windows instead."""
+        return None
+
+    def stream_step(self, x: Tensor, e: Tensor, rows: dict[str, Tensor], cache: dict
+                    ) -> tuple[Tensor, dict[str, Tensor]]:
+        """One sample, only the n agents observed at it: x (n, F), e (n, n, E), ``rows`` their
+        state (leading axis n; the caller gathers and scatters them, so the absent agents'
+        state is never touched), ``cache`` a dict the caller keeps while the weights are fixed.
+        Returns z (n, D) and the new rows; equal to ``forward`` on that sample."""
+        raise NotImplementedError
+
 
 def _flatten_time(x: Tensor) -> Tensor:
     """(B, L, ...) -> (B*L, ...): per-sample modules see every sample of the window at once."""
@@ -118,6 +131,33 @@ class TGNEncoder(Encoder):
         if use_memory:
             state = state.replace(memory=memory, pending=pending, pending_mask=pending_mask)
         return z, state
+
+
+    def stream_specs(self) -> dict[str, StateSpec]:
+        return self.state_specs()
+
+    def stream_step(self, x, e, rows, cache):
+        # the forward pass of one sample without padding: every pair of the n agents is active,
+        # so the masks are the off-diagonal and "interacting" is n >= 2 for everyone
+        n = x.shape[0]
+        interacting = n >= 2
+        if "maps" not in cache:
+            cache["maps"] = self.aggregator.edge_maps()
+        mask = pair_mask(x.new_ones(1, n, dtype=torch.bool))                  # (1, n, n)
+        c = x
+        if self.config.use_node_memory:
+            memory = rows["memory"]
+            if interacting:
+                memory = self.memory(memory[None], rows["pending"][None], rows["pending_mask"][None],
+                                     mask.any(-1))[0]
+            c = torch.cat([memory, x], dim=-1)                                 # (n, M+F)
+        z = self.aggregator(c[None], e[None], mask, cache["maps"])            # (1, n, D)
+        if self.config.use_node_memory and interacting:
+            weights = mask.to(x.dtype) / (n - 1)                               # mean over the n-1 senders
+            msg, _ = self.message.aggregate(z, e[None], weights, None)
+            rows = {**rows, "memory": memory, "pending": msg[0],
+                    "pending_mask": torch.ones_like(rows["pending_mask"])}
+        return z[0], rows
 
 
 class GATEncoder(Encoder):

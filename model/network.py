@@ -30,7 +30,7 @@ from mrtgn.model.decode import PARTITIONERS, same_team_matrix
 from mrtgn.model.encoders import Encoder
 from mrtgn.model.losses import label_mask, role_balance_penalty, same_team_targets, total_loss
 from mrtgn.model.parts import IntentHead, MetaRoleModule, TeamHead, team_pool
-from mrtgn.model.state import RecurrentState
+from mrtgn.model.state import RecurrentState, StateSpec
 
 
 @dataclass
@@ -39,8 +39,9 @@ class ModelOutput:
 
     team_logits: Tensor | None
     """(B, L, N, N) pairwise same-team logits (symmetric), or None without a team head."""
-    intent_logits: Tensor
-    """(B, L, N, I) per-agent intent logits (from the team-pooled embedding while training)."""
+    intent_logits: Tensor | None
+    """(B, L, N, I) per-agent intent logits (from the team-pooled embedding while training);
+    None only from ``stream_step`` with a team head, where ``decode`` does not use them."""
     role_probs: Tensor | None
     """(B, L, N, K) soft role assignments, or None without a role module."""
     embeddings: Tensor
@@ -54,7 +55,7 @@ class ModelOutput:
         """Scalar, already weighted: the prototype-usage regulariser (0 without a role module).
         Computed on access, so streaming inference does not pay for it."""
         if self.role_probs is None or self.role_balance_weight == 0.0:
-            return self.intent_logits.new_zeros(())
+            return self.embeddings.new_zeros(())
         return self.role_balance_weight * role_balance_penalty(self.role_probs, self.observed)
 
 
@@ -110,6 +111,37 @@ class TeamIntentModel(nn.Module):
         intent_logits = self.intent_head(u)
         out = ModelOutput(team_logits, intent_logits, role_probs, h, observed, self.config.role_balance_weight)
         return out, state
+
+    def stream_specs(self) -> dict[str, StateSpec] | None:
+        """Per-agent state of :meth:`stream_step`; None when the encoder has no streaming step."""
+        specs = self.encoder.stream_specs()
+        if specs is None:
+            return None
+        if self.roles is not None:
+            specs = {**specs, **MetaRoleModule.stream_specs(self.node_dim, self.config.behaviour_window)}
+        return specs
+
+    @torch.inference_mode()
+    def stream_step(self, x: Tensor, e: Tensor, rows: dict[str, Tensor], sample: int, cache: dict
+                    ) -> tuple[ModelOutput, dict[str, Tensor]]:
+        """Inference on one sample of a stream, for the n agents observed at it (eval mode).
+
+        x (n, F), e (n, n, E); ``rows`` the agents' ``stream_specs`` state (leading axis n);
+        ``sample`` the index of this sample in the stream; ``cache`` a dict kept by the caller
+        while the weights do not change. Returns outputs with leading shape (1, n), ready for
+        :meth:`decode`, and the new rows. Equal to :meth:`forward` on that sample (in eval mode
+        there is no dropout, and the intent logits are only computed where ``decode`` uses them:
+        without a team head).
+        """
+        z, rows = self.encoder.stream_step(x, e, rows, cache)                 # (n, D)
+        h, role_probs = z, None
+        if self.roles is not None:
+            h, role_probs, rows = self.roles.stream_step(z, x, rows, sample)
+            role_probs = role_probs[None]
+        team_logits = self.team_head(z)[None] if self.team_head is not None else None
+        intent_logits = self.intent_head(h)[None] if self.team_head is None else None
+        observed = torch.ones((1, x.shape[0]), dtype=torch.bool, device=x.device)
+        return ModelOutput(team_logits, intent_logits, role_probs, h[None], observed), rows
 
     def loss(self, out: ModelOutput, window: Any) -> tuple[Tensor, dict[str, Tensor]]:
         """Total loss and its named parts (see ``losses.total_loss``)."""

@@ -369,6 +369,39 @@ class MetaRoleModule(nn.Module):
         return {"beh_last_x": StateSpec((node_dim,)), "beh_last_obs": StateSpec((), torch.bool),
                 "beh_hist": StateSpec((window, node_dim)), "beh_hist_valid": StateSpec((window,), torch.bool)}
 
+    @staticmethod
+    def stream_specs(node_dim: int, window: int) -> dict[str, StateSpec]:
+        """The streaming state (see :meth:`stream_step`): a ring of the last ``window``
+        differences with the sample each was written at, the previous features, and the sample
+        after the agent's last observation (0 = never seen)."""
+        return {"beh_ring": StateSpec((window, node_dim)), "beh_ring_sample": StateSpec((window,), torch.long),
+                "beh_ring_ok": StateSpec((window,), torch.bool), "beh_last_x": StateSpec((node_dim,)),
+                "beh_seen_next": StateSpec((), torch.long)}
+
+    def stream_step(self, z: Tensor, x: Tensor, rows: dict[str, Tensor], sample: int
+                    ) -> tuple[Tensor, Tensor, dict[str, Tensor]]:
+        """One sample of :meth:`run` for agents that are all observed now: z (n, D), x (n, F),
+        ``rows`` their streaming state (``stream_specs``, leading axis n, owned by the caller),
+        ``sample`` the stream's sample index. Returns h, alpha and the updated rows.
+
+        Equal to the window state of :meth:`descriptors`, but nothing has to change for the
+        agents absent at this sample: the difference written at sample s sits in ring slot
+        s mod W, and a slot counts only if it was written inside the last W samples by a pair
+        of consecutive observations."""
+        w = self.window
+        seen_next = rows["beh_seen_next"]
+        consecutive = (seen_next == sample) & (seen_next > 0)                  # (n,) seen at sample - 1
+        pos = sample % w
+        rows["beh_ring"][:, pos] = (x - rows["beh_last_x"]) * consecutive[:, None]
+        rows["beh_ring_sample"][:, pos] = sample
+        rows["beh_ring_ok"][:, pos] = consecutive
+        valid = rows["beh_ring_ok"] & (rows["beh_ring_sample"] > sample - w)  # (n, W)
+        d = behaviour_descriptor(rows["beh_ring"], valid, self.descriptor)    # (n, Fd)
+        rows["beh_last_x"] = x
+        rows["beh_seen_next"] = torch.full_like(rows["beh_seen_next"], sample + 1)
+        h, alpha = self(z, d)
+        return h, alpha, rows
+
     def run(self, z: Tensor, x: Tensor, observed: Tensor, state: RecurrentState
             ) -> tuple[Tensor, Tensor, RecurrentState]:
         """A whole window: z (B, L, N, D), x (B, L, N, F) -> h, alpha (B, L, N, K), new state."""

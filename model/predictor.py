@@ -14,8 +14,16 @@ sample. Agents may appear and disappear at any sample:
 - features come from the dataset's :class:`~mrtgn.dataset.features.OnlineFeatures` (the same
   formulas as the graph builder) normalised with the run's statistics, and are zeroed outside the
   present agents as the loader does;
-- the model runs one L = 1 window with the carried state, and ``model.decode`` turns its output
-  into a partition and per-team intents.
+- the model runs the sample with the carried state, and ``model.decode`` turns its output into
+  a partition and per-team intents. Two engines do this:
+
+  - ``DenseEngine``, for models with a streaming step (``model.stream_specs()`` is not None:
+    the TGN encoder, hence MR-TGN, TGN and their ablations). It runs only the agents present, on
+    (n, ...) tensors without padding or masks. It gathers their state rows, steps, and scatters
+    them back, so an absent agent's state is never touched. This is the fast path: about 3x
+    fewer tensor operations per sample than a padded window.
+  - ``WindowEngine``, for every other model. It runs ``model.forward`` on a B = 1, L = 1
+    WindowBatch over every slot, and only the agents present are observed.
 
 Because the models are causal, padding-invariant and permutation-equivariant, the outputs equal
 ``Run.predict_scenario`` on the same scenario up to float rounding (tested), with team labels
@@ -28,13 +36,14 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-from torch import nn
+from torch import Tensor, nn
 
 from mrtgn.dataset.features import OnlineFeatures
 from mrtgn.dataset.loader import WindowBatch
 from mrtgn.dataset.normalization import Normalization
 from mrtgn.errors import MrtgnError
 from mrtgn.labels import INTENT_NAMES
+from mrtgn.model.state import RecurrentState
 
 
 @dataclass(frozen=True)
@@ -68,13 +77,113 @@ class PredictorOutput:
                 for a, k, p in zip(self.agent_ids, self.intent, self.intent_prob)}
 
 
+class WindowEngine:
+    """Runs ``model.forward`` on one-sample windows over every slot (any model)."""
+
+    def __init__(self, model: nn.Module, device: torch.device):
+        self.model, self.device = model, device
+        self.state = model.initial_state(1, 0, device)
+
+    def resize(self, num_slots: int) -> None:
+        if num_slots > self.state.num_agents:
+            self.state = self.state.pad_agents(num_slots)
+
+    def keep(self, index: list[int]) -> None:
+        if self.state.num_agents:
+            self.state = self.state.select_agents(torch.tensor(index, dtype=torch.long))
+
+    def step(self, x: np.ndarray, e: np.ndarray, slots: np.ndarray, slot_ids: list[int], sample: int
+             ) -> tuple[Tensor, Tensor, Tensor, Tensor | None]:
+        """x (n, F), e (n, n, E) normalised, in the order of ``slots`` (n,) -> team, intent,
+        intent_prob, role_probs over those agents, in that order."""
+        s = len(slot_ids)
+        node_x = np.zeros((1, 1, s, x.shape[-1]), dtype=np.float32)
+        edge_x = np.zeros((1, 1, s, s, e.shape[-1]), dtype=np.float32)
+        observed = np.zeros((1, 1, s), dtype=bool)
+        node_x[0, 0, slots] = x
+        edge_x[0, 0, slots[:, None], slots[None, :]] = e
+        observed[0, 0, slots] = True
+        unlabelled = torch.full((1, 1, s), -1, dtype=torch.long, device=self.device)
+        window = WindowBatch(
+            node_features=torch.from_numpy(node_x).to(self.device),
+            edge_features=torch.from_numpy(edge_x).to(self.device),
+            observed=torch.from_numpy(observed).to(self.device),
+            team=unlabelled, intent=unlabelled, phase=unlabelled, role=unlabelled,
+            valid_time=torch.ones((1, 1), dtype=torch.bool, device=self.device),
+            reset=torch.tensor([sample == 0], device=self.device),
+            time_index=torch.tensor([[sample]], dtype=torch.long, device=self.device),
+            agent_ids=torch.tensor([slot_ids], dtype=torch.long, device=self.device),
+            scenario_ids=["stream"],
+        )
+        out, self.state = self.model(window, self.state)
+        team, intent, prob = self.model.decode(out, window.observed)
+        index = torch.from_numpy(slots).to(self.device)
+        role = out.role_probs[0, 0, index] if out.role_probs is not None else None
+        return team[0, 0, index], intent[0, 0, index], prob[0, 0, index], role
+
+
+class DenseEngine:
+    """Runs ``model.stream_step`` on the agents present only (models with a streaming step).
+
+    The state lives in (1, slots, ...) tensors of ``model.stream_specs()``. Each sample gathers
+    the rows of the agents present, steps, and writes the rows back in place (this engine owns
+    the tensors). The agents are taken in slot order, so team labels are numbered exactly as in
+    batch evaluation. Weight-derived constants are cached until :meth:`Predictor.reset`.
+    """
+
+    def __init__(self, model: nn.Module, device: torch.device):
+        self.model, self.device = model, device
+        self.state = RecurrentState.zeros(model.stream_specs(), 1, 0, device)
+        self.cache: dict = {}
+
+    resize = WindowEngine.resize
+    keep = WindowEngine.keep
+
+    def step(self, x: np.ndarray, e: np.ndarray, slots: np.ndarray, slot_ids: list[int], sample: int
+             ) -> tuple[Tensor, Tensor, Tensor, Tensor | None]:
+        n = len(slots)
+        if n == 0:
+            empty = torch.zeros((0,), dtype=torch.long)
+            role = torch.zeros((0, self.model.config.num_prototypes)) if self.model.roles is not None else None
+            return empty, empty, torch.zeros((0, self.model.num_intents)), role
+        order = None
+        if n > 1 and not (slots[1:] > slots[:-1]).all():
+            order = np.argsort(slots)
+            slots, x, e = slots[order], x[order], e[order][:, order]
+        index = torch.from_numpy(slots).to(self.device)
+        rows = {name: value[0].index_select(0, index) for name, value in self.state.tensors.items()}
+        out, rows = self.model.stream_step(torch.from_numpy(x).to(self.device), torch.from_numpy(e).to(self.device),
+                                           rows, sample, self.cache)
+        for name, value in rows.items():
+            self.state.tensors[name][0, index] = value
+        team, intent, prob = self.model.decode(out, out.observed)
+        team, intent, prob = team[0], intent[0], prob[0]
+        role = out.role_probs[0] if out.role_probs is not None else None
+        if order is not None:  # back to the caller's order
+            back = torch.from_numpy(np.argsort(order)).to(self.device)
+            team, intent, prob = team[back], intent[back], prob[back]
+            role = role[back] if role is not None else None
+        return team, intent, prob, role
+
+
 class Predictor:
-    """Stateful, sample-by-sample inference with a trained model (see the module docstring)."""
+    """Stateful, sample-by-sample inference with a trained model (see the module docstring).
+
+    ``engine``: ``"auto"`` (the dense engine where the model has a streaming step, else the
+    window engine), ``"dense"`` or ``"window"``. The model's weights must not change while a
+    predictor uses it (call :meth:`reset` after changing them).
+    """
 
     def __init__(self, model: nn.Module, normalization: Normalization, device: torch.device | str = "cpu",
-                 max_absence_samples: int | None = None):
+                 max_absence_samples: int | None = None, engine: str = "auto"):
         if max_absence_samples is not None and max_absence_samples < 0:
             raise MrtgnError(f"must be >= 0 or None, got {max_absence_samples}", field="max_absence_samples")
+        dense = model.stream_specs() is not None
+        if engine not in ("auto", *ENGINES) or (engine == "dense" and not dense):
+            raise MrtgnError(f"unknown engine {engine!r} for model {model.name!r}: choose from "
+                             f"{', '.join(['auto', 'dense', 'window'] if dense else ['auto', 'window'])}",
+                             field="engine")
+        self.engine_name = ("dense" if dense else "window") if engine == "auto" else engine
         self.model = model.eval()
         self.normalization = normalization
         self.device = torch.device(device)
@@ -87,7 +196,7 @@ class Predictor:
         self._slots: dict[int, int] = {}
         self._slot_ids: list[int] = []
         self._last_seen: list[int] = []  # sample index at which each slot's agent was last present
-        self._state = self.model.initial_state(1, 0, self.device)
+        self._engine = ENGINES[self.engine_name](self.model, self.device)
         self._samples = 0
 
     @property
@@ -112,17 +221,18 @@ class Predictor:
         except ValueError as err:
             raise MrtgnError(str(err), field="time_s") from None
         slots = self._assign_slots(ids)  # (n,)
-        window = self._window(nodes, edges, slots)
-        out, self._state = self.model(window, self._state)
-        team, intent, prob = self.model.decode(out, window.observed)
+        x = self.normalization.apply_nodes(nodes)
+        e = self.normalization.apply_edges(edges)
+        diagonal = np.arange(len(ids))
+        e[diagonal, diagonal] = 0.0  # no self-edges, as in the graph files
+        team, intent, prob, role = self._engine.step(x, e, slots, self._slot_ids, self._samples)
         self._samples += 1
-        role = out.role_probs[0, 0, slots].cpu().numpy() if out.role_probs is not None else None
         return PredictorOutput(
             time_s=float(time_s), agent_ids=ids,
-            team=team[0, 0, slots].cpu().numpy().astype(np.int64),
-            intent=intent[0, 0, slots].cpu().numpy().astype(np.int64),
-            intent_prob=prob[0, 0, slots].cpu().numpy().astype(np.float32),
-            role_probs=role,
+            team=team.cpu().numpy().astype(np.int64),
+            intent=intent.cpu().numpy().astype(np.int64),
+            intent_prob=prob.cpu().numpy().astype(np.float32),
+            role_probs=role.cpu().numpy() if role is not None else None,
         )
 
     def _assign_slots(self, ids: np.ndarray) -> np.ndarray:
@@ -133,8 +243,7 @@ class Predictor:
                 self._slots[int(agent)] = len(self._slot_ids)
                 self._slot_ids.append(int(agent))
                 self._last_seen.append(self._samples)
-        if self.num_slots > self._state.num_agents:
-            self._state = self._state.pad_agents(self.num_slots)
+        self._engine.resize(self.num_slots)
         slots = np.array([self._slots[int(a)] for a in ids], dtype=np.int64)
         for k in slots:
             self._last_seen[k] = self._samples
@@ -149,28 +258,8 @@ class Predictor:
         self._slot_ids = [self._slot_ids[k] for k in keep]
         self._last_seen = [self._last_seen[k] for k in keep]
         self._slots = {agent: k for k, agent in enumerate(self._slot_ids)}
-        if self._state.num_agents:
-            self._state = self._state.select_agents(torch.tensor(keep, dtype=torch.long))
+        self._engine.keep(keep)
 
-    def _window(self, nodes: np.ndarray, edges: np.ndarray, slots: np.ndarray) -> WindowBatch:
-        """A B = 1, L = 1 WindowBatch over every slot; only the present agents are observed."""
-        s, n = self.num_slots, len(slots)
-        node_x = np.zeros((1, 1, s, nodes.shape[-1]), dtype=np.float32)
-        edge_x = np.zeros((1, 1, s, s, edges.shape[-1]), dtype=np.float32)
-        observed = np.zeros((1, 1, s), dtype=bool)
-        node_x[0, 0, slots] = self.normalization.apply_nodes(nodes)
-        off_diagonal = ~np.eye(n, dtype=bool)
-        edge_x[0, 0, slots[:, None], slots[None, :]] = self.normalization.apply_edges(edges) * off_diagonal[..., None]
-        observed[0, 0, slots] = True
-        unlabelled = torch.full((1, 1, s), -1, dtype=torch.long, device=self.device)
-        return WindowBatch(
-            node_features=torch.from_numpy(node_x).to(self.device),
-            edge_features=torch.from_numpy(edge_x).to(self.device),
-            observed=torch.from_numpy(observed).to(self.device),
-            team=unlabelled, intent=unlabelled, phase=unlabelled, role=unlabelled,
-            valid_time=torch.ones((1, 1), dtype=torch.bool, device=self.device),
-            reset=torch.tensor([self._samples == 0], device=self.device),
-            time_index=torch.tensor([[self._samples]], dtype=torch.long, device=self.device),
-            agent_ids=torch.tensor([self._slot_ids], dtype=torch.long, device=self.device),
-            scenario_ids=["stream"],
-        )
+
+ENGINES: dict[str, type] = {"dense": DenseEngine, "window": WindowEngine}
+"""``Predictor(engine=...)`` -> engine class."""
