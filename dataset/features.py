@@ -118,21 +118,20 @@ def edge_features(nodes: np.ndarray, active: np.ndarray, dtype: np.dtype = np.fl
     nodes = nodes.astype(np.float64, copy=False)
     n = active.shape[-1]
     out = np.empty(nodes.shape[:-1] + (n, EDGE_DIM), dtype=dtype)
-    pos, vel = nodes[..., 0:3], nodes[..., 3:6]
-    dp = pos[..., None, :, :] - pos[..., :, None, :]  # (..., N, N, 3): p_j - p_i at [i, j]
-    dv = vel[..., None, :, :] - vel[..., :, None, :]  # (..., N, N, 3)
+    # one subtraction for position, velocity, speed and heading: diff[..., i, j, :] = node_j - node_i
+    diff = nodes[..., None, :, 0:8] - nodes[..., :, None, 0:8]  # (..., N, N, 8)
+    dp, dv = diff[..., 0:3], diff[..., 3:6]
     dist = np.sqrt(np.einsum("...k,...k->...", dp, dp))  # (..., N, N)
     radial = np.einsum("...k,...k->...", dp, dv)  # (p_j - p_i).(v_j - v_i)
     closing = np.divide(-radial, dist, out=np.zeros_like(dist), where=dist > 0.0)
     out[..., 0] = dist
-    out[..., 1:4] = dp
-    out[..., 4:7] = dv
-    out[..., 7] = nodes[..., None, :, 6] - nodes[..., :, None, 6]
+    out[..., 1:8] = diff[..., 0:7]  # dp, dv, speed difference
     out[..., 8] = dp[..., 2]
-    out[..., 9] = wrap_angle(nodes[..., None, :, 7] - nodes[..., :, None, 7])
+    out[..., 9] = wrap_angle(diff[..., 7])
     out[..., 10] = closing
-    mask = active[..., :, None] & active[..., None, :] & ~np.eye(n, dtype=bool)
-    out *= mask[..., None]
+    if not active.all():  # the diagonal is zero already: every difference there is 0
+        mask = active[..., :, None] & active[..., None, :] & ~np.eye(n, dtype=bool)
+        out *= mask[..., None]
     return out
 
 
@@ -232,15 +231,16 @@ class OnlineFeatures:
             raise ValueError(f"time must increase: {time_s} after {self._prev_time_s}")
         yaw = states[:, 6] if states.shape[1] == 7 else None
         speed, heading = speed_heading(states[:, 3:6], yaw)
-        prev = [self._prev.get(int(i)) for i in ids]
+        id_list = ids.tolist()
+        prev = [self._prev.get(i) for i in id_list]
         has_prev = np.array([p is not None for p in prev], dtype=bool)
-        prev_heading = np.array([p[0] if p else 0.0 for p in prev])
-        prev_speed = np.array([p[1] if p else 0.0 for p in prev])
+        prev_hs = np.array([p if p is not None else (0.0, 0.0) for p in prev], dtype=np.float64).reshape(-1, 2)
+        prev_heading, prev_speed = prev_hs[:, 0], prev_hs[:, 1]
         dt = time_s - self._prev_time_s if self._prev_time_s is not None else 1.0
         turn_rate, accel = rates(heading, speed, prev_heading, prev_speed, np.float64(dt), has_prev)
         nodes = assemble_nodes(states[:, 0:3], states[:, 3:6], speed, heading, turn_rate, accel)
         edges = edge_features(nodes, np.ones(ids.shape[0], dtype=bool), FEATURE_DTYPE)
         # Only agents present now carry over: one absent for a sample restarts its differences.
-        self._prev = {int(i): (float(h), float(s)) for i, h, s in zip(ids, heading, speed)}
+        self._prev = dict(zip(id_list, zip(heading.tolist(), speed.tolist())))
         self._prev_time_s = float(time_s)
         return nodes.astype(FEATURE_DTYPE), edges, ~has_prev

@@ -15,6 +15,7 @@ scenario, a fixed stride, so the result is deterministic). The loader applies th
 
 from __future__ import annotations
 
+import functools
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -50,11 +51,18 @@ class Normalization:
 
     def apply_nodes(self, x: np.ndarray) -> np.ndarray:
         """Normalise node features ``(..., 10)`` -> float32."""
-        return _apply(x, self.node_center, self.node_scale, self.clip)
+        return _apply(x, *self._float32["nodes"], self.clip)
 
     def apply_edges(self, e: np.ndarray) -> np.ndarray:
         """Normalise edge features ``(..., 11)`` -> float32."""
-        return _apply(e, self.edge_center, self.edge_scale, self.clip)
+        return _apply(e, *self._float32["edges"], self.clip)
+
+    @functools.cached_property
+    def _float32(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Center and scale in the stored precision, converted once (the Predictor normalises
+        every sample)."""
+        return {"nodes": (self.node_center.astype(np.float32), self.node_scale.astype(np.float32)),
+                "edges": (self.edge_center.astype(np.float32), self.edge_scale.astype(np.float32))}
 
     @classmethod
     def identity(cls, clip: float = np.inf) -> "Normalization":
@@ -87,8 +95,8 @@ class Normalization:
 
 def _apply(x: np.ndarray, center: np.ndarray, scale: np.ndarray, clip: float) -> np.ndarray:
     """``clip((x - center) / scale)`` in float32 (the stored precision; halves the loader's traffic)."""
-    out = np.asarray(x, dtype=np.float32) - center.astype(np.float32)
-    out /= scale.astype(np.float32)
+    out = np.subtract(x, center, dtype=np.float32)
+    out /= scale
     return np.clip(out, -clip, clip, out=out)
 
 

@@ -35,21 +35,42 @@ def _relabel_by_representative(rep: Tensor, observed: Tensor) -> Tensor:
     return torch.where(observed, labels, torch.full_like(labels, -1))
 
 
-def partition_components(prob: Tensor, observed: Tensor, threshold: float) -> Tensor:
-    """prob (..., N, N), observed (..., N) -> team labels (..., N) long."""
-    n = prob.shape[-1]
-    obs = observed.bool()
-    adj = (_symmetric(prob) > threshold) & obs[..., :, None] & obs[..., None, :]
-    adj = adj | torch.diag_embed(obs)
+def _representatives(adj: Tensor) -> Tensor:
+    """adj (..., N, N) bool, symmetric, True on the diagonal of every agent that counts ->
+    the lowest slot connected to each agent (..., N), by boolean transitive closure."""
+    n = adj.shape[-1]
     reach = adj.to(torch.float32)
     for _ in range(max(1, math.ceil(math.log2(max(n, 2))))):
         grown = (reach @ reach).clamp_(max=1.0)                              # stays 0/1: paths exist
         if torch.equal(grown, reach):                                        # closed: teams are small
             break
         reach = grown
-    # lowest reachable slot = representative (argmax returns the first maximum)
-    rep = torch.argmax(reach, dim=-1)
-    return _relabel_by_representative(rep, obs)
+    return torch.argmax(reach, dim=-1)  # argmax returns the first maximum: the lowest slot
+
+
+def partition_components(prob: Tensor, observed: Tensor, threshold: float) -> Tensor:
+    """prob (..., N, N), observed (..., N) -> team labels (..., N) long."""
+    obs = observed.bool()
+    adj = (_symmetric(prob) > threshold) & obs[..., :, None] & obs[..., None, :]
+    return _relabel_by_representative(_representatives(adj | torch.diag_embed(obs)), obs)
+
+
+def partition_components_dense(prob: Tensor, threshold: float) -> Tensor:
+    """``partition_components`` of one sample whose N agents are all observed: prob (N, N) ->
+    labels (N,). The same comparisons (0.5 (p + p^T) > t is p + p^T > 2t exactly: halving is
+    exact in binary floating point) and the same closure, in numpy: on one small sample that is
+    several times cheaper per operation than torch (the streaming Predictor's decode)."""
+    p = prob.detach().cpu().numpy()
+    reach = ((p + p.T) > 2.0 * threshold).astype(np.float32)
+    np.fill_diagonal(reach, 1.0)
+    for _ in range(max(1, math.ceil(math.log2(max(p.shape[0], 2))))):
+        grown = np.minimum(reach @ reach, 1.0)                               # stays 0/1: paths exist
+        if np.array_equal(grown, reach):
+            break
+        reach = grown
+    rep = np.argmax(reach, axis=-1)                                          # the lowest slot
+    labels = (np.cumsum(rep == np.arange(rep.shape[0])) - 1)[rep]
+    return torch.from_numpy(labels).to(prob.device)
 
 
 def partition_average_linkage(prob: Tensor, observed: Tensor, threshold: float) -> Tensor:
@@ -81,6 +102,13 @@ PARTITIONERS: dict[str, Callable[[Tensor, Tensor, float], Tensor]] = {
     "average-linkage": partition_average_linkage,
 }
 """``ModelConfig.team_decoder`` -> partition function."""
+
+DENSE_PARTITIONERS: dict[str, Callable[[Tensor, float], Tensor]] = {
+    "components": partition_components_dense,
+    "average-linkage": lambda prob, threshold: partition_average_linkage(
+        prob[None], torch.ones(prob.shape[:1], dtype=torch.bool, device=prob.device)[None], threshold)[0],
+}
+"""The same for one sample with every agent observed: prob (N, N) -> labels (N,)."""
 
 
 def same_team_matrix(team_pred: Tensor) -> Tensor:

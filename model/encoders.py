@@ -12,6 +12,8 @@ their outputs are computed but meaningless (heads and losses ignore them).
 
 from __future__ import annotations
 
+from typing import Callable
+
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
@@ -41,16 +43,15 @@ class Encoder(nn.Module):
         raise NotImplementedError
 
     def stream_specs(self) -> dict[str, StateSpec] | None:
-        """The per-agent state of :meth:`stream_step`, or None: this encoder has no streaming
-        step, and streaming inference runs ``forward`` on one-sample windows instead."""
+        """The per-agent state of :meth:`stream_plan`, or None: this encoder has no streaming
+        plan, and streaming inference runs ``forward`` on one-sample windows instead."""
         return None
 
-    def stream_step(self, x: Tensor, e: Tensor, rows: dict[str, Tensor], cache: dict
-                    ) -> tuple[Tensor, dict[str, Tensor]]:
-        """One sample, only the n agents observed at it: x (n, F), e (n, n, E), ``rows`` their
-        state (leading axis n; the caller gathers and scatters them, so the absent agents'
-        state is never touched), ``cache`` a dict the caller keeps while the weights are fixed.
-        Returns z (n, D) and the new rows; equal to ``forward`` on that sample."""
+    def stream_plan(self) -> Callable[[Tensor, Tensor, dict[str, Tensor]], Tensor]:
+        """One sample, only the n agents observed at it, as a closure over the weights:
+        (x (n, F), e (n, n, E), rows) -> z (n, D). ``rows`` holds those agents' state (leading
+        axis n), updated in place; the caller gathers and writes back the rows, so an absent
+        agent's state is never touched. Equal to ``forward`` on that sample."""
         raise NotImplementedError
 
 
@@ -136,28 +137,26 @@ class TGNEncoder(Encoder):
     def stream_specs(self) -> dict[str, StateSpec]:
         return self.state_specs()
 
-    def stream_step(self, x, e, rows, cache):
-        # the forward pass of one sample without padding: every pair of the n agents is active,
-        # so the masks are the off-diagonal and "interacting" is n >= 2 for everyone
-        n = x.shape[0]
-        interacting = n >= 2
-        if "maps" not in cache:
-            cache["maps"] = self.aggregator.edge_maps()
-        mask = pair_mask(x.new_ones(1, n, dtype=torch.bool))                  # (1, n, n)
-        c = x
-        if self.config.use_node_memory:
+    def stream_plan(self):
+        aggregate = self.aggregator.dense_plan()
+        if not self.config.use_node_memory:
+            return lambda x, e, rows: aggregate(x, e)
+        update, message = self.memory.dense_plan(), self.message.dense_plan()
+
+        def encode(x: Tensor, e: Tensor, rows: dict[str, Tensor]) -> Tensor:
+            # one sample without padding: every pair of the n agents is active, so
+            # "interacting" (at least one neighbour) is n >= 2 for everyone
+            interacting = x.shape[0] >= 2
             memory = rows["memory"]
             if interacting:
-                memory = self.memory(memory[None], rows["pending"][None], rows["pending_mask"][None],
-                                     mask.any(-1))[0]
-            c = torch.cat([memory, x], dim=-1)                                 # (n, M+F)
-        z = self.aggregator(c[None], e[None], mask, cache["maps"])            # (1, n, D)
-        if self.config.use_node_memory and interacting:
-            weights = mask.to(x.dtype) / (n - 1)                               # mean over the n-1 senders
-            msg, _ = self.message.aggregate(z, e[None], weights, None)
-            rows = {**rows, "memory": memory, "pending": msg[0],
-                    "pending_mask": torch.ones_like(rows["pending_mask"])}
-        return z[0], rows
+                memory = update(memory, rows["pending"], rows["pending_mask"])
+            z = aggregate(torch.cat([memory, x], dim=-1), e)                   # (n, D)
+            if interacting:
+                rows["memory"], rows["pending"] = memory, message(z, e)
+                rows["pending_mask"] = torch.ones_like(rows["pending_mask"])
+            return z
+
+        return encode
 
 
 class GATEncoder(Encoder):

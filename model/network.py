@@ -20,13 +20,13 @@ Decoder design (the partition is not differentiable):
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable, NamedTuple
 
 import torch
 from torch import Tensor, nn
 
 from mrtgn.model.config import ModelConfig
-from mrtgn.model.decode import PARTITIONERS, same_team_matrix
+from mrtgn.model.decode import DENSE_PARTITIONERS, PARTITIONERS, same_team_matrix
 from mrtgn.model.encoders import Encoder
 from mrtgn.model.losses import label_mask, role_balance_penalty, same_team_targets, total_loss
 from mrtgn.model.parts import IntentHead, MetaRoleModule, TeamHead, team_pool
@@ -39,9 +39,8 @@ class ModelOutput:
 
     team_logits: Tensor | None
     """(B, L, N, N) pairwise same-team logits (symmetric), or None without a team head."""
-    intent_logits: Tensor | None
-    """(B, L, N, I) per-agent intent logits (from the team-pooled embedding while training);
-    None only from ``stream_step`` with a team head, where ``decode`` does not use them."""
+    intent_logits: Tensor
+    """(B, L, N, I) per-agent intent logits (from the team-pooled embedding while training)."""
     role_probs: Tensor | None
     """(B, L, N, K) soft role assignments, or None without a role module."""
     embeddings: Tensor
@@ -57,6 +56,15 @@ class ModelOutput:
         if self.role_probs is None or self.role_balance_weight == 0.0:
             return self.embeddings.new_zeros(())
         return self.role_balance_weight * role_balance_penalty(self.role_probs, self.observed)
+
+
+class StreamOutput(NamedTuple):
+    """``TeamIntentModel.stream_plan``'s result for the n agents of one sample."""
+
+    team: Tensor            # (n,) long, 0..M-1 (-1 without a team head)
+    intent: Tensor          # (n,) long, index into the intents
+    intent_prob: Tensor     # (n, I)
+    role_probs: Tensor | None  # (n, K), or None without a role module
 
 
 class TeamIntentModel(nn.Module):
@@ -113,7 +121,7 @@ class TeamIntentModel(nn.Module):
         return out, state
 
     def stream_specs(self) -> dict[str, StateSpec] | None:
-        """Per-agent state of :meth:`stream_step`; None when the encoder has no streaming step."""
+        """Per-agent state of :meth:`stream_plan`; None when the encoder has no streaming plan."""
         specs = self.encoder.stream_specs()
         if specs is None:
             return None
@@ -121,27 +129,38 @@ class TeamIntentModel(nn.Module):
             specs = {**specs, **MetaRoleModule.stream_specs(self.node_dim, self.config.behaviour_window)}
         return specs
 
-    @torch.inference_mode()
-    def stream_step(self, x: Tensor, e: Tensor, rows: dict[str, Tensor], sample: int, cache: dict
-                    ) -> tuple[ModelOutput, dict[str, Tensor]]:
-        """Inference on one sample of a stream, for the n agents observed at it (eval mode).
+    @torch.no_grad()
+    def stream_plan(self) -> Callable[[Tensor, Tensor, dict[str, Tensor], int], StreamOutput] | None:
+        """Inference on one sample of a stream as a closure over the current weights (eval mode;
+        build it again after they change), or None without a streaming encoder.
 
-        x (n, F), e (n, n, E); ``rows`` the agents' ``stream_specs`` state (leading axis n);
-        ``sample`` the index of this sample in the stream; ``cache`` a dict kept by the caller
-        while the weights do not change. Returns outputs with leading shape (1, n), ready for
-        :meth:`decode`, and the new rows. Equal to :meth:`forward` on that sample (in eval mode
-        there is no dropout, and the intent logits are only computed where ``decode`` uses them:
-        without a team head).
+        ``step(x (n, F), e (n, n, E), rows, sample)`` runs the n agents observed at the
+        sample only; ``rows`` is their ``stream_specs`` state (leading axis n), updated in place,
+        and ``sample`` the index of the sample in the stream. It returns what :meth:`forward`
+        followed by :meth:`decode` give for those agents. Without padding there are no masks, and
+        the decode pools h over each predicted team directly (index_add) instead of through an
+        (n, n) team matrix; the soft-pooled intent logits of training are not computed.
         """
-        z, rows = self.encoder.stream_step(x, e, rows, cache)                 # (n, D)
-        h, role_probs = z, None
-        if self.roles is not None:
-            h, role_probs, rows = self.roles.stream_step(z, x, rows, sample)
-            role_probs = role_probs[None]
-        team_logits = self.team_head(z)[None] if self.team_head is not None else None
-        intent_logits = self.intent_head(h)[None] if self.team_head is None else None
-        observed = torch.ones((1, x.shape[0]), dtype=torch.bool, device=x.device)
-        return ModelOutput(team_logits, intent_logits, role_probs, h[None], observed), rows
+        encode = self.encoder.stream_plan()
+        roles = self.roles.stream_plan() if self.roles is not None else None
+        pair_logits = self.team_head.plan() if self.team_head is not None else None
+        intent_logits = self.intent_head.plan()
+        partition, threshold = DENSE_PARTITIONERS[self.config.team_decoder], self.config.team_threshold
+
+        def step(x: Tensor, e: Tensor, rows: dict[str, Tensor], sample: int) -> StreamOutput:
+            z = encode(x, e, rows)                                            # (n, D)
+            h, role_probs = roles(z, x, rows, sample) if roles is not None else (z, None)
+            if pair_logits is None:
+                prob = torch.softmax(intent_logits(h), dim=-1)
+                return StreamOutput(torch.full(prob.shape[:1], -1, dtype=torch.long, device=prob.device),
+                                    prob.argmax(-1), prob, role_probs)
+            team = partition(torch.sigmoid(pair_logits(z)), threshold)        # (n,)
+            counts = torch.bincount(team)                                     # (M,)
+            team_h = h.new_zeros((counts.shape[0], h.shape[1])).index_add_(0, team, h) / counts[:, None]
+            team_prob = torch.softmax(intent_logits(team_h), dim=-1)          # (M, I)
+            return StreamOutput(team, team_prob.argmax(-1)[team], team_prob[team], role_probs)
+
+        return step
 
     def loss(self, out: ModelOutput, window: Any) -> tuple[Tensor, dict[str, Tensor]]:
         """Total loss and its named parts (see ``losses.total_loss``)."""

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import torch
 import torch.nn.functional as F
@@ -37,6 +37,20 @@ def _eye(n: int, dtype: torch.dtype, device: torch.device) -> Tensor:
 def _off_diagonal(n: int, device: torch.device) -> Tensor:
     with torch.inference_mode(False):
         return ~torch.eye(n, dtype=torch.bool, device=device)
+
+
+@functools.lru_cache(maxsize=64)
+def _diagonal_bias(n: int, device: torch.device) -> Tensor:
+    """(n, 1, n): NEG_INF at [i, 0, i], else 0 (added to attention scores of shape (n, H, n))."""
+    with torch.inference_mode(False):
+        return (torch.eye(n, device=device) * NEG_INF)[:, None, :]
+
+
+@functools.lru_cache(maxsize=64)
+def _uniform_neighbours(n: int, device: torch.device) -> Tensor:
+    """(n, 1, n): 1 / (n - 1) off the diagonal (the mean over every other agent)."""
+    with torch.inference_mode(False):
+        return ((1.0 - torch.eye(n, device=device)) / max(n - 1, 1))[:, None, :]
 
 
 def pair_mask(observed: Tensor) -> Tensor:
@@ -119,6 +133,53 @@ class NeighbourAggregator(nn.Module):
         q (B, N, H, dk) queries, node (B, N, maps, H, dk) all node projections."""
         raise NotImplementedError
 
+    def dense_weights(self) -> tuple[Tensor, Tensor, Tensor]:
+        """Weights of :meth:`dense`, composed once: the node map (Dc, maps * D [+ extra] + D)
+        and its bias, whose last D outputs are q + b_V (the value bias, added once because the
+        weights sum to 1), and the edge part of W_V per head (H, G, dk)."""
+        h, dk = self.num_heads, self.head_dim
+        maps = self.edge_maps()
+        value_w = maps.value_w.view(h, dk, -1).transpose(1, 2).contiguous()
+        weight, bias = self.node_maps.weight.T, self.node_maps.bias
+        q_w, q_b = weight[:, :self.embed_dim], bias[:self.embed_dim]
+        if maps.value_b is not None:
+            q_b = q_b + maps.value_b
+        return torch.cat([weight, q_w], dim=1).contiguous(), torch.cat([bias, q_b]), value_w
+
+    def _extend_node_map(self, weight: Tensor, bias: Tensor, extra_w: Tensor, extra_b: Tensor
+                         ) -> tuple[Tensor, Tensor]:
+        """Insert extra outputs before the final q + b_V block of a ``dense_weights`` map."""
+        d = self.embed_dim
+        return (torch.cat([weight[:, :-d], extra_w, weight[:, -d:]], dim=1).contiguous(),
+                torch.cat([bias[:-d], extra_b, bias[-d:]]))
+
+    def dense_alpha(self, node: Tensor, g: Tensor) -> Tensor:
+        """(n, H, n) weights of :meth:`dense_plan` from its node projections and edge features."""
+        raise NotImplementedError
+
+    def dense_plan(self) -> Callable[[Tensor, Tensor], Tensor]:
+        """``forward`` for one sample whose n agents are all observed (every pair active), as a
+        closure over weights composed once (:meth:`dense_weights`): (c (n, Dc), e (n, n, E))
+        -> z (n, D), with no padding and no masks. For the streaming Predictor: build it under
+        ``no_grad`` and again whenever the weights change."""
+        h, dk, d = self.num_heads, self.head_dim, self.embed_dim
+        weight, bias, value_w = self.dense_weights()
+        features, alpha_of = self.edge_encoder.features, self.dense_alpha
+
+        def aggregate(c: Tensor, e: Tensor) -> Tensor:
+            n = c.shape[0]
+            node = torch.addmm(bias, c, weight)                                # (n, maps * D [+ H * G] + D)
+            if n == 1:  # no neighbour: z = q
+                return node[:, :d]
+            g = features(e)                                                    # (n, n, G)
+            alpha = alpha_of(node, g)                                          # (n, H, n)
+            vc = node[:, d:2 * d].view(n, h, dk).transpose(0, 1)               # (H, n, dk)
+            agg = torch.baddbmm(torch.bmm(alpha.transpose(0, 1), vc),          # (H, n, dk)
+                                torch.bmm(alpha, g).transpose(0, 1), value_w)
+            return agg.transpose(0, 1).reshape(n, d) + node[:, -d:]            # + q + b_V
+
+        return aggregate
+
     def forward(self, c: Tensor, e: Tensor, mask: Tensor, maps: EdgeMaps | None = None) -> Tensor:
         """c (B, N, Dc) node contexts, e (B, N, N, E) edges, mask (B, N, N) -> z (B, N, D)."""
         b, n, _ = c.shape
@@ -172,6 +233,29 @@ class TemporalAttention(NeighbourAggregator):
         alpha = torch.softmax(score.masked_fill(~m, NEG_INF), dim=-1)
         return alpha * m
 
+    def dense_weights(self) -> tuple[Tensor, Tensor, Tensor, Tensor | None]:
+        """Adds the key parts, scaled by 1/sqrt(d_k): W_K c_j, and per head the edge-space query
+        qg_i = W_K,g,h^T q_i,h composed with W_Q into one map of c_i (Dc, H * G)."""
+        weight, bias, value_w = super().dense_weights()
+        h, dk, d = self.num_heads, self.head_dim, self.embed_dim
+        scale = 1.0 / math.sqrt(dk)
+        key_w = self.edge_maps().key_w.view(h, dk, -1)                         # (H, dk, G)
+        w_q, b_q = weight[:, :d].view(-1, h, dk), bias[:d].view(h, dk)
+        qg_w = torch.einsum("chk,hkg->chg", w_q, key_w).reshape(w_q.shape[0], -1)
+        qg_b = torch.einsum("hk,hkg->hg", b_q, key_w).reshape(-1)
+        weight = torch.cat([weight[:, :2 * d], scale * weight[:, 2 * d:3 * d], weight[:, 3 * d:]], dim=1)
+        bias = torch.cat([bias[:2 * d], scale * bias[2 * d:3 * d], bias[3 * d:]])
+        return (*self._extend_node_map(weight, bias, scale * qg_w, scale * qg_b), value_w)
+
+    def dense_alpha(self, node: Tensor, g: Tensor) -> Tensor:
+        n, h, dk, d = node.shape[0], self.num_heads, self.head_dim, self.embed_dim
+        q = node[:, :d].view(n, h, dk).transpose(0, 1)                         # (H, n, dk)
+        kc = node[:, 2 * d:3 * d].view(n, h, dk).permute(1, 2, 0)              # (H, dk, n)
+        qg = node[:, 3 * d:-d].view(n, h, -1)                                  # (n, H, G), scaled
+        score = torch.baddbmm(_diagonal_bias(n, node.device), qg, g.transpose(1, 2))  # (n, H, n)
+        score += torch.bmm(q, kc).transpose(0, 1)
+        return torch.softmax(score, dim=-1)
+
 
 class MeanAggregation(NeighbourAggregator):
     """The "w/o attention" ablation (and the GNN layer of GNN+BiLSTM / STGCN): uniform weights
@@ -181,6 +265,10 @@ class MeanAggregation(NeighbourAggregator):
         m = mask.to(q.dtype)
         w = m / m.sum(2, keepdim=True).clamp(min=1.0)
         return w[:, :, None, :].expand(-1, -1, q.shape[2], -1)
+
+    def dense_alpha(self, node: Tensor, g: Tensor) -> Tensor:
+        n = node.shape[0]
+        return _uniform_neighbours(n, node.device).expand(n, self.num_heads, n)
 
 
 AGGREGATORS: dict[bool, type[NeighbourAggregator]] = {True: TemporalAttention, False: MeanAggregation}
@@ -229,6 +317,28 @@ class MessageFunction(nn.Module):
         mean_hidden = torch.bmm(w, hidden.reshape(b * n, n, -1)).view(b, n, -1)  # (B, I, Dm)
         return self.out(mean_hidden), has_message
 
+    def dense_plan(self) -> Callable[[Tensor, Tensor], Tensor]:
+        """m_bar for one sample whose n >= 2 agents are all observed, as a closure over the
+        transposed weights: (z (n, D), e (n, n, E)) -> (n, Dm), the mean over the n - 1 other
+        agents (no padding, no masks; see ``NeighbourAggregator.dense_plan``)."""
+        dm = self.message_dim
+        nodes_w, nodes_b = self.nodes.weight.T.contiguous(), self.nodes.bias
+        edge_w, out_w, out_b = self.edge.weight.T.contiguous(), self.out.weight.T.contiguous(), self.out.bias
+
+        def message(z: Tensor, e: Tensor) -> Tensor:
+            n = z.shape[0]
+            sender_receiver = torch.addmm(nodes_b, z, nodes_w)                # (n, 2 Dm)
+            # sender-major [u, i] (e's own layout, no transposed copy); the mean over u != i
+            # is the sum over u minus the diagonal term
+            hidden = torch.mm(e.reshape(n * n, -1), edge_w).view(n, n, dm)    # (U, I, Dm)
+            hidden += sender_receiver[:, None, :dm]
+            hidden += sender_receiver[None, :, dm:]
+            hidden = torch.relu_(hidden)
+            total = hidden.sum(0) - hidden.diagonal(dim1=0, dim2=1).T         # (I, Dm)
+            return torch.addmm(out_b, total, out_w, alpha=1.0 / (n - 1))
+
+        return message
+
 
 class NodeMemory(nn.Module):
     """TGN memory updater: s_i <- GRU(m_bar_i, s_i) for the nodes that interact now (observed
@@ -245,6 +355,16 @@ class NodeMemory(nn.Module):
         updated = self.gru(pending.reshape(b * n, -1), memory.reshape(b * n, d)).view(b, n, d)
         return torch.where((pending_mask & interacting)[..., None], updated, memory)
 
+    def dense_plan(self) -> Callable[[Tensor, Tensor, Tensor], Tensor]:
+        """``forward`` for n agents that all interact now, as a closure:
+        (memory (n, M), pending (n, Dm), pending_mask (n,)) -> memory (n, M)."""
+        weights = (self.gru.weight_ih, self.gru.weight_hh, self.gru.bias_ih, self.gru.bias_hh)
+
+        def update(memory: Tensor, pending: Tensor, pending_mask: Tensor) -> Tensor:
+            return torch.where(pending_mask[:, None], torch.gru_cell(pending, memory, *weights), memory)
+
+        return update
+
 
 def behaviour_descriptor(diffs: Tensor, valid: Tensor, kind: str) -> Tensor:
     """Pool(Delta X) over a window: diffs (..., L, F) consecutive differences, valid (..., L).
@@ -253,13 +373,13 @@ def behaviour_descriptor(diffs: Tensor, valid: Tensor, kind: str) -> Tensor:
     (x_t - x_{t-L}) / L when the agent is seen throughout); ``mean-abs-diff``: mean of |diffs|;
     ``both``: the two concatenated. Zero when no difference is valid.
     """
-    w = valid.to(diffs.dtype)[..., None]
-    count = w.sum(-2).clamp(min=1.0)
+    w = valid.to(diffs.dtype)[..., None, :]                                   # (..., 1, L)
+    count = w.sum(-1).clamp(min=1.0)                                          # (..., 1)
     parts = []
     if kind in ("mean-diff", "both"):
-        parts.append((diffs * w).sum(-2) / count)
+        parts.append((w @ diffs)[..., 0, :] / count)
     if kind in ("mean-abs-diff", "both"):
-        parts.append((diffs.abs() * w).sum(-2) / count)
+        parts.append((w @ diffs.abs())[..., 0, :] / count)
     return parts[0] if len(parts) == 1 else torch.cat(parts, dim=-1)
 
 
@@ -309,17 +429,27 @@ class Fuse(nn.Module):
         a = torch.sigmoid(y)
         return a * z + (1.0 - a) * r
 
-    def soft(self, z: Tensor, alpha: Tensor, prototypes: Tensor) -> Tensor:
+    def constants(self, prototypes: Tensor) -> dict[str, Tensor]:
+        """The weight-only parts of :meth:`soft`: the prototypes R (K, D) and, with a linear map,
+        W_z^T (D, D) and R W_r^T (K, D)."""
+        out = {"prototypes": prototypes}
+        if self.linear is not None:
+            w_z, w_r = self.linear.weight.split(prototypes.shape[-1], dim=1)
+            out.update(w_z=w_z.T, role_w=prototypes @ w_r.T)
+        return out
+
+    def soft(self, z: Tensor, alpha: Tensor, constants: dict[str, Tensor]) -> Tensor:
         """``forward(z, alpha @ prototypes)`` without building [z || r]: W [z || r] =
-        W_z z + alpha (R W_r^T), the role part contracted in the K-dimensional space."""
+        W_z z + alpha (R W_r^T), the role part contracted in the K-dimensional space.
+        ``constants`` from :meth:`constants`."""
         if self.kind == "sum":
-            return z + alpha @ prototypes
-        w_z, w_r = self.linear.weight.split(z.shape[-1], dim=1)
-        y = F.linear(z, w_z, self.linear.bias) + alpha @ (prototypes @ w_r.T)
+            return z + alpha @ constants["prototypes"]
+        y = torch.addmm(self.linear.bias, z.reshape(-1, z.shape[-1]), constants["w_z"])
+        y = torch.addmm(y, alpha.reshape(-1, alpha.shape[-1]), constants["role_w"]).view(z.shape)
         if self.kind == "concat":
             return torch.relu(y)
         a = torch.sigmoid(y)
-        return a * z + (1.0 - a) * (alpha @ prototypes)
+        return a * z + (1.0 - a) * (alpha @ constants["prototypes"])
 
 
 class MetaRoleModule(nn.Module):
@@ -371,36 +501,38 @@ class MetaRoleModule(nn.Module):
 
     @staticmethod
     def stream_specs(node_dim: int, window: int) -> dict[str, StateSpec]:
-        """The streaming state (see :meth:`stream_step`): a ring of the last ``window``
-        differences with the sample each was written at, the previous features, and the sample
-        after the agent's last observation (0 = never seen)."""
+        """The streaming state (see :meth:`stream_plan`): a ring of the last ``window``
+        differences with the sample each was written at (-1 for a difference that is not valid),
+        the previous features, and the sample after the agent's last observation (0 = never)."""
         return {"beh_ring": StateSpec((window, node_dim)), "beh_ring_sample": StateSpec((window,), torch.long),
-                "beh_ring_ok": StateSpec((window,), torch.bool), "beh_last_x": StateSpec((node_dim,)),
-                "beh_seen_next": StateSpec((), torch.long)}
+                "beh_last_x": StateSpec((node_dim,)), "beh_seen_next": StateSpec((), torch.long)}
 
-    def stream_step(self, z: Tensor, x: Tensor, rows: dict[str, Tensor], sample: int
-                    ) -> tuple[Tensor, Tensor, dict[str, Tensor]]:
-        """One sample of :meth:`run` for agents that are all observed now: z (n, D), x (n, F),
-        ``rows`` their streaming state (``stream_specs``, leading axis n, owned by the caller),
-        ``sample`` the stream's sample index. Returns h, alpha and the updated rows.
+    def stream_plan(self) -> Callable[[Tensor, Tensor, dict[str, Tensor], int], tuple[Tensor, Tensor]]:
+        """:meth:`run` for one sample whose agents are all observed, as a closure over
+        :meth:`constants`: (z (n, D), x (n, F), rows, sample) -> (h, alpha). ``rows`` holds the
+        agents' ``stream_specs`` state (leading axis n) and is updated in place; ``sample`` is the
+        stream's sample index.
 
         Equal to the window state of :meth:`descriptors`, but nothing has to change for the
         agents absent at this sample: the difference written at sample s sits in ring slot
         s mod W, and a slot counts only if it was written inside the last W samples by a pair
-        of consecutive observations."""
-        w = self.window
-        seen_next = rows["beh_seen_next"]
-        consecutive = (seen_next == sample) & (seen_next > 0)                  # (n,) seen at sample - 1
-        pos = sample % w
-        rows["beh_ring"][:, pos] = (x - rows["beh_last_x"]) * consecutive[:, None]
-        rows["beh_ring_sample"][:, pos] = sample
-        rows["beh_ring_ok"][:, pos] = consecutive
-        valid = rows["beh_ring_ok"] & (rows["beh_ring_sample"] > sample - w)  # (n, W)
-        d = behaviour_descriptor(rows["beh_ring"], valid, self.descriptor)    # (n, Fd)
-        rows["beh_last_x"] = x
-        rows["beh_seen_next"] = torch.full_like(rows["beh_seen_next"], sample + 1)
-        h, alpha = self(z, d)
-        return h, alpha, rows
+        of consecutive observations. A valid difference is never written at sample 0, so the
+        zero start and the -1 of an invalid one both fall outside (max(sample - W, 0), sample]."""
+        w, kind, constants, assign = self.window, self.descriptor, self.constants(), self.forward
+
+        def roles(z: Tensor, x: Tensor, rows: dict[str, Tensor], sample: int) -> tuple[Tensor, Tensor]:
+            seen_next = rows["beh_seen_next"]
+            consecutive = (seen_next == sample) & (seen_next > 0)              # (n,) seen at sample - 1
+            pos = sample % w
+            rows["beh_ring"][:, pos] = (x - rows["beh_last_x"]) * consecutive[:, None]
+            rows["beh_ring_sample"][:, pos] = torch.where(consecutive, sample, -1)
+            valid = rows["beh_ring_sample"] > max(sample - w, 0)               # (n, W)
+            d = behaviour_descriptor(rows["beh_ring"], valid, kind)            # (n, Fd)
+            rows["beh_last_x"] = x
+            rows["beh_seen_next"] = torch.full_like(seen_next, sample + 1)
+            return assign(z, d, constants)
+
+        return roles
 
     def run(self, z: Tensor, x: Tensor, observed: Tensor, state: RecurrentState
             ) -> tuple[Tensor, Tensor, RecurrentState]:
@@ -411,20 +543,33 @@ class MetaRoleModule(nn.Module):
         return h, alpha, state.replace(beh_last_x=last_x, beh_last_obs=last_obs, beh_hist=hist,
                                        beh_hist_valid=hist_valid)
 
-    def forward(self, z: Tensor, d: Tensor) -> tuple[Tensor, Tensor]:
-        """z (..., D), d (..., Fd) -> (h (..., D), alpha (..., K))."""
-        gate = torch.sigmoid(self.gate(self.phi_beh(d)))
-        b = z * gate
+    def constants(self) -> dict[str, Tensor]:
+        """What :meth:`forward` reads or derives from the weights alone: the prototype keys
+        (D, K), phi_beh and the gate, and Fuse's parts (``Fuse.constants``). The streaming plan
+        computes them once."""
         protos = self.prototypes
         if self.similarity == "cosine":
+            keys = (F.normalize(protos, dim=-1) / self.temperature).T
+        else:
+            keys = protos.T / (math.sqrt(protos.shape[-1]) * self.temperature)
+        phi = self.phi_beh[0]
+        return {"keys": keys.contiguous(), "phi": (phi.weight, phi.bias), "gate": (self.gate.weight, self.gate.bias),
+                **self.fuse.constants(protos)}
+
+    def forward(self, z: Tensor, d: Tensor, constants: dict[str, Tensor] | None = None
+                ) -> tuple[Tensor, Tensor]:
+        """z (..., D), d (..., Fd) -> (h (..., D), alpha (..., K))."""
+        consts = self.constants() if constants is None else constants
+        gate = torch.sigmoid(F.linear(torch.relu(F.linear(d, *consts["phi"])), *consts["gate"]))
+        b = z * gate
+        logits = b @ consts["keys"]                                           # (..., K)
+        if self.similarity == "cosine":
             # cos(b, r_k) / tau: normalise after the product, on K values instead of D
-            keys = F.normalize(protos, dim=-1) / self.temperature
-            logits = (b @ keys.T) / b.norm(dim=-1, keepdim=True).clamp(min=1e-12)
+            logits = logits / b.norm(dim=-1, keepdim=True).clamp(min=1e-12)
             alpha = bounded_softmax(logits, 1.0 / self.temperature)
         else:
-            logits = b @ (protos.T / (math.sqrt(b.shape[-1]) * self.temperature))
             alpha = torch.softmax(logits, dim=-1)
-        return self.fuse.soft(z, alpha, protos), alpha
+        return self.fuse.soft(z, alpha, consts), alpha
 
 
 class TeamHead(nn.Module):
@@ -443,12 +588,21 @@ class TeamHead(nn.Module):
 
     def forward(self, z: Tensor) -> Tensor:
         """z (..., N, D) -> logits (..., N, N)."""
-        a = self.proj(z)
-        gram = a @ a.transpose(-1, -2)
-        if self.kind == "bilinear":
-            return gram / math.sqrt(a.shape[-1]) + self.beta
-        sq = (a * a).sum(-1)
-        return self.beta - (sq[..., :, None] + sq[..., None, :] - 2.0 * gram) / a.shape[-1]
+        return pair_logits(self.proj(z), self.beta, self.kind)
+
+    def plan(self) -> Callable[[Tensor], Tensor]:
+        """``forward`` as a closure over the weights (the streaming Predictor)."""
+        weight, bias, beta, kind = self.proj.weight, self.proj.bias, self.beta, self.kind
+        return lambda z: pair_logits(F.linear(z, weight, bias), beta, kind)
+
+
+def pair_logits(a: Tensor, beta: Tensor, kind: str) -> Tensor:
+    """``TeamHead``'s score of the projected embeddings a (..., N, d) -> (..., N, N)."""
+    gram = a @ a.transpose(-1, -2)
+    if kind == "bilinear":
+        return gram / math.sqrt(a.shape[-1]) + beta
+    sq = (a * a).sum(-1)
+    return beta - (sq[..., :, None] + sq[..., None, :] - 2.0 * gram) / a.shape[-1]
 
 
 def team_pool(h: Tensor, weights: Tensor, observed: Tensor) -> Tensor:
@@ -471,6 +625,11 @@ class IntentHead(nn.Module):
 
     def forward(self, u: Tensor) -> Tensor:
         return self.net(u)
+
+    def plan(self) -> Callable[[Tensor], Tensor]:
+        """``forward`` as a closure over the weights (the streaming Predictor)."""
+        (w1, b1), (w2, b2) = [(layer.weight, layer.bias) for layer in (self.net[0], self.net[2])]
+        return lambda u: F.linear(torch.relu(F.linear(u, w1, b1)), w2, b2)
 
 
 def band_mask(num_queries: int, seq_len: int, window: int, device: torch.device | str) -> Tensor:

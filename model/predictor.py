@@ -43,7 +43,6 @@ from mrtgn.dataset.loader import WindowBatch
 from mrtgn.dataset.normalization import Normalization
 from mrtgn.errors import MrtgnError
 from mrtgn.labels import INTENT_NAMES
-from mrtgn.model.state import RecurrentState
 
 
 @dataclass(frozen=True)
@@ -123,21 +122,29 @@ class WindowEngine:
 
 
 class DenseEngine:
-    """Runs ``model.stream_step`` on the agents present only (models with a streaming step).
+    """Runs ``model.stream_plan()`` on the agents present only (models with a streaming plan).
 
-    The state lives in (1, slots, ...) tensors of ``model.stream_specs()``. Each sample gathers
-    the rows of the agents present, steps, and writes the rows back in place (this engine owns
-    the tensors). The agents are taken in slot order, so team labels are numbered exactly as in
-    batch evaluation. Weight-derived constants are cached until :meth:`Predictor.reset`.
+    The state is a dict of (slots, ...) tensors of ``model.stream_specs()``. Each sample gathers
+    the rows of the agents present, steps, and writes the rows back (this engine owns the
+    tensors). The agents are taken in slot order, so team labels are numbered exactly as in
+    batch evaluation. The plan holds weights composed when the engine was made
+    (:meth:`Predictor.reset` makes a new one).
     """
 
     def __init__(self, model: nn.Module, device: torch.device):
         self.model, self.device = model, device
-        self.state = RecurrentState.zeros(model.stream_specs(), 1, 0, device)
-        self.cache: dict = {}
+        self.state = {name: torch.zeros((0, *spec.shape), dtype=spec.dtype, device=device)
+                      for name, spec in model.stream_specs().items()}
+        self.plan = model.stream_plan()
 
-    resize = WindowEngine.resize
-    keep = WindowEngine.keep
+    def resize(self, num_slots: int) -> None:
+        """Grow to ``num_slots`` slots; new slots hold the initial (zero) state."""
+        self.state = {name: torch.cat([v, v.new_zeros((num_slots - v.shape[0], *v.shape[1:]))])
+                      for name, v in self.state.items()}
+
+    def keep(self, index: list[int]) -> None:
+        rows = torch.tensor(index, dtype=torch.long, device=self.device)
+        self.state = {name: v.index_select(0, rows) for name, v in self.state.items()}
 
     def step(self, x: np.ndarray, e: np.ndarray, slots: np.ndarray, slot_ids: list[int], sample: int
              ) -> tuple[Tensor, Tensor, Tensor, Tensor | None]:
@@ -151,19 +158,15 @@ class DenseEngine:
             order = np.argsort(slots)
             slots, x, e = slots[order], x[order], e[order][:, order]
         index = torch.from_numpy(slots).to(self.device)
-        rows = {name: value[0].index_select(0, index) for name, value in self.state.tensors.items()}
-        out, rows = self.model.stream_step(torch.from_numpy(x).to(self.device), torch.from_numpy(e).to(self.device),
-                                           rows, sample, self.cache)
+        rows = {name: v.index_select(0, index) for name, v in self.state.items()}
+        out = self.plan(torch.from_numpy(x).to(self.device), torch.from_numpy(e).to(self.device), rows, sample)
         for name, value in rows.items():
-            self.state.tensors[name][0, index] = value
-        team, intent, prob = self.model.decode(out, out.observed)
-        team, intent, prob = team[0], intent[0], prob[0]
-        role = out.role_probs[0] if out.role_probs is not None else None
-        if order is not None:  # back to the caller's order
-            back = torch.from_numpy(np.argsort(order)).to(self.device)
-            team, intent, prob = team[back], intent[back], prob[back]
-            role = role[back] if role is not None else None
-        return team, intent, prob, role
+            self.state[name][index] = value
+        if order is None:
+            return out
+        back = torch.from_numpy(np.argsort(order)).to(self.device)  # back to the caller's order
+        return out.team[back], out.intent[back], out.intent_prob[back], \
+            out.role_probs[back] if out.role_probs is not None else None
 
 
 class Predictor:
@@ -195,7 +198,7 @@ class Predictor:
         self._features = OnlineFeatures()
         self._slots: dict[int, int] = {}
         self._slot_ids: list[int] = []
-        self._last_seen: list[int] = []  # sample index at which each slot's agent was last present
+        self._last_seen = np.zeros(0, dtype=np.int64)  # the sample each slot's agent was last present at
         self._engine = ENGINES[self.engine_name](self.model, self.device)
         self._samples = 0
 
@@ -209,10 +212,12 @@ class Predictor:
         """Feed the sample at ``time_s`` (s, increasing): ``agent_ids (n,)`` and ``states (n, 6|7)``."""
         ids = np.asarray(agent_ids, dtype=np.int64).reshape(-1)
         states = np.asarray(states, dtype=np.float64)
-        if states.ndim != 2 or states.shape[0] != ids.shape[0] or states.shape[1] not in (6, 7):
-            raise MrtgnError(f"expected states of shape ({ids.shape[0]}, 6|7) for {ids.shape[0]} agents, "
-                             f"got {states.shape}", field="states")
-        if len(np.unique(ids)) != len(ids):
+        n = ids.shape[0]
+        if states.ndim != 2 or states.shape[0] != n or states.shape[1] not in (6, 7):
+            raise MrtgnError(f"expected states of shape ({n}, 6|7) for {n} agents, got {states.shape}",
+                             field="states")
+        id_list = ids.tolist()
+        if len(set(id_list)) != n:
             raise MrtgnError("an agent id appears twice in one sample", field="agent_ids")
         if not np.isfinite(states).all():
             raise MrtgnError("non-finite agent state", field="states")
@@ -220,45 +225,43 @@ class Predictor:
             nodes, edges, _ = self._features.update(float(time_s), ids, states)  # (n, 10), (n, n, 11)
         except ValueError as err:
             raise MrtgnError(str(err), field="time_s") from None
-        slots = self._assign_slots(ids)  # (n,)
+        slots = self._assign_slots(id_list)  # (n,)
         x = self.normalization.apply_nodes(nodes)
         e = self.normalization.apply_edges(edges)
-        diagonal = np.arange(len(ids))
-        e[diagonal, diagonal] = 0.0  # no self-edges, as in the graph files
+        e.reshape(n * n, e.shape[-1])[:: n + 1] = 0.0  # no self-edges, as in the graph files
         team, intent, prob, role = self._engine.step(x, e, slots, self._slot_ids, self._samples)
         self._samples += 1
         return PredictorOutput(
             time_s=float(time_s), agent_ids=ids,
-            team=team.cpu().numpy().astype(np.int64),
-            intent=intent.cpu().numpy().astype(np.int64),
-            intent_prob=prob.cpu().numpy().astype(np.float32),
+            team=team.cpu().numpy(), intent=intent.cpu().numpy(), intent_prob=prob.cpu().numpy(),
             role_probs=role.cpu().numpy() if role is not None else None,
         )
 
-    def _assign_slots(self, ids: np.ndarray) -> np.ndarray:
+    def _assign_slots(self, id_list: list[int]) -> np.ndarray:
         if self.max_absence_samples is not None:
             self._release_absent()
-        for agent in ids:
-            if int(agent) not in self._slots:
-                self._slots[int(agent)] = len(self._slot_ids)
-                self._slot_ids.append(int(agent))
-                self._last_seen.append(self._samples)
-        self._engine.resize(self.num_slots)
-        slots = np.array([self._slots[int(a)] for a in ids], dtype=np.int64)
-        for k in slots:
-            self._last_seen[k] = self._samples
+        slot_of = self._slots
+        for agent in id_list:
+            if agent not in slot_of:
+                slot_of[agent] = len(self._slot_ids)
+                self._slot_ids.append(agent)
+        if len(self._slot_ids) > self._last_seen.shape[0]:
+            self._last_seen = np.concatenate(
+                [self._last_seen, np.full(len(self._slot_ids) - self._last_seen.shape[0], self._samples)])
+            self._engine.resize(self.num_slots)
+        slots = np.array([slot_of[a] for a in id_list], dtype=np.int64)
+        self._last_seen[slots] = self._samples
         return slots
 
     def _release_absent(self) -> None:
         """Drop the slots of agents absent for more than ``max_absence_samples`` samples."""
-        keep = [k for k, seen in enumerate(self._last_seen)
-                if self._samples - 1 - seen <= self.max_absence_samples]
+        keep = np.flatnonzero(self._samples - 1 - self._last_seen <= self.max_absence_samples)
         if len(keep) == self.num_slots:
             return
         self._slot_ids = [self._slot_ids[k] for k in keep]
-        self._last_seen = [self._last_seen[k] for k in keep]
+        self._last_seen = self._last_seen[keep]
         self._slots = {agent: k for k, agent in enumerate(self._slot_ids)}
-        self._engine.keep(keep)
+        self._engine.keep(keep.tolist())
 
 
 ENGINES: dict[str, type] = {"dense": DenseEngine, "window": WindowEngine}

@@ -183,7 +183,7 @@ def test_fuse_shapes_soft_form_and_gate_interpolates(kind):
     out = fuse(z, r)
     assert out.shape == (3, 4)
     alpha, protos = torch.softmax(torch.randn(3, 5), -1), torch.randn(5, 4)
-    assert torch.allclose(fuse.soft(z, alpha, protos), fuse(z, alpha @ protos), atol=1e-6)
+    assert torch.allclose(fuse.soft(z, alpha, fuse.constants(protos)), fuse(z, alpha @ protos), atol=1e-6)
     if kind == "gate":
         lo, hi = torch.minimum(z, r), torch.maximum(z, r)
         assert bool(((out >= lo - 1e-6) & (out <= hi + 1e-6)).all())
