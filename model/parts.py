@@ -522,7 +522,7 @@ class MetaRoleModule(nn.Module):
 
         def roles(z: Tensor, x: Tensor, rows: dict[str, Tensor], sample: int) -> tuple[Tensor, Tensor]:
             seen_next = rows["beh_seen_next"]
-            consecutive = (seen_next == sample) & (seen_next > 0)              # (n,) seen at sample - 1
+            consecutive = seen_next == sample if sample > 0 else seen_next < 0  # (n,) seen at sample - 1
             pos = sample % w
             rows["beh_ring"][:, pos] = (x - rows["beh_last_x"]) * consecutive[:, None]
             rows["beh_ring_sample"][:, pos] = torch.where(consecutive, sample, -1)
@@ -565,7 +565,7 @@ class MetaRoleModule(nn.Module):
         logits = b @ consts["keys"]                                           # (..., K)
         if self.similarity == "cosine":
             # cos(b, r_k) / tau: normalise after the product, on K values instead of D
-            logits = logits / b.norm(dim=-1, keepdim=True).clamp(min=1e-12)
+            logits = logits / torch.linalg.vector_norm(b, dim=-1, keepdim=True).clamp(min=1e-12)
             alpha = bounded_softmax(logits, 1.0 / self.temperature)
         else:
             alpha = torch.softmax(logits, dim=-1)

@@ -136,15 +136,18 @@ class DenseEngine:
         self.state = {name: torch.zeros((0, *spec.shape), dtype=spec.dtype, device=device)
                       for name, spec in model.stream_specs().items()}
         self.plan = model.stream_plan()
+        self.num_slots = 0
 
     def resize(self, num_slots: int) -> None:
         """Grow to ``num_slots`` slots; new slots hold the initial (zero) state."""
         self.state = {name: torch.cat([v, v.new_zeros((num_slots - v.shape[0], *v.shape[1:]))])
                       for name, v in self.state.items()}
+        self.num_slots = num_slots
 
     def keep(self, index: list[int]) -> None:
         rows = torch.tensor(index, dtype=torch.long, device=self.device)
         self.state = {name: v.index_select(0, rows) for name, v in self.state.items()}
+        self.num_slots = len(index)
 
     def step(self, x: np.ndarray, e: np.ndarray, slots: np.ndarray, slot_ids: list[int], sample: int
              ) -> tuple[Tensor, Tensor, Tensor, Tensor | None]:
@@ -157,11 +160,20 @@ class DenseEngine:
         if n > 1 and not (slots[1:] > slots[:-1]).all():
             order = np.argsort(slots)
             slots, x, e = slots[order], x[order], e[order][:, order]
-        index = torch.from_numpy(slots).to(self.device)
-        rows = {name: v.index_select(0, index) for name, v in self.state.items()}
-        out = self.plan(torch.from_numpy(x).to(self.device), torch.from_numpy(e).to(self.device), rows, sample)
-        for name, value in rows.items():
-            self.state[name][index] = value
+        x_t, e_t = torch.from_numpy(x), torch.from_numpy(e)
+        if self.device.type != "cpu":
+            x_t, e_t = x_t.to(self.device), e_t.to(self.device)
+        if slots[-1] == n - 1 and n == self.num_slots:
+            # every slot present, in order (the steady state): the plan works on the state itself
+            rows = dict(self.state)
+            out = self.plan(x_t, e_t, rows, sample)
+            self.state = rows
+        else:
+            index = torch.from_numpy(slots).to(self.device)
+            rows = {name: v.index_select(0, index) for name, v in self.state.items()}
+            out = self.plan(x_t, e_t, rows, sample)
+            for name, value in rows.items():
+                self.state[name][index] = value
         if order is None:
             return out
         back = torch.from_numpy(np.argsort(order)).to(self.device)  # back to the caller's order

@@ -89,10 +89,11 @@ class Run:
             observed=observed,
         )
 
-    def predictor(self, max_absence_samples: int | None = None) -> Predictor:
+    def predictor(self, max_absence_samples: int | None = None, engine: str = "auto") -> Predictor:
         """A streaming :class:`~mrtgn.model.predictor.Predictor` over this run's model (see there
-        for ``max_absence_samples``; the default keeps every agent's memory, like batch)."""
-        return Predictor(self.model, self.normalization, max_absence_samples=max_absence_samples)
+        for ``max_absence_samples``, whose default keeps every agent's memory like batch, and
+        ``engine``)."""
+        return Predictor(self.model, self.normalization, max_absence_samples=max_absence_samples, engine=engine)
 
 
 def load_run(run_dir: str | Path, checkpoint: str = "best") -> Run:

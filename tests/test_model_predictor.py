@@ -33,15 +33,17 @@ def one_thread():
 
 @pytest.fixture(scope="module")
 def toy(tmp_path_factory):
-    """A toy graph folder plus one scenario edited so that agents leave early and have a gap."""
+    """A toy graph folder plus one scenario edited so that agents leave early, have a 4-sample
+    gap, and miss a single sample."""
     root = tmp_path_factory.mktemp("toy")
     dataset = write_toy_dataset(root / "raw", root / "graphs", scenarios=4, seed=1, samples=24)
     df = pd.read_parquet(root / "raw" / f"{dataset[0].scenario_id}.parquet")
     ids = np.sort(df.agent_id.unique())
     times = np.sort(df.time.unique())
-    leaves, gap = ids[0], ids[1]
+    leaves, gap, blink = ids[0], ids[1], ids[2]
     drop = ((df.agent_id == leaves) & (df.time > times[9])) | \
-           ((df.agent_id == gap) & (df.time >= times[5]) & (df.time <= times[8]))
+           ((df.agent_id == gap) & (df.time >= times[5]) & (df.time <= times[8])) | \
+           ((df.agent_id == blink) & (df.time == times[12]))
     edited = df[~drop].reset_index(drop=True)
     write_raw_parquet(edited, root / "edited.parquet", {})
     scenario = graph_from_dense(read_mrtgn_parquet(root / "edited.parquet"), "mrtgn")
@@ -49,6 +51,7 @@ def toy(tmp_path_factory):
     col = {int(a): k for k, a in enumerate(scenario.agent_ids)}
     assert not active[10:, col[int(leaves)]].any() and active[:10, col[int(leaves)]].all()
     assert not active[5:9, col[int(gap)]].any() and active[9:, col[int(gap)]].all()
+    assert not active[12, col[int(blink)]] and active[13:, col[int(blink)]].all()
     assert (~active[0]).any(), "the toy generator's late entrant is missing"
     return root, dataset, scenario, edited
 
@@ -61,11 +64,11 @@ def _stream(predictor, df: pd.DataFrame, shuffle_seed: int):
         yield t, predictor.step(time_s, rows.agent_id.to_numpy(), rows[STATE_COLUMNS].to_numpy())
 
 
-def _assert_stream_equals_batch(run: Run, scenario, df: pd.DataFrame) -> int:
+def _assert_stream_equals_batch(run: Run, scenario, df: pd.DataFrame, engine: str = "auto") -> int:
     batch = run.predict_scenario(scenario)
     col = {int(a): k for k, a in enumerate(scenario.agent_ids)}
     compared = 0
-    for t, out in _stream(run.predictor(), df, shuffle_seed=t_seed(scenario)):
+    for t, out in _stream(run.predictor(engine=engine), df, shuffle_seed=t_seed(scenario)):
         cols = np.array([col[int(a)] for a in out.agent_ids])
         assert batch.observed[t, cols].all() and batch.observed[t].sum() == len(cols)
         np.testing.assert_allclose(out.intent_prob, batch.intent_prob[t, cols], rtol=0, atol=2e-5)
@@ -94,6 +97,42 @@ def test_stream_equals_batch_for_every_model(toy, name):
               normalization=dataset.normalization, info={}, epoch=0)
     compared = _assert_stream_equals_batch(run, scenario, edited)
     assert compared == int(scenario.active.sum())
+
+
+# Every switch the TGN family's streaming plan branches on. The behaviour window of 8 is longer
+# than the toy's 4-sample gap, so a returning agent's ring still holds valid differences.
+DENSE_VARIANTS = {
+    "mr-tgn": {}, "tgn": {"use_role_memory": False}, "no-node-memory": {"use_node_memory": False},
+    "no-attention": {"use_attention": False}, "no-team-head": {"use_team_head": False},
+    "mlp-edges": {"edge_encoder": "mlp"}, "fuse-sum": {"fuse": "sum"}, "fuse-gate": {"fuse": "gate"},
+    "dot-roles": {"role_similarity": "dot"}, "both-descriptor": {"behaviour_descriptor": "both"},
+    "abs-descriptor": {"behaviour_descriptor": "mean-abs-diff"}, "long-behaviour": {"behaviour_window": 8},
+    "bilinear-team": {"team_score": "bilinear"}, "average-linkage": {"team_decoder": "average-linkage"},
+}
+
+
+@pytest.mark.parametrize("variant", sorted(DENSE_VARIANTS))
+def test_dense_and_window_engines_equal_batch(toy, variant):
+    """The dense engine (streaming plans over the agents present) and the window engine (padded
+    one-sample windows) both reproduce batch prediction, for every switch of the TGN family."""
+    _, dataset, scenario, edited = toy
+    torch.manual_seed(0)
+    model = build_model("mr-tgn", SMALL.replace(**DENSE_VARIANTS[variant])).eval()
+    run = Run(None, "mr-tgn", model, RunConfig(model.config, TrainConfig()), dataset.normalization, {}, 0)
+    assert run.predictor().engine_name == "dense"
+    for engine in ("dense", "window"):
+        assert _assert_stream_equals_batch(run, scenario, edited, engine) == int(scenario.active.sum())
+
+
+def test_engine_choice_is_checked(toy):
+    _, dataset, _, _ = toy
+    gat = build_model("gat", SMALL)
+    run = Run(None, "gat", gat, RunConfig(gat.config, TrainConfig()), dataset.normalization, {}, 0)
+    assert run.predictor().engine_name == "window"  # no streaming plan: padded windows
+    with pytest.raises(MrtgnError, match="engine: unknown engine 'dense' for model 'gat'"):
+        run.predictor(engine="dense")
+    with pytest.raises(MrtgnError, match="engine: unknown engine 'fast'"):
+        run.predictor(engine="fast")
 
 
 def test_trained_run_predictor_equals_batch_and_resets(toy, tmp_path):
