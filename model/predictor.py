@@ -243,10 +243,12 @@ class Predictor:
         e.reshape(n * n, e.shape[-1])[:: n + 1] = 0.0  # no self-edges, as in the graph files
         team, intent, prob, role = self._engine.step(x, e, slots, self._slot_ids, self._samples)
         self._samples += 1
+        if self.device.type != "cpu":
+            team, intent, prob = team.cpu(), intent.cpu(), prob.cpu()
+            role = role.cpu() if role is not None else None
         return PredictorOutput(
-            time_s=float(time_s), agent_ids=ids,
-            team=team.cpu().numpy(), intent=intent.cpu().numpy(), intent_prob=prob.cpu().numpy(),
-            role_probs=role.cpu().numpy() if role is not None else None,
+            time_s=float(time_s), agent_ids=ids, team=team.numpy(), intent=intent.numpy(),
+            intent_prob=prob.numpy(), role_probs=role.numpy() if role is not None else None,
         )
 
     def _assign_slots(self, id_list: list[int]) -> np.ndarray:
