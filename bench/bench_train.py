@@ -8,8 +8,8 @@ loop, without the loader. MR-TGN and TGN alternate (best of ``--repeats``), so b
 hits both alike; the headline figures are the epoch time and the MR-TGN / TGN ratio.
 
 Predictor: ``Predictor.step`` latency per sample for 17, 30, 100 and 200 agents on one CPU
-thread (features + normalisation + one model step + decode), with the time split into those
-parts.
+thread (features + normalisation + one model step + decode) with the dense engine (the default
+for MR-TGN), against the window engine in the same run, and the features' share.
 
     .venv/bin/python -m bench.bench_train [--batch-size 8] [--threads 1] [--repeats 2]
         [--groups G] [--profile]
@@ -108,23 +108,35 @@ def random_flight(n: int, samples: int, seed: int) -> np.ndarray:
     return out
 
 
+def predictor_latencies(model, norm, n: int, samples: int, engine: str) -> list[float]:
+    """Seconds per ``Predictor.step`` for n agents, after 10 warm-up samples."""
+    states = random_flight(n, samples + 10, seed=n)
+    ids = np.arange(n)
+    predictor = Predictor(model, norm, engine=engine)
+    times = []
+    for t in range(samples + 10):
+        t0 = time.perf_counter()
+        predictor.step(0.1 * t, ids, states[t])
+        if t >= 10:
+            times.append(time.perf_counter() - t0)
+    return sorted(times)
+
+
 def bench_predictor(agent_counts: list[int], samples: int) -> None:
+    """The dense engine (the default for MR-TGN) against the window engine (padded one-sample
+    windows through ``forward``, the reference) in the same run, and the features' share."""
     torch.set_num_threads(1)
     torch.manual_seed(0)
     model = build_model("mr-tgn", ModelConfig()).eval()
     norm = Normalization.identity(clip=10.0)
     print(f"Predictor latency per sample, mr-tgn, 1 thread, {samples} samples after 10 warm-up")
-    print(f"{'agents':>6} {'median_ms':>10} {'p90_ms':>7} {'features_ms':>12} {'goal_ms':>8}")
+    print(f"{'agents':>6} {'median_ms':>10} {'p90_ms':>7} {'features_ms':>12} {'window_engine_ms':>17} "
+          f"{'dense/window':>13} {'goal_ms':>8}")
     for n in agent_counts:
+        times = predictor_latencies(model, norm, n, samples, "dense")
+        reference = predictor_latencies(model, norm, n, samples, "window")
         states = random_flight(n, samples + 10, seed=n)
         ids = np.arange(n)
-        predictor = Predictor(model, norm)
-        times = []
-        for t in range(samples + 10):
-            t0 = time.perf_counter()
-            predictor.step(0.1 * t, ids, states[t])
-            if t >= 10:
-                times.append(time.perf_counter() - t0)
         features = OnlineFeatures()
         f_times = []
         for t in range(samples + 10):
@@ -133,10 +145,11 @@ def bench_predictor(agent_counts: list[int], samples: int) -> None:
             norm.apply_nodes(nodes), norm.apply_edges(edges)
             if t >= 10:
                 f_times.append(time.perf_counter() - t0)
-        times.sort()
         goal = LATENCY_GOALS_MS.get(n)
-        print(f"{n:>6} {1e3 * statistics.median(times):>10.3f} {1e3 * times[int(0.9 * len(times))]:>7.3f} "
-              f"{1e3 * statistics.median(f_times):>12.3f} {'' if goal is None else f'{goal:.0f}':>8}")
+        median, ref = statistics.median(times), statistics.median(reference)
+        print(f"{n:>6} {1e3 * median:>10.3f} {1e3 * times[int(0.9 * len(times))]:>7.3f} "
+              f"{1e3 * statistics.median(f_times):>12.3f} {1e3 * ref:>17.3f} {median / ref:>13.2f} "
+              f"{'' if goal is None else f'{goal:.0f}':>8}")
 
 
 def profile_step(batch_size: int) -> None:

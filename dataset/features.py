@@ -78,8 +78,10 @@ def speed_heading(velocity: np.ndarray, yaw: np.ndarray | None) -> tuple[np.ndar
     vx, vy = velocity[..., 0], velocity[..., 1]
     speed = np.sqrt(np.sum(velocity * velocity, axis=-1))
     heading = wrap_angle(np.arctan2(vx, vy))
-    fallback = np.zeros_like(heading) if yaw is None else wrap_angle(np.asarray(yaw, dtype=np.float64))
-    heading = np.where(np.hypot(vx, vy) < HEADING_MIN_SPEED_MPS, fallback, heading)
+    slow = np.hypot(vx, vy) < HEADING_MIN_SPEED_MPS
+    if slow.any():  # rare (aircraft move), and the streaming Predictor calls this every sample
+        fallback = np.zeros_like(heading) if yaw is None else wrap_angle(np.asarray(yaw, dtype=np.float64))
+        heading = np.where(slow, fallback, heading)
     return speed, heading
 
 
@@ -95,6 +97,8 @@ def rates(
 
     Both are 0 where ``has_prev`` is False (an agent's first sample or first after a gap).
     """
+    if has_prev.all():  # the usual sample: no masking needed (same values)
+        return wrap_angle(heading - prev_heading) / dt_s, (speed - prev_speed) / dt_s
     safe_dt = np.where(has_prev, dt_s, 1.0)
     turn_rate = np.where(has_prev, wrap_angle(heading - prev_heading) / safe_dt, 0.0)
     acceleration = np.where(has_prev, (speed - prev_speed) / safe_dt, 0.0)

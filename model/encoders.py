@@ -153,7 +153,7 @@ class TGNEncoder(Encoder):
             z = aggregate(torch.cat([memory, x], dim=-1), e)                   # (n, D)
             if interacting:
                 rows["memory"], rows["pending"] = memory, message(z, e)
-                rows["pending_mask"] = torch.ones_like(rows["pending_mask"])
+                rows["pending_mask"].fill_(True)
             return z
 
         return encode

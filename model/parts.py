@@ -529,7 +529,7 @@ class MetaRoleModule(nn.Module):
             valid = rows["beh_ring_sample"] > max(sample - w, 0)               # (n, W)
             d = behaviour_descriptor(rows["beh_ring"], valid, kind)            # (n, Fd)
             rows["beh_last_x"] = x
-            rows["beh_seen_next"] = torch.full_like(seen_next, sample + 1)
+            seen_next.fill_(sample + 1)
             return assign(z, d, constants)
 
         return roles
