@@ -60,16 +60,17 @@ def partition_components_dense(prob: Tensor, threshold: float) -> Tensor:
     labels (N,). The same comparisons (0.5 (p + p^T) > t is p + p^T > 2t exactly: halving is
     exact in binary floating point) and the same closure, in numpy: on one small sample that is
     several times cheaper per operation than torch (the streaming Predictor's decode)."""
-    p = prob.detach().cpu().numpy()
+    p = prob.cpu().numpy()
+    n = p.shape[0]
     reach = ((p + p.T) > 2.0 * threshold).astype(np.float32)
-    np.fill_diagonal(reach, 1.0)
-    for _ in range(max(1, math.ceil(math.log2(max(p.shape[0], 2))))):
+    reach.reshape(-1)[:: n + 1] = 1.0                                         # the diagonal
+    for _ in range(max(1, math.ceil(math.log2(max(n, 2))))):
         grown = np.minimum(reach @ reach, 1.0)                               # stays 0/1: paths exist
-        if np.array_equal(grown, reach):
+        if (grown == reach).all():
             break
         reach = grown
-    rep = np.argmax(reach, axis=-1)                                          # the lowest slot
-    labels = (np.cumsum(rep == np.arange(rep.shape[0])) - 1)[rep]
+    rep = reach.argmax(axis=-1)                                              # the lowest slot
+    labels = (np.cumsum(rep == np.arange(n)) - 1)[rep]
     return torch.from_numpy(labels).to(prob.device)
 
 
