@@ -444,8 +444,11 @@ class Fuse(nn.Module):
         ``constants`` from :meth:`constants`."""
         if self.kind == "sum":
             return z + alpha @ constants["prototypes"]
-        y = torch.addmm(self.linear.bias, z.reshape(-1, z.shape[-1]), constants["w_z"])
-        y = torch.addmm(y, alpha.reshape(-1, alpha.shape[-1]), constants["role_w"]).view(z.shape)
+        if z.dim() == 2:  # one streamed sample: no reshapes
+            y = torch.addmm(torch.addmm(self.linear.bias, z, constants["w_z"]), alpha, constants["role_w"])
+        else:
+            y = torch.addmm(self.linear.bias, z.reshape(-1, z.shape[-1]), constants["w_z"])
+            y = torch.addmm(y, alpha.reshape(-1, alpha.shape[-1]), constants["role_w"]).view(z.shape)
         if self.kind == "concat":
             return torch.relu(y)
         a = torch.sigmoid(y)

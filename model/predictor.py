@@ -91,10 +91,10 @@ class WindowEngine:
         if self.state.num_agents:
             self.state = self.state.select_agents(torch.tensor(index, dtype=torch.long))
 
-    def step(self, x: np.ndarray, e: np.ndarray, slots: np.ndarray, slot_ids: list[int], sample: int
-             ) -> tuple[Tensor, Tensor, Tensor, Tensor | None]:
-        """x (n, F), e (n, n, E) normalised, in the order of ``slots`` (n,) -> team, intent,
-        intent_prob, role_probs over those agents, in that order."""
+    def step(self, x: np.ndarray, e: np.ndarray, slots: np.ndarray, slot_ids: list[int], sample: int,
+             ordered: bool) -> tuple[Tensor, Tensor, Tensor, Tensor | None]:
+        """x (n, F), e (n, n, E) normalised, in the order of ``slots`` (n,; ``ordered`` when they
+        increase) -> team, intent, intent_prob, role_probs over those agents, in that order."""
         s = len(slot_ids)
         node_x = np.zeros((1, 1, s, x.shape[-1]), dtype=np.float32)
         edge_x = np.zeros((1, 1, s, s, e.shape[-1]), dtype=np.float32)
@@ -149,15 +149,15 @@ class DenseEngine:
         self.state = {name: v.index_select(0, rows) for name, v in self.state.items()}
         self.num_slots = len(index)
 
-    def step(self, x: np.ndarray, e: np.ndarray, slots: np.ndarray, slot_ids: list[int], sample: int
-             ) -> tuple[Tensor, Tensor, Tensor, Tensor | None]:
+    def step(self, x: np.ndarray, e: np.ndarray, slots: np.ndarray, slot_ids: list[int], sample: int,
+             ordered: bool) -> tuple[Tensor, Tensor, Tensor, Tensor | None]:
         n = len(slots)
         if n == 0:
             empty = torch.zeros((0,), dtype=torch.long)
             role = torch.zeros((0, self.model.config.num_prototypes)) if self.model.roles is not None else None
             return empty, empty, torch.zeros((0, self.model.num_intents)), role
         order = None
-        if n > 1 and not (slots[1:] > slots[:-1]).all():
+        if n > 1 and not ordered:
             order = np.argsort(slots)
             slots, x, e = slots[order], x[order], e[order][:, order]
         x_t, e_t = torch.from_numpy(x), torch.from_numpy(e)
@@ -237,11 +237,11 @@ class Predictor:
             nodes, edges, _ = self._features.update(float(time_s), ids, states)  # (n, 10), (n, n, 11)
         except ValueError as err:
             raise MrtgnError(str(err), field="time_s") from None
-        slots = self._assign_slots(id_list)  # (n,)
+        slots, ordered = self._assign_slots(id_list)  # (n,), whether the slots increase
         x = self.normalization.apply_nodes(nodes)
         e = self.normalization.apply_edges(edges)
         e.reshape(n * n, e.shape[-1])[:: n + 1] = 0.0  # no self-edges, as in the graph files
-        team, intent, prob, role = self._engine.step(x, e, slots, self._slot_ids, self._samples)
+        team, intent, prob, role = self._engine.step(x, e, slots, self._slot_ids, self._samples, ordered)
         self._samples += 1
         if self.device.type != "cpu":
             team, intent, prob = team.cpu(), intent.cpu(), prob.cpu()
@@ -251,7 +251,7 @@ class Predictor:
             intent_prob=prob.numpy(), role_probs=role.numpy() if role is not None else None,
         )
 
-    def _assign_slots(self, id_list: list[int]) -> np.ndarray:
+    def _assign_slots(self, id_list: list[int]) -> tuple[np.ndarray, bool]:
         if self.max_absence_samples is not None:
             self._release_absent()
         slot_of = self._slots
@@ -263,9 +263,10 @@ class Predictor:
             self._last_seen = np.concatenate(
                 [self._last_seen, np.full(len(self._slot_ids) - self._last_seen.shape[0], self._samples)])
             self._engine.resize(self.num_slots)
-        slots = np.array([slot_of[a] for a in id_list], dtype=np.int64)
+        slot_list = [slot_of[a] for a in id_list]
+        slots = np.array(slot_list, dtype=np.int64)
         self._last_seen[slots] = self._samples
-        return slots
+        return slots, all(a < b for a, b in zip(slot_list, slot_list[1:]))
 
     def _release_absent(self) -> None:
         """Drop the slots of agents absent for more than ``max_absence_samples`` samples."""
