@@ -57,21 +57,13 @@ def partition_components(prob: Tensor, observed: Tensor, threshold: float) -> Te
 
 def partition_components_dense(prob: Tensor, threshold: float) -> Tensor:
     """``partition_components`` of one sample whose N agents are all observed: prob (N, N) ->
-    labels (N,). The same comparisons (0.5 (p + p^T) > t is p + p^T > 2t exactly: halving is
-    exact in binary floating point) and the same closure, in numpy: on one small sample that is
-    several times cheaper per operation than torch (the streaming Predictor's decode)."""
-    p = prob.cpu().numpy()
-    n = p.shape[0]
-    reach = ((p + p.T) > 2.0 * threshold).astype(np.float32)
-    reach.reshape(-1)[:: n + 1] = 1.0                                         # the diagonal
-    for _ in range(max(1, math.ceil(math.log2(max(n, 2))))):
-        grown = np.minimum(reach @ reach, 1.0)                               # stays 0/1: paths exist
-        if (grown == reach).all():
-            break
-        reach = grown
-    rep = reach.argmax(axis=-1)                                              # the lowest slot
-    labels = (np.cumsum(rep == np.arange(n)) - 1)[rep]
-    return torch.from_numpy(labels).to(prob.device)
+    labels (N,), without masks (0.5 (p + p^T) > t is p + p^T > 2t exactly: halving is exact in
+    binary floating point). The streaming Predictor's decode."""
+    adj = (prob + prob.T) > 2.0 * threshold
+    adj.fill_diagonal_(True)
+    rep = _representatives(adj)
+    is_root = rep == torch.arange(rep.shape[0], device=rep.device)
+    return (torch.cumsum(is_root, dim=0) - 1)[rep]
 
 
 def partition_average_linkage(prob: Tensor, observed: Tensor, threshold: float) -> Tensor:

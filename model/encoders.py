@@ -133,7 +133,6 @@ class TGNEncoder(Encoder):
             state = state.replace(memory=memory, pending=pending, pending_mask=pending_mask)
         return z, state
 
-
     def stream_specs(self) -> dict[str, StateSpec]:
         return self.state_specs()
 

@@ -54,7 +54,7 @@ class ModelOutput:
         """Scalar, already weighted: the prototype-usage regulariser (0 without a role module).
         Computed on access, so streaming inference does not pay for it."""
         if self.role_probs is None or self.role_balance_weight == 0.0:
-            return self.embeddings.new_zeros(())
+            return self.intent_logits.new_zeros(())
         return self.role_balance_weight * role_balance_penalty(self.role_probs, self.observed)
 
 

@@ -14,16 +14,16 @@ sample. Agents may appear and disappear at any sample:
 - features come from the dataset's :class:`~mrtgn.dataset.features.OnlineFeatures` (the same
   formulas as the graph builder) normalised with the run's statistics, and are zeroed outside the
   present agents as the loader does;
-- the model runs the sample with the carried state, and ``model.decode`` turns its output into
-  a partition and per-team intents. Two engines do this:
+- the model runs the sample with the carried state and decodes it into a partition and
+  per-team intents. Two engines do this:
 
-  - ``DenseEngine``, for models with a streaming step (``model.stream_specs()`` is not None:
-    the TGN encoder, hence MR-TGN, TGN and their ablations). It runs only the agents present, on
-    (n, ...) tensors without padding or masks. It gathers their state rows, steps, and scatters
-    them back, so an absent agent's state is never touched. This is the fast path: about 3x
-    fewer tensor operations per sample than a padded window.
-  - ``WindowEngine``, for every other model. It runs ``model.forward`` on a B = 1, L = 1
-    WindowBatch over every slot, and only the agents present are observed.
+  - ``DenseEngine``, for models with a streaming plan (``model.stream_plan()``: the TGN
+    encoder, hence MR-TGN, TGN and their ablations). It runs only the agents present, on
+    (n, ...) tensors without padding or masks. It gathers their state rows, steps, and writes
+    them back, so an absent agent's state is never touched. This is the fast path: about 130
+    torch calls per sample, against more than 900 aten operators for a padded window.
+  - ``WindowEngine``, for every other model and as the reference. It runs ``model.forward``
+    on a B = 1, L = 1 WindowBatch over every slot, and only the agents present are observed.
 
 Because the models are causal, padding-invariant and permutation-equivariant, the outputs equal
 ``Run.predict_scenario`` on the same scenario up to float rounding (tested), with team labels
@@ -43,6 +43,7 @@ from mrtgn.dataset.loader import WindowBatch
 from mrtgn.dataset.normalization import Normalization
 from mrtgn.errors import MrtgnError
 from mrtgn.labels import INTENT_NAMES
+from mrtgn.model.state import RecurrentState
 
 
 @dataclass(frozen=True)
@@ -76,20 +77,28 @@ class PredictorOutput:
                 for a, k, p in zip(self.agent_ids, self.intent, self.intent_prob)}
 
 
-class WindowEngine:
+class Engine:
+    """An engine's per-slot state: a (1, slots, ...) ``RecurrentState`` that grows with new
+    agents (zero state) and keeps the slots that are not released."""
+
+    def __init__(self, model: nn.Module, device: torch.device, state: RecurrentState):
+        self.model, self.device, self.state = model, device, state
+        self.num_slots = 0
+
+    def resize(self, num_slots: int) -> None:
+        self.state = self.state.pad_agents(num_slots)
+        self.num_slots = num_slots
+
+    def keep(self, index: list[int]) -> None:
+        self.state = self.state.select_agents(torch.tensor(index, dtype=torch.long))
+        self.num_slots = len(index)
+
+
+class WindowEngine(Engine):
     """Runs ``model.forward`` on one-sample windows over every slot (any model)."""
 
     def __init__(self, model: nn.Module, device: torch.device):
-        self.model, self.device = model, device
-        self.state = model.initial_state(1, 0, device)
-
-    def resize(self, num_slots: int) -> None:
-        if num_slots > self.state.num_agents:
-            self.state = self.state.pad_agents(num_slots)
-
-    def keep(self, index: list[int]) -> None:
-        if self.state.num_agents:
-            self.state = self.state.select_agents(torch.tensor(index, dtype=torch.long))
+        super().__init__(model, device, model.initial_state(1, 0, device))
 
     def step(self, x: np.ndarray, e: np.ndarray, slots: np.ndarray, slot_ids: list[int], sample: int,
              ordered: bool) -> tuple[Tensor, Tensor, Tensor, Tensor | None]:
@@ -121,33 +130,18 @@ class WindowEngine:
         return team[0, 0, index], intent[0, 0, index], prob[0, 0, index], role
 
 
-class DenseEngine:
+class DenseEngine(Engine):
     """Runs ``model.stream_plan()`` on the agents present only (models with a streaming plan).
 
-    The state is a dict of (slots, ...) tensors of ``model.stream_specs()``. Each sample gathers
-    the rows of the agents present, steps, and writes the rows back (this engine owns the
-    tensors). The agents are taken in slot order, so team labels are numbered exactly as in
-    batch evaluation. The plan holds weights composed when the engine was made
-    (:meth:`Predictor.reset` makes a new one).
+    The state holds ``model.stream_specs()``. Each sample gathers the rows of the agents present,
+    steps, and writes the rows back (this engine owns the tensors). The agents are taken in slot
+    order, so team labels are numbered exactly as in batch evaluation. The plan holds weights
+    composed when the engine was made (:meth:`Predictor.reset` makes a new one).
     """
 
     def __init__(self, model: nn.Module, device: torch.device):
-        self.model, self.device = model, device
-        self.state = {name: torch.zeros((0, *spec.shape), dtype=spec.dtype, device=device)
-                      for name, spec in model.stream_specs().items()}
+        super().__init__(model, device, RecurrentState.zeros(model.stream_specs(), 1, 0, device))
         self.plan = model.stream_plan()
-        self.num_slots = 0
-
-    def resize(self, num_slots: int) -> None:
-        """Grow to ``num_slots`` slots; new slots hold the initial (zero) state."""
-        self.state = {name: torch.cat([v, v.new_zeros((num_slots - v.shape[0], *v.shape[1:]))])
-                      for name, v in self.state.items()}
-        self.num_slots = num_slots
-
-    def keep(self, index: list[int]) -> None:
-        rows = torch.tensor(index, dtype=torch.long, device=self.device)
-        self.state = {name: v.index_select(0, rows) for name, v in self.state.items()}
-        self.num_slots = len(index)
 
     def step(self, x: np.ndarray, e: np.ndarray, slots: np.ndarray, slot_ids: list[int], sample: int,
              ordered: bool) -> tuple[Tensor, Tensor, Tensor, Tensor | None]:
@@ -163,17 +157,18 @@ class DenseEngine:
         x_t, e_t = torch.from_numpy(x), torch.from_numpy(e)
         if self.device.type != "cpu":
             x_t, e_t = x_t.to(self.device), e_t.to(self.device)
+        tensors = self.state.tensors
         if slots[-1] == n - 1 and n == self.num_slots:
             # every slot present, in order (the steady state): the plan works on the state itself
-            rows = dict(self.state)
+            rows = {name: v[0] for name, v in tensors.items()}
             out = self.plan(x_t, e_t, rows, sample)
-            self.state = rows
+            self.state = RecurrentState({name: v[None] for name, v in rows.items()})
         else:
             index = torch.from_numpy(slots).to(self.device)
-            rows = {name: v.index_select(0, index) for name, v in self.state.items()}
+            rows = {name: v[0].index_select(0, index) for name, v in tensors.items()}
             out = self.plan(x_t, e_t, rows, sample)
             for name, value in rows.items():
-                self.state[name][index] = value
+                tensors[name][0, index] = value
         if order is None:
             return out
         back = torch.from_numpy(np.argsort(order)).to(self.device)  # back to the caller's order
