@@ -134,7 +134,7 @@ class NeighbourAggregator(nn.Module):
         raise NotImplementedError
 
     def dense_weights(self) -> tuple[Tensor, Tensor, Tensor]:
-        """Weights of :meth:`dense`, composed once: the node map (Dc, maps * D [+ extra] + D)
+        """Weights of :meth:`dense_plan`, composed once: the node map (Dc, maps * D [+ extra] + D)
         and its bias, whose last D outputs are q + b_V (the value bias, added once because the
         weights sum to 1), and the edge part of W_V per head (H, G, dk)."""
         h, dk = self.num_heads, self.head_dim
@@ -233,7 +233,7 @@ class TemporalAttention(NeighbourAggregator):
         alpha = torch.softmax(score.masked_fill(~m, NEG_INF), dim=-1)
         return alpha * m
 
-    def dense_weights(self) -> tuple[Tensor, Tensor, Tensor, Tensor | None]:
+    def dense_weights(self) -> tuple[Tensor, Tensor, Tensor]:
         """Adds the key parts, scaled by 1/sqrt(d_k): W_K c_j, and per head the edge-space query
         qg_i = W_K,g,h^T q_i,h composed with W_Q into one map of c_i (Dc, H * G)."""
         weight, bias, value_w = super().dense_weights()
