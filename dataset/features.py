@@ -116,23 +116,19 @@ def edge_features(nodes: np.ndarray, active: np.ndarray, dtype: np.dtype = np.fl
     """Edge features ``(..., N, N, 11)`` from node features ``(..., N, 10)`` and ``active (..., N)``.
 
     Edge i -> j sits at ``[..., i, j]`` and describes j relative to i; zero on the diagonal and
-    wherever either end is inactive. Evaluated in float64 and written into an array of ``dtype``
-    (each component straight into its slot, to keep the memory traffic of the N^2 arrays low).
+    wherever either end is inactive. Evaluated in float64 and cast once into an array of ``dtype``.
     """
     nodes = nodes.astype(np.float64, copy=False)
     n = active.shape[-1]
-    out = np.empty(nodes.shape[:-1] + (n, EDGE_DIM), dtype=dtype)
     # one subtraction for position, velocity, speed and heading: diff[..., i, j, :] = node_j - node_i
     diff = nodes[..., None, :, 0:8] - nodes[..., :, None, 0:8]  # (..., N, N, 8)
-    dp, dv = diff[..., 0:3], diff[..., 3:6]
+    dp = diff[..., 0:3]
     dist = np.sqrt(np.einsum("...k,...k->...", dp, dp))  # (..., N, N)
-    radial = np.einsum("...k,...k->...", dp, dv)  # (p_j - p_i).(v_j - v_i)
+    radial = np.einsum("...k,...k->...", dp, diff[..., 3:6])  # (p_j - p_i).(v_j - v_i)
     closing = np.divide(-radial, dist, out=np.zeros_like(dist), where=dist > 0.0)
-    out[..., 0] = dist
-    out[..., 1:8] = diff[..., 0:7]  # dp, dv, speed difference
-    out[..., 8] = dp[..., 2]
-    out[..., 9] = wrap_angle(diff[..., 7])
-    out[..., 10] = closing
+    # dist, dp, dv, speed difference, dz, heading difference, closing: one cast into ``dtype``
+    out = np.concatenate([dist[..., None], diff[..., 0:7], dp[..., 2:3], wrap_angle(diff[..., 7:8]),
+                          closing[..., None]], axis=-1, dtype=dtype)
     if not active.all():  # the diagonal is zero already: every difference there is 0
         mask = active[..., :, None] & active[..., None, :] & ~np.eye(n, dtype=bool)
         out *= mask[..., None]
