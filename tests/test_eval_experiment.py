@@ -159,6 +159,9 @@ def test_shipped_specs_load():
     assert len(small.models) == 2 and len(small.ablations) == 1 and len(small.k_sweep) == 2
     assert small.data.count is not None and small.train["epochs"] <= 3
     assert paper.with_train_overrides(epochs=3).train["epochs"] == 3
+    memory = ex.load_spec(root / "memory-models-30.toml")
+    assert memory.models == ("tgn", "mr-tgn") and memory.splits == ("test", "val")
+    assert memory.train["epochs"] == 30 and len(ex.plan_variants(memory)) == 2
 
 
 # --- planning -----------------------------------------------------------------------------------
