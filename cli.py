@@ -230,14 +230,16 @@ def evaluate_command(
     data: Annotated[Path, typer.Option("--data", help="Graph folder written by build-graphs.")],
     split: Annotated[str, typer.Option("--split", help="Scenarios to score: train, val, test or all.")] = "test",
     observe: Annotated[str, typer.Option("--observe", help="Observation protocol: full or from-phase-2.")] = "full",
-    out: Annotated[Optional[Path], typer.Option("--out", help="Output folder (default RUN_DIR/eval/<split>-<observe>/).")] = None,
+    out: Annotated[Optional[Path], typer.Option("--out", help="Output folder (default RUN_DIR/eval/<split>-<observe>[-<decoder>]/).")] = None,
+    team_decoder: Annotated[Optional[str], typer.Option("--team-decoder", help="Replace the runs' team decoder: components or average-linkage.")] = None,
 ) -> None:
     """Score runs: TA/IP accuracy overall and by phase, ECS / TTSS@3, roles; writes metrics.json,
     predictions.parquet, plots and summary.md (plus one comparison table for several runs)."""
     from mrtgn.eval.evaluate import evaluate_runs
 
     with progress_bar() as bar:
-        result = evaluate_runs(run_dirs, data, split=split, observe=observe, out_dir=out, progress=bar)
+        result = evaluate_runs(run_dirs, data, split=split, observe=observe, out_dir=out, progress=bar,
+                               team_decoder=team_decoder)
     typer.echo(result.table, nl=False)
     for folder in result.out_dirs:
         typer.echo(f"results: {folder}")

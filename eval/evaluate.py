@@ -49,13 +49,17 @@ CACHE_VERSION = 1
 
 @dataclass(frozen=True)
 class EvalTarget:
-    """What to evaluate: split and observation protocol, validated up front."""
+    """What to evaluate: split, observation protocol and, optionally, a team decoder that
+    replaces the run's own (it only changes decoding: the partition is not trained), validated
+    up front."""
 
     split: str = "test"
     observe: str = "full"
+    team_decoder: str | None = None
 
     def __post_init__(self) -> None:
         from mrtgn.dataset.protocols import PROTOCOLS
+        from mrtgn.model.decode import PARTITIONERS
 
         if self.split not in SPLITS:
             raise MrtgnError(f"unknown split {self.split!r} (known: {', '.join(SPLITS)})", field="split")
@@ -63,10 +67,14 @@ class EvalTarget:
             raise MrtgnError(
                 f"unknown observation protocol {self.observe!r} (known: {', '.join(PROTOCOLS)})", field="observe"
             )
+        if self.team_decoder is not None and self.team_decoder not in PARTITIONERS:
+            raise MrtgnError(f"unknown team decoder {self.team_decoder!r} (known: {', '.join(PARTITIONERS)})",
+                             field="team_decoder")
 
     @property
     def name(self) -> str:
-        return f"{self.split}-{self.observe}"
+        """``<split>-<observe>``, plus ``-<decoder>`` when the run's decoder is replaced."""
+        return f"{self.split}-{self.observe}" + ("" if self.team_decoder is None else f"-{self.team_decoder}")
 
 
 def default_out_dir(run_dir: str | Path, target: EvalTarget) -> Path:
@@ -311,6 +319,7 @@ def evaluate_run(
     observe: str = "full",
     out_dir: str | Path | None = None,
     progress: Progress = NullProgress(),
+    team_decoder: str | None = None,
 ) -> dict:
     """Evaluate one run on ``split`` under protocol ``observe``; return the ``metrics.json`` dict.
 
@@ -318,13 +327,16 @@ def evaluate_run(
     head), ``ip_accuracy``, ``ip_macro_f1``, ``confusion`` (5 x 5, rows true, columns predicted,
     ``confusion_labels`` order), ``by_phase`` {"1", "2", "3", "NM"}, ``early`` {"ecs", "ttss@3",
     "decision", "per_agent"}, ``ta`` / ``ip`` / ``roles`` detail, ``accuracy_by_observed_index``,
-    ``counts``, ``run``, ``data``, ``split``, ``observe``. Accuracies are fractions in [0, 1].
-    Metric definitions: :mod:`mrtgn.eval.metrics`, :mod:`mrtgn.eval.early`, :mod:`mrtgn.eval.roles`.
+    ``counts``, ``run``, ``data``, ``split``, ``observe``, ``team_decoder`` (the one used;
+    ``team_decoder`` replaces the run's own, e.g. ``average-linkage`` for a run trained with
+    ``components``). Accuracies are fractions in [0, 1]. Metric definitions:
+    :mod:`mrtgn.eval.metrics`, :mod:`mrtgn.eval.early`, :mod:`mrtgn.eval.roles`.
     """
-    target = EvalTarget(split=split, observe=observe)
+    target = EvalTarget(split=split, observe=observe, team_decoder=team_decoder)
     run_dir, graph_dir = Path(run_dir), Path(graph_dir)
     out = Path(out_dir) if out_dir is not None else default_out_dir(run_dir, target)
     run = _load_run(run_dir)
+    decoder = _use_team_decoder(run, target.team_decoder)
     scenarios = _scenarios(graph_dir, target)
     for sc in scenarios:
         check_compatible(run, sc, run_dir)
@@ -338,7 +350,7 @@ def evaluate_run(
     preds = []
     for sc in scenarios:
         src = file_hash(sc.path) if sc.path is not None else sc.scenario_id
-        key = f"v{CACHE_VERSION}:{version}:{ckpt_hash}:{src}:{target.observe}"
+        key = f"v{CACHE_VERSION}:{version}:{ckpt_hash}:{src}:{target.observe}:{decoder}"
         preds.append(_predict_cached(run, sc, target.observe, out / "cache", key))
         progress.advance(1)
     team_head = has_team_head(preds)
@@ -349,6 +361,7 @@ def evaluate_run(
     m.update(
         split=target.split,
         observe=target.observe,
+        team_decoder=decoder,
         run=run_info(run, run_dir, ckpt_hash),
         evaluated_with=version,
         data={"dir": str(graph_dir), "scenarios": [r.scenario_id for r in results]},
@@ -361,6 +374,17 @@ def evaluate_run(
     atomic_write_json(out / "metrics.json", m)  # last: its presence means the evaluation is complete
     progress.log(f"{run_dir.name}: wrote {out}")
     return m
+
+
+def _use_team_decoder(run: "Run", team_decoder: str | None) -> str | None:
+    """Switch the run's model to ``team_decoder`` (if given); the decoder in use (None for a
+    run without a model config, such as a scripted stand-in)."""
+    config = getattr(getattr(run, "model", None), "config", None)
+    if config is None:
+        return team_decoder
+    if team_decoder is not None:
+        run.model.config = config = config.replace(team_decoder=team_decoder)
+    return config.team_decoder
 
 
 def run_info(run: "Run", run_dir: Path, checkpoint_hash: str) -> dict:
@@ -422,6 +446,7 @@ def compare_runs(
     observe: str = "full",
     out_dir: str | Path | None = None,
     progress: Progress = NullProgress(),
+    team_decoder: str | None = None,
 ) -> dict:
     """Evaluate several runs (each as :func:`evaluate_run`) and compare them.
 
@@ -433,7 +458,7 @@ def compare_runs(
     series per run. Returns ``{"table": markdown, "rows": [...], "runs": {label: metrics},
     "out_dir": comparison folder, "run_out_dirs": {label: folder}}``.
     """
-    target = EvalTarget(split=split, observe=observe)
+    target = EvalTarget(split=split, observe=observe, team_decoder=team_decoder)
     dirs = [Path(p) for p in run_dirs]
     if not dirs:
         raise MrtgnError("no run folders given", field="RUN_DIR")
@@ -453,7 +478,8 @@ def compare_runs(
                              field="checkpoints/best.pt")
     results = {}
     for lab, d in zip(labels, dirs):
-        results[lab] = evaluate_run(d, graph_dir, split=split, observe=observe, out_dir=run_out[lab], progress=progress)
+        results[lab] = evaluate_run(d, graph_dir, split=split, observe=observe, out_dir=run_out[lab], progress=progress,
+                                    team_decoder=team_decoder)
     table = comparison_markdown(results)
     rows = comparison_rows(results)
     k = EARLY_K
@@ -463,10 +489,11 @@ def compare_runs(
                             cmp_dir / "ttss_heatmap.png", k=k)
     plots.plot_accuracy_vs_samples({lab: m["accuracy_by_observed_index"] for lab, m in results.items()},
                                    cmp_dir / "accuracy_vs_samples.png")
-    header = f"# Comparison: split `{target.split}`, observation `{target.observe}`\n\n"
+    decoder = "" if target.team_decoder is None else f", team decoder `{target.team_decoder}`"
+    header = f"# Comparison: split `{target.split}`, observation `{target.observe}`{decoder}\n\n"
     atomic_write_text(cmp_dir / "comparison.md", header + table)
     atomic_write_json(cmp_dir / "comparison.json", {
-        "split": target.split, "observe": target.observe, "rows": rows,
+        "split": target.split, "observe": target.observe, "team_decoder": target.team_decoder, "rows": rows,
         "metrics": {lab: str(run_out[lab] / "metrics.json") for lab in labels},
     })
     return {"table": table, "rows": rows, "runs": results, "out_dir": str(cmp_dir),
@@ -522,14 +549,17 @@ def evaluate_runs(
     observe: str = "full",
     out_dir: str | Path | None = None,
     progress: Progress = NullProgress(),
+    team_decoder: str | None = None,
 ) -> EvaluateResult:
     """``mrtgn evaluate``: one run -> :func:`evaluate_run` into ``out_dir`` (or its default
     folder); several -> :func:`compare_runs`. Returns the table to print and the folders."""
     dirs = [Path(p) for p in run_dirs]
     if len(dirs) == 1:
-        target = EvalTarget(split=split, observe=observe)
+        target = EvalTarget(split=split, observe=observe, team_decoder=team_decoder)
         out = Path(out_dir) if out_dir is not None else default_out_dir(dirs[0], target)
-        m = evaluate_run(dirs[0], graph_dir, split=split, observe=observe, out_dir=out, progress=progress)
+        m = evaluate_run(dirs[0], graph_dir, split=split, observe=observe, out_dir=out, progress=progress,
+                         team_decoder=team_decoder)
         return EvaluateResult(headline_markdown(dirs[0].name, m), (str(out),), None)
-    res = compare_runs(dirs, graph_dir, split=split, observe=observe, out_dir=out_dir, progress=progress)
+    res = compare_runs(dirs, graph_dir, split=split, observe=observe, out_dir=out_dir, progress=progress,
+                       team_decoder=team_decoder)
     return EvaluateResult(res["table"], tuple(res["run_out_dirs"].values()), res["out_dir"])

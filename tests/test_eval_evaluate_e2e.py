@@ -108,3 +108,39 @@ def test_evaluate_is_deterministic_and_protocol_aware(trained, tmp_path):
     assert c["observe"] == "from-phase-2" and c["by_phase"]["1"]["ip_scored"] == 0
     assert c["counts"]["agent_samples"] < a["counts"]["agent_samples"]
     assert not math.isnan(c["ip_accuracy"])
+
+
+def test_evaluate_with_another_team_decoder(trained, tmp_path):
+    """--team-decoder replaces the run's decoder: its own folder, recorded in metrics.json, the
+    same TA as predicting with the switched model by hand, and no reuse of predictions cached
+    under the other decoder."""
+    from mrtgn.eval import evaluate as ev
+    from mrtgn.model.run import load_run
+
+    run_dir, graphs = trained / "runs" / "mr-tgn", trained / "graphs"
+    res = CliRunner().invoke(app, ["evaluate", str(run_dir), "--data", str(graphs), "--split", "all",
+                                   "--team-decoder", "average-linkage"])
+    assert res.exit_code == 0, res.output
+    m = json.loads((run_dir / "eval" / "all-full-average-linkage" / "metrics.json").read_text())
+    assert m["team_decoder"] == "average-linkage"
+
+    run = load_run(run_dir)
+    assert run.model.config.team_decoder == "components"  # the run itself is unchanged
+    run.model.config = run.model.config.replace(team_decoder="average-linkage")
+    results = []
+    for sc in load_graphs(graphs):
+        p = run.predict_scenario(sc)
+        pred = {f: getattr(p, f) for f in ("team_pred", "intent_pred", "intent_prob", "role_probs", "observed")}
+        results.append(ev.scenario_result(sc, pred, True))
+    assert ev.score(results)["ta_accuracy"] == pytest.approx(m["ta_accuracy"])
+
+    out = tmp_path / "same"
+    own = ev.evaluate_run(run_dir, graphs, split="all", out_dir=out)
+    assert own["team_decoder"] == "components"
+    switched = ev.evaluate_run(run_dir, graphs, split="all", out_dir=out, team_decoder="average-linkage")
+    assert switched["ta_accuracy"] == pytest.approx(m["ta_accuracy"])
+    keys = {str(np.load(f)["key"]).rsplit(":", 1)[1] for f in (out / "cache").glob("*.npz")}
+    assert keys == {"average-linkage"}
+
+    bad = CliRunner().invoke(app, ["evaluate", str(run_dir), "--data", str(graphs), "--team-decoder", "kmeans"])
+    assert bad.exit_code == 2 and "team_decoder: unknown team decoder 'kmeans'" in bad.output
