@@ -376,15 +376,11 @@ def evaluate_run(
     return m
 
 
-def _use_team_decoder(run: "Run", team_decoder: str | None) -> str | None:
-    """Switch the run's model to ``team_decoder`` (if given); the decoder in use (None for a
-    run without a model config, such as a scripted stand-in)."""
-    config = getattr(getattr(run, "model", None), "config", None)
-    if config is None:
-        return team_decoder
+def _use_team_decoder(run: "Run", team_decoder: str | None) -> str:
+    """Switch the run's model to ``team_decoder`` (if given); return the decoder in use."""
     if team_decoder is not None:
-        run.model.config = config = config.replace(team_decoder=team_decoder)
-    return config.team_decoder
+        run.model.config = run.model.config.replace(team_decoder=team_decoder)
+    return run.model.config.team_decoder
 
 
 def run_info(run: "Run", run_dir: Path, checkpoint_hash: str) -> dict:

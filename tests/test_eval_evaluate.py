@@ -9,6 +9,7 @@ with a real trained run is in ``test_eval_evaluate_e2e.py``.
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
@@ -21,6 +22,7 @@ from mrtgn.dataset import EDGE_FEATURE_NAMES, NODE_FEATURE_NAMES, load_graphs, o
 from mrtgn.errors import MrtgnError
 from mrtgn.eval import evaluate as ev
 from mrtgn.labels import INTENT_NAMES, ROLE_NAMES
+from mrtgn.model.config import ModelConfig
 
 FINGERPRINT = {"node_features": list(NODE_FEATURE_NAMES), "edge_features": list(EDGE_FEATURE_NAMES),
                "intent_names": list(INTENT_NAMES)}
@@ -42,6 +44,7 @@ class ScriptedRun:
     def __init__(self, root: Path, mode: str):
         self.root, self.mode = root, mode
         self.model_name, self.epoch = f"scripted-{mode}", 1
+        self.model = SimpleNamespace(config=ModelConfig())  # only its team decoder is read
         self.info = {"model": self.model_name, "seed": 0, "dataset": dict(FINGERPRINT)}
         self.calls = 0
 
