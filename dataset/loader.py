@@ -9,7 +9,12 @@ scenario's samples are identical in both views.
 Features are normalised with the dataset's :class:`~mrtgn.dataset.normalization.Normalization`
 (fitted on the training split, applied identically to every split) and then zeroed where the
 entry is not observed: a node not observed under the protocol, an edge with an unobserved end,
-a self-edge, and all padding. Labels are -1 there.
+a self-edge, and all padding. Labels are -1 there. What the model sees is the normalisation's
+feature set (:mod:`mrtgn.dataset.inputs`: the stored features, or features computed from them).
+
+Training may move each scenario rigidly (``augment``, a :class:`~mrtgn.dataset.inputs.SceneAugmentation`):
+one random rotation and translation per scenario and epoch, drawn from ``default_rng([seed,
+epoch, AUGMENT_STREAM, k])`` for the k-th scenario given, so an epoch is reproducible.
 """
 
 from __future__ import annotations
@@ -21,10 +26,13 @@ import numpy as np
 import torch
 
 from mrtgn.dataset.graphs import ScenarioGraph
+from mrtgn.dataset.inputs import SceneAugmentation, augment_scene
 from mrtgn.dataset.normalization import Normalization
 from mrtgn.dataset.protocols import observation_mask
 
 LABELS: tuple[str, ...] = ("team", "intent", "phase", "role")
+AUGMENT_STREAM = 1_000_003
+"""Keeps the augmentation draws apart from the shuffle's ``default_rng([seed, epoch])``."""
 
 
 @dataclass
@@ -56,18 +64,21 @@ class WindowBatch:
 class _Prepared:
     scenario: ScenarioGraph
     observed: np.ndarray  # (T, N) bool
+    index: int = 0  # position among the loader's scenarios (keys the augmentation draw)
+    motion: tuple[float, float, float] | None = None  # (angle, shift x, shift y) of this epoch
 
 
 def _prepare(scenarios: Sequence[ScenarioGraph], observe: str) -> list[_Prepared]:
-    return [_Prepared(sc, observation_mask(sc, observe)) for sc in scenarios]
+    return [_Prepared(sc, observation_mask(sc, observe), k) for k, sc in enumerate(scenarios)]
 
 
 def _window(group: Sequence[_Prepared], norm: Normalization, t0: int, length: int, n_max: int,
             reset: bool) -> WindowBatch:
     """Samples ``[t0, t0 + length)`` of every scenario of ``group``, padded to (length, n_max)."""
     b = len(group)
-    nodes = np.zeros((b, length, n_max, 10), dtype=np.float32)
-    edges = np.zeros((b, length, n_max, n_max, 11), dtype=np.float32)
+    fs = norm.feature_set
+    nodes = np.zeros((b, length, n_max, fs.node_dim), dtype=np.float32)
+    edges = np.zeros((b, length, n_max, n_max, fs.edge_dim), dtype=np.float32)
     observed = np.zeros((b, length, n_max), dtype=bool)
     labels = {name: np.full((b, length, n_max), -1, dtype=np.int64) for name in LABELS}
     valid_time = np.zeros((b, length), dtype=bool)
@@ -83,8 +94,12 @@ def _window(group: Sequence[_Prepared], norm: Normalization, t0: int, length: in
         span = t1 - t0
         obs = prep.observed[t0:t1]  # (span, n)
         pair = obs[:, :, None] & obs[:, None, :] & ~np.eye(n, dtype=bool)  # (span, n, n)
-        nodes[k, :span, :n] = norm.apply_nodes(sc.node_features[t0:t1]) * obs[..., None]
-        edges[k, :span, :n, :n] = norm.apply_edges(sc.edge_features[t0:t1]) * pair[..., None]
+        node_raw, edge_raw = sc.node_features[t0:t1], sc.edge_features[t0:t1]
+        if prep.motion is not None:
+            node_raw, edge_raw = augment_scene(node_raw, edge_raw, sc.active[t0:t1], *prep.motion)
+        node_x, edge_x = norm.apply(node_raw, edge_raw)
+        nodes[k, :span, :n] = node_x * obs[..., None]
+        edges[k, :span, :n, :n] = edge_x * pair[..., None]
         observed[k, :span, :n] = obs
         for name in LABELS:
             labels[name][k, :span, :n] = np.where(obs, getattr(sc, name)[t0:t1], -1)
@@ -109,9 +124,11 @@ class WindowLoader:
     """
 
     def __init__(self, scenarios: Sequence[ScenarioGraph], normalization: Normalization, window: int = 20,
-                 batch_size: int = 16, observe: str = "full", shuffle: bool = True, seed: int = 0):
+                 batch_size: int = 16, observe: str = "full", shuffle: bool = True, seed: int = 0,
+                 augment: SceneAugmentation | None = None):
         if window < 1 or batch_size < 1:
             raise ValueError(f"window and batch_size must be >= 1, got {window}, {batch_size}")
+        self.augment = augment if augment is not None and augment.active else None
         self.window = window
         self.batch_size = batch_size
         self.shuffle = shuffle
@@ -125,6 +142,9 @@ class WindowLoader:
         if self.shuffle:
             order = np.random.default_rng([self.seed, epoch]).permutation(len(self._prepared))
         items = [self._prepared[i] for i in order]
+        if self.augment is not None:
+            items = [_Prepared(p.scenario, p.observed, p.index, self.augment.draw(
+                np.random.default_rng([self.seed, epoch, AUGMENT_STREAM, p.index]))) for p in items]
         return [items[i:i + self.batch_size] for i in range(0, len(items), self.batch_size)]
 
     def __len__(self) -> int:

@@ -116,7 +116,7 @@ def check_compatible(run: "Run", scenario: "ScenarioGraph", run_dir: Path) -> No
                          f"{list(trained['intent_names'])} (run {run_dir})", path=where, field="intent_names")
     for kind, names, dim in (("node", scenario.node_feature_names, scenario.node_features.shape[-1]),
                              ("edge", scenario.edge_feature_names, scenario.edge_features.shape[-1])):
-        want = list(trained[f"{kind}_features"])
+        want = list(trained.get(f"stored_{kind}_features", trained[f"{kind}_features"]))
         if list(names) != want or dim != len(want):
             raise MrtgnError(f"{dim} {kind} features {list(names)} do not match the run's {len(want)} {want} "
                              f"(run {run_dir})", path=where, field=f"{kind}_features")
@@ -350,7 +350,7 @@ def evaluate_run(
     preds = []
     for sc in scenarios:
         src = file_hash(sc.path) if sc.path is not None else sc.scenario_id
-        key = f"v{CACHE_VERSION}:{version}:{ckpt_hash}:{src}:{target.observe}:{decoder}"
+        key = f"v{CACHE_VERSION}:{version}:{ckpt_hash}:{src}:{target.observe}:{decoder}:{run.model.config.team_threshold}"
         preds.append(_predict_cached(run, sc, target.observe, out / "cache", key))
         progress.advance(1)
     team_head = has_team_head(preds)
@@ -362,6 +362,7 @@ def evaluate_run(
         split=target.split,
         observe=target.observe,
         team_decoder=decoder,
+        team_threshold=run.model.config.team_threshold,
         run=run_info(run, run_dir, ckpt_hash),
         evaluated_with=version,
         data={"dir": str(graph_dir), "scenarios": [r.scenario_id for r in results]},
@@ -377,10 +378,9 @@ def evaluate_run(
 
 
 def _use_team_decoder(run: "Run", team_decoder: str | None) -> str:
-    """Switch the run's model to ``team_decoder`` (if given); return the decoder in use."""
-    if team_decoder is not None:
-        run.model.config = run.model.config.replace(team_decoder=team_decoder)
-    return run.model.config.team_decoder
+    """Switch the run's model to ``team_decoder`` (if given; at its calibrated threshold when the
+    run has one); return the decoder in use."""
+    return run.use_team_decoder(team_decoder)
 
 
 def run_info(run: "Run", run_dir: Path, checkpoint_hash: str) -> dict:

@@ -68,9 +68,20 @@ def load_checkpoint(path: str | Path, *, model_name: str | None = None) -> Check
     if missing:
         raise MrtgnError(f"checkpoint lacks {', '.join(sorted(missing))}", path=path)
     ckpt = Checkpoint(**{k: v for k, v in payload.items() if k in names})
+    # fields added to the configs since the file was written take the values that reproduce it
+    ckpt.model_config = {**LEGACY_MODEL_FIELDS, **ckpt.model_config}
+    ckpt.train_config = {**LEGACY_TRAIN_FIELDS, **ckpt.train_config}
     if model_name is not None and ckpt.model_name != model_name:
         raise MrtgnError(f"checkpoint is from model {ckpt.model_name!r}, not {model_name!r}", path=path, field="model_name")
     return ckpt
 
+
+LEGACY_MODEL_FIELDS: dict[str, Any] = {"input_features": "paper"}
+"""ModelConfig fields added after checkpoint format 1, with the value every older run had."""
+LEGACY_TRAIN_FIELDS: dict[str, Any] = {
+    "lr_schedule": "constant", "weight_decay": 0.0, "tbptt_window": 0, "augment_rotate": False,
+    "augment_translate_m": 0.0, "calibrate_team_decoder": False,
+}
+"""TrainConfig fields added after checkpoint format 1, with the value every older run had."""
 
 _OPTIONAL = {"optimizer_state", "rng_state", "best_value", "best_epoch", "metrics"}

@@ -22,6 +22,7 @@ TeamScoreKind = Literal["distance", "bilinear"]
 TeamDecoderKind = Literal["components", "average-linkage"]
 IntentPoolingKind = Literal["soft", "teacher", "mix"]
 BehaviourDescriptorKind = Literal["mean-diff", "mean-abs-diff", "both"]
+InputFeaturesKind = Literal["paper", "invariant"]
 
 _CHOICES: dict[str, tuple[str, ...]] = {
     "fuse": ("concat", "sum", "gate"),
@@ -31,6 +32,7 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "team_decoder": ("components", "average-linkage"),
     "intent_pooling": ("soft", "teacher", "mix"),
     "behaviour_descriptor": ("mean-diff", "mean-abs-diff", "both"),
+    "input_features": ("paper", "invariant"),
 }
 
 
@@ -74,6 +76,12 @@ class ModelConfig:
     partition at decode (team_pred = -1) ("w/o team head")."""
 
     # --- design switches -----------------------------------------------------------------------
+    input_features: InputFeaturesKind = "paper"
+    """What the model sees (``mrtgn.dataset.inputs``): ``paper`` = the stored node (10) and edge
+    (11) features as the paper defines them; ``invariant`` = features that do not identify a
+    scenario (no absolute x, y, heading or horizontal velocity; edges in the observing agent's
+    frame, log-compressed distances, sin/cos heading differences; 6 node / 11 edge features),
+    normalised with statistics fitted on the run's training split."""
     edge_encoder: EdgeEncoderKind = "linear"
     """f_e: ``linear`` (g = W_e e + b, folded into W_K and W_V so no (B, N, N, d) tensor is
     built: the fast default) or ``mlp`` (two ReLU layers, materialised)."""

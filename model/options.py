@@ -51,7 +51,7 @@ def resolve_options(options: TrainOptions) -> RunConfig:
     if options.config_file is not None:
         base = load_run_config(options.config_file)
     elif options.resume and stored.is_file():
-        base = load_run_config(stored)
+        base = load_run_config(stored, stored=True)
     else:
         base = RunConfig(ModelConfig(), TrainConfig())
     model_changes: dict[str, object] = {ABLATIONS[name]: False for name in sorted(options.ablations)}

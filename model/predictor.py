@@ -233,8 +233,7 @@ class Predictor:
         except ValueError as err:
             raise MrtgnError(str(err), field="time_s") from None
         slots, ordered = self._assign_slots(id_list)  # (n,), whether the slots increase
-        x = self.normalization.apply_nodes(nodes)
-        e = self.normalization.apply_edges(edges)
+        x, e = self.normalization.apply(nodes, edges)  # the run's feature set, normalised
         e.reshape(n * n, e.shape[-1])[:: n + 1] = 0.0  # no self-edges, as in the graph files
         team, intent, prob, role = self._engine.step(x, e, slots, self._slot_ids, self._samples, ordered)
         self._samples += 1

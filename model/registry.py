@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from mrtgn.dataset.inputs import FEATURE_SETS
 from mrtgn.errors import MrtgnError
 from mrtgn.model.config import ModelConfig
 from mrtgn.model.encoders import (
@@ -64,9 +65,13 @@ def resolve_config(name: str, config: ModelConfig | None = None) -> ModelConfig:
     return config.replace(**MODELS[name].forced) if MODELS[name].forced else config
 
 
-def build_model(name: str, config: ModelConfig | None = None, node_dim: int = NODE_DIM,
-                edge_dim: int = EDGE_DIM, num_intents: int = NUM_INTENTS) -> TeamIntentModel:
-    """Build registered model ``name`` (see ``MODELS``)."""
+def build_model(name: str, config: ModelConfig | None = None, node_dim: int | None = None,
+                edge_dim: int | None = None, num_intents: int = NUM_INTENTS) -> TeamIntentModel:
+    """Build registered model ``name`` (see ``MODELS``); the input widths default to those of
+    ``config.input_features``."""
     config = resolve_config(name, config)
+    features = FEATURE_SETS[config.input_features]
+    node_dim = features.node_dim if node_dim is None else node_dim
+    edge_dim = features.edge_dim if edge_dim is None else edge_dim
     encoder = MODELS[name].encoder(config, node_dim, edge_dim)
     return TeamIntentModel(name, config, encoder, node_dim, num_intents)

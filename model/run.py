@@ -5,12 +5,15 @@ training split's normalisation (copied into the run folder) and the dataset fing
 trained on. ``Run.predict_scenario`` runs a whole scenario window by window (state carried, as
 in training) and returns numpy arrays over the scenario's (T, N); ``Run.predictor()`` gives the
 streaming :class:`~mrtgn.model.predictor.Predictor`, which returns the same outputs one sample
-at a time. The folder's layout and metadata files are :mod:`mrtgn.model.runfolder`.
+at a time. The folder's layout and metadata files are :mod:`mrtgn.model.runfolder`. A run
+with a ``calibration.json`` (:mod:`mrtgn.model.calibration`) decodes teams at the thresholds
+chosen on its validation split.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import json
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +25,7 @@ from mrtgn.dataset.graphs import ScenarioGraph
 from mrtgn.dataset.loader import WindowLoader
 from mrtgn.dataset.normalization import Normalization, read_normalization
 from mrtgn.errors import MrtgnError
+from mrtgn.io import file_hash
 from mrtgn.model.checkpoint import load_checkpoint
 from mrtgn.model.predictor import Predictor
 from mrtgn.model.registry import MODELS, build_model
@@ -57,6 +61,18 @@ class Run:
     """run.json."""
     epoch: int
     """Completed training epochs of the loaded checkpoint."""
+    team_thresholds: dict[str, float] = field(default_factory=dict)
+    """Same-team thresholds chosen on the validation split per team decoder (``calibration.json``;
+    empty when the run has none, or for the ``last`` checkpoint, which was not calibrated)."""
+
+    def use_team_decoder(self, decoder: str | None = None) -> str:
+        """Decode teams with ``decoder`` (None: the run's own) at its calibrated threshold when
+        the run has one, else at the configured ``team_threshold``; returns the decoder."""
+        config = self.model.config
+        decoder = decoder or config.team_decoder
+        threshold = self.team_thresholds.get(decoder, self.config.model.team_threshold)
+        self.model.config = config.replace(team_decoder=decoder, team_threshold=threshold)
+        return decoder
 
     @torch.no_grad()
     def predict_scenario(self, scenario: ScenarioGraph, observe: str = "full") -> ScenarioPredictions:
@@ -105,7 +121,7 @@ def load_run(run_dir: str | Path, checkpoint: str = "best") -> Run:
     model_name = info["model"]
     if model_name not in MODELS:
         raise MrtgnError(f"unknown model {model_name!r} (known: {', '.join(MODELS)})", path=paths.run_json, field="model")
-    config = load_run_config(paths.config)
+    config = load_run_config(paths.config, stored=True)
     normalization = read_normalization(paths.normalization)
     if dataset_fingerprint(normalization) != info["dataset"]:
         raise MrtgnError("normalization.json does not match the run's dataset fingerprint", path=paths.normalization)
@@ -121,4 +137,23 @@ def load_run(run_dir: str | Path, checkpoint: str = "best") -> Run:
         raise MrtgnError(f"checkpoint does not fit model {model_name!r} ({first})",
                          path=paths.best if checkpoint == "best" else paths.last) from None
     model.eval()
-    return Run(paths.root, model_name, model, config, normalization, info, ckpt.epoch)
+    run = Run(paths.root, model_name, model, config, normalization, info, ckpt.epoch,
+              _calibrated_thresholds(paths) if checkpoint == "best" else {})
+    run.use_team_decoder()
+    return run
+
+
+def _calibrated_thresholds(paths: RunPaths) -> dict[str, float]:
+    """``calibration.json``'s thresholds when it was made for the current ``best.pt``."""
+    if not paths.calibration.is_file():
+        return {}
+    try:
+        data = json.loads(paths.calibration.read_text(encoding="utf-8"))
+        thresholds = {str(k): float(v) for k, v in data["thresholds"].items()}
+        made_for = data["checkpoint_hash"]
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as err:
+        raise MrtgnError(f"not a readable calibration file ({type(err).__name__})", path=paths.calibration) from None
+    if made_for != file_hash(paths.best):
+        raise MrtgnError("calibration.json was made for another checkpoints/best.pt (retrain or delete it)",
+                         path=paths.calibration, field="checkpoint_hash")
+    return thresholds

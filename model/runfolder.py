@@ -33,6 +33,7 @@ from mrtgn.dataset.normalization import write_normalization
 from mrtgn.errors import MrtgnError
 from mrtgn.io import atomic_write_json, atomic_write_text
 from mrtgn.model.config import ModelConfig
+from mrtgn.model.checkpoint import LEGACY_MODEL_FIELDS, LEGACY_TRAIN_FIELDS
 from mrtgn.model.tomlconfig import config_sections, dataclass_from_table, dataclass_to_table, dump_toml, read_toml
 from mrtgn.model.trainconfig import TrainConfig
 from mrtgn.model.trainingdata import TrainingData
@@ -73,6 +74,10 @@ class RunPaths:
     @property
     def log(self) -> Path:
         return self.root / "train.log"
+
+    @property
+    def calibration(self) -> Path:
+        return self.root / "calibration.json"
 
 
 def code_version() -> str:
@@ -149,12 +154,21 @@ def config_toml(model_config: ModelConfig, train_config: TrainConfig) -> str:
     return dump_toml({"model": dataclass_to_table(model_config), "train": dataclass_to_table(train_config)})
 
 
-def load_run_config(path: Path) -> RunConfig:
-    """Parse a config file into a RunConfig (unknown keys / wrong types -> MrtgnError)."""
+def load_run_config(path: Path, stored: bool = False) -> RunConfig:
+    """Parse a config file into a RunConfig (unknown keys / wrong types -> MrtgnError).
+
+    ``stored``: the file is a run folder's resolved config, so a field it lacks (added since the
+    run was made) takes the value that reproduces the run (``checkpoint.LEGACY_*``), not today's
+    default.
+    """
     sections = config_sections(read_toml(path), path)
+    model_table, train_table = sections["model"], sections["train"]
+    if stored:
+        model_table = {**LEGACY_MODEL_FIELDS, **model_table}
+        train_table = {**LEGACY_TRAIN_FIELDS, **train_table}
     return RunConfig(
-        model=dataclass_from_table(ModelConfig, sections["model"], path=path, section="model"),
-        train=dataclass_from_table(TrainConfig, sections["train"], path=path, section="train"),
+        model=dataclass_from_table(ModelConfig, model_table, path=path, section="model"),
+        train=dataclass_from_table(TrainConfig, train_table, path=path, section="train"),
     )
 
 
@@ -187,7 +201,7 @@ def prepare_run_folder(paths: RunPaths, *, model_name: str, model_config: ModelC
     if info["dataset"] != data.fingerprint:
         raise MrtgnError("run was trained on a graph folder with other features or normalisation",
                          path=paths.run_json, field="dataset")
-    stored = load_run_config(paths.config)
+    stored = load_run_config(paths.config, stored=True)
     if stored.model != model_config:
         diff = sorted(k for k, v in model_config.to_dict().items() if stored.model.to_dict()[k] != v)
         raise MrtgnError(f"model options differ from the run's ({', '.join(diff)})", path=paths.config, field="model")

@@ -15,6 +15,7 @@ continues a killed run to the same weights as an uninterrupted one.
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from dataclasses import dataclass
@@ -23,8 +24,11 @@ from typing import Any
 
 import torch
 
+from mrtgn.dataset.inputs import SceneAugmentation
 from mrtgn.dataset.loader import WindowLoader
 from mrtgn.errors import MrtgnError
+from mrtgn.io import atomic_write_json, file_hash
+from mrtgn.model.calibration import calibrate_team_decoder
 from mrtgn.model.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
 from mrtgn.model.config import ModelConfig
 from mrtgn.model.registry import build_model
@@ -80,7 +84,7 @@ def train(
 def _train(graph_dir: str | Path, out_dir: str | Path, model_name: str, model_config: ModelConfig,
            train_config: TrainConfig, resume: bool, progress: Progress) -> TrainResult:
     paths = RunPaths(Path(out_dir))
-    data = load_training_data(graph_dir, train_config.observe)
+    data = load_training_data(graph_dir, train_config.observe, model_config.input_features)
     device = torch.device(train_config.device)
     seed_everything(train_config.seed)
     model = build_model(model_name, model_config).to(device)
@@ -88,7 +92,7 @@ def _train(graph_dir: str | Path, out_dir: str | Path, model_name: str, model_co
     if train_config.best_metric == "val/ta_accuracy" and not model_config.use_team_head:
         raise MrtgnError(f"model {model_name!r} has no team head: select the best epoch by val/ip_accuracy",
                          field="train.best_metric")
-    optimizer = torch.optim.Adam(model.parameters(), lr=train_config.lr)
+    optimizer = make_optimizer(model, train_config)
     prepare_run_folder(paths, model_name=model_name, model_config=model_config,
                        train_config=train_config, data=data, resume=resume)
 
@@ -110,9 +114,10 @@ def _train(graph_dir: str | Path, out_dir: str | Path, model_name: str, model_co
     if resume:
         record_config(paths, model_config, train_config)
 
-    loader = WindowLoader(data.train, data.normalization, window=model_config.window,
+    augment = SceneAugmentation(rotate=train_config.augment_rotate, translate_m=train_config.augment_translate_m)
+    loader = WindowLoader(data.train, data.normalization, window=train_config.tbptt_window or model_config.window,
                           batch_size=train_config.batch_size, observe=train_config.observe,
-                          shuffle=True, seed=train_config.seed)
+                          shuffle=True, seed=train_config.seed, augment=augment)
     start_epoch = ckpt.epoch
     if start_epoch == 0:
         append_log(paths.log, f"train {model_name} on {data.dataset.root}: {len(data.train)} train / "
@@ -120,6 +125,7 @@ def _train(graph_dir: str | Path, out_dir: str | Path, model_name: str, model_co
     last_val = _bar_values(ckpt.metrics[-1]) if ckpt.metrics else {}
     for epoch in range(start_epoch, train_config.epochs):
         t0 = time.perf_counter()
+        set_learning_rate(optimizer, train_config, epoch)
         row: dict[str, float] = {"epoch": epoch + 1}  # written as an integer in metrics.csv
         row.update(_train_epoch(model, optimizer, loader, train_config, epoch, progress, last_val))
         row.update(validate(model, data.val, data.normalization, model_config=model_config,
@@ -148,8 +154,51 @@ def _train(graph_dir: str | Path, out_dir: str | Path, model_name: str, model_co
         epoch_losses = {short: row[metric_name("train", name)] for short, name in BAR_LOSSES
                         if metric_name("train", name) in row}
         progress.advance(0, **epoch_losses, **last_val)
+    if train_config.calibrate_team_decoder and model_config.use_team_head:
+        _calibrate(model, paths, data, model_name, model_config, train_config, device, progress)
     return TrainResult(paths.root, max(0, train_config.epochs - start_epoch), ckpt.best_epoch, ckpt.best_value,
                        train_config.best_metric, list(ckpt.metrics))
+
+
+def _calibrate(model, paths: RunPaths, data, model_name: str, model_config: ModelConfig,
+               train_config: TrainConfig, device: torch.device, progress: Progress) -> None:
+    """Write ``calibration.json`` for ``checkpoints/best.pt`` (skipped when it is up to date)."""
+    best_hash = file_hash(paths.best)
+    if paths.calibration.is_file():
+        try:
+            if json.loads(paths.calibration.read_text()).get("checkpoint_hash") == best_hash:
+                return
+        except (OSError, ValueError):
+            pass
+    best = load_checkpoint(paths.best, model_name=model_name)
+    model.load_state_dict(best.model_state)
+    result = calibrate_team_decoder(model, data.val, data.normalization, window=model_config.window,
+                                    batch_size=train_config.batch_size, observe=train_config.observe, device=device)
+    result.update(checkpoint="best", checkpoint_hash=best_hash, epoch=best.epoch)
+    atomic_write_json(paths.calibration, result)
+    chosen = ", ".join(f"{d} {t:g}" for d, t in result["thresholds"].items())
+    append_log(paths.log, f"team decoder calibrated on val (best {result['objective']}): {chosen}")
+    progress.log(f"team thresholds from validation: {chosen}")
+
+
+def make_optimizer(model: torch.nn.Module, train_config: TrainConfig) -> torch.optim.Optimizer:
+    """Adam (the paper's), or AdamW when ``weight_decay`` > 0 (decoupled decay)."""
+    if train_config.weight_decay > 0.0:
+        return torch.optim.AdamW(model.parameters(), lr=train_config.lr, weight_decay=train_config.weight_decay)
+    return torch.optim.Adam(model.parameters(), lr=train_config.lr)
+
+
+def learning_rate(train_config: TrainConfig, epoch: int) -> float:
+    """The rate of 0-based ``epoch``: ``lr`` (constant) or ``lr (1 + cos(pi e / E)) / 2`` (cosine)."""
+    if train_config.lr_schedule == "cosine":
+        return train_config.lr * 0.5 * (1.0 + math.cos(math.pi * epoch / train_config.epochs))
+    return train_config.lr
+
+
+def set_learning_rate(optimizer: torch.optim.Optimizer, train_config: TrainConfig, epoch: int) -> None:
+    """A pure function of the epoch, so a resumed run steps exactly like an uninterrupted one."""
+    for group in optimizer.param_groups:
+        group["lr"] = learning_rate(train_config, epoch)
 
 
 BAR_LOSSES = (("loss", "loss"), ("intent", "loss/intent"), ("team", "loss/team"))

@@ -16,6 +16,9 @@ from mrtgn.dataset.protocols import PROTOCOLS
 from mrtgn.errors import MrtgnError
 from mrtgn.model.validation import VALIDATION_METRICS
 
+LR_SCHEDULES = ("constant", "cosine")
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """Optimisation settings of a run (model hyper-parameters live in ModelConfig).
@@ -28,6 +31,24 @@ class TrainConfig:
     """Passes over the training split (paper: 100)."""
     lr: float = 0.001
     """Adam learning rate (paper: 0.001)."""
+    lr_schedule: str = "constant"
+    """``constant`` (paper) or ``cosine``: the rate decays from ``lr`` to 0 along a half cosine
+    over the ``epochs`` asked for (stepped once per epoch)."""
+    weight_decay: float = 0.0
+    """Decoupled weight decay (AdamW; 0 = plain Adam, the paper's optimiser)."""
+    tbptt_window: int = 0
+    """Samples per truncated-BPTT window while training (0 = ``ModelConfig.window``, the
+    paper's 20). Longer windows let gradients span more of the memory's history. Validation and
+    prediction are unaffected (the models are causal; state carries across windows)."""
+    augment_rotate: bool = False
+    """Rotate each training scenario about the vertical axis by a random angle, once per epoch
+    (:class:`mrtgn.dataset.inputs.SceneAugmentation`; labels unchanged)."""
+    augment_translate_m: float = 0.0
+    """Shift each training scenario horizontally by up to this much in x and y (m), once per epoch."""
+    calibrate_team_decoder: bool = True
+    """After training, choose each team decoder's same-team threshold on the validation split
+    (best pair F1; :mod:`mrtgn.model.calibration`) and keep it in ``calibration.json``, which
+    ``load_run`` applies. False keeps ``ModelConfig.team_threshold``."""
     batch_size: int = 8
     """Scenarios per batch: 52 training scenarios x 500 samples -> 7 groups x 25 windows = 175
     batched steps per epoch."""
@@ -57,6 +78,15 @@ class TrainConfig:
             raise MrtgnError(f"must be an integer >= 0, got {self.num_threads!r}", field="num_threads")
         if not self.lr > 0.0:
             raise MrtgnError(f"must be > 0, got {self.lr!r}", field="lr")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise MrtgnError(f"unknown schedule {self.lr_schedule!r} (allowed: {', '.join(LR_SCHEDULES)})",
+                             field="lr_schedule")
+        if not self.weight_decay >= 0.0:
+            raise MrtgnError(f"must be >= 0, got {self.weight_decay!r}", field="weight_decay")
+        if not self.augment_translate_m >= 0.0:
+            raise MrtgnError(f"must be >= 0, got {self.augment_translate_m!r}", field="augment_translate_m")
+        if isinstance(self.tbptt_window, bool) or not isinstance(self.tbptt_window, int) or self.tbptt_window < 0:
+            raise MrtgnError(f"must be an integer >= 0, got {self.tbptt_window!r}", field="tbptt_window")
         if not self.grad_clip_norm >= 0.0:
             raise MrtgnError(f"must be >= 0, got {self.grad_clip_norm!r}", field="grad_clip_norm")
         if self.observe not in PROTOCOLS:

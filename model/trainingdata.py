@@ -13,7 +13,7 @@ from typing import Any
 from mrtgn.dataset.features import EDGE_FEATURE_NAMES, NODE_FEATURE_NAMES
 from mrtgn.dataset.folder import GraphDataset, load_graphs
 from mrtgn.dataset.graphs import ScenarioGraph
-from mrtgn.dataset.normalization import Normalization
+from mrtgn.dataset.normalization import Normalization, NormalizationConfig, fit_normalization
 from mrtgn.dataset.protocols import observation_mask
 from mrtgn.errors import MrtgnError
 from mrtgn.io import spec_hash
@@ -32,21 +32,31 @@ class TrainingData:
 
 
 def dataset_fingerprint(normalization: Normalization) -> dict[str, Any]:
-    """What a trained model depends on in its input: feature names and dims, intent names and
-    the normalisation statistics (hashed). Two graph folders with the same fingerprint feed a
-    model identically."""
-    return {
-        "node_features": list(NODE_FEATURE_NAMES),
-        "edge_features": list(EDGE_FEATURE_NAMES),
-        "node_dim": len(NODE_FEATURE_NAMES),
-        "edge_dim": len(EDGE_FEATURE_NAMES),
+    """What a trained model depends on in its input: feature names and dims (of the feature set
+    the model sees), intent names and the normalisation statistics (hashed). Two graph folders
+    with the same fingerprint feed a model identically."""
+    fs = normalization.feature_set
+    fingerprint = {
+        "node_features": list(fs.node_names),
+        "edge_features": list(fs.edge_names),
+        "node_dim": fs.node_dim,
+        "edge_dim": fs.edge_dim,
         "intent_names": list(INTENT_NAMES),
         "normalization_hash": spec_hash(normalization.to_json()),
     }
+    if not fs.identity:  # computed from the stored features (paper runs keep their fingerprint)
+        fingerprint["input_features"] = fs.name
+        fingerprint["stored_node_features"] = list(NODE_FEATURE_NAMES)
+        fingerprint["stored_edge_features"] = list(EDGE_FEATURE_NAMES)
+    return fingerprint
 
 
-def load_training_data(graph_dir: str | Path, observe: str) -> TrainingData:
-    """Load a graph folder for training; empty splits or foreign feature sets raise MrtgnError."""
+def load_training_data(graph_dir: str | Path, observe: str, features: str = "paper") -> TrainingData:
+    """Load a graph folder for training; empty splits or foreign feature sets raise MrtgnError.
+
+    ``features``: the model's feature set; other than the stored ``paper`` features, its
+    normalisation is fitted here on the training split (deterministic; kept in the run folder).
+    """
     graph_dir = Path(graph_dir)
     if not graph_dir.is_dir():
         raise MrtgnError("graph folder not found", path=graph_dir)
@@ -65,4 +75,7 @@ def load_training_data(graph_dir: str | Path, observe: str) -> TrainingData:
     if observe != "full":
         for sc in train + val:
             observation_mask(sc, observe)  # raises for a source the protocol does not apply to
-    return TrainingData(dataset, train, val, dataset.normalization, dataset_fingerprint(dataset.normalization))
+    normalization = dataset.normalization
+    if normalization.features != features:
+        normalization = fit_normalization(train, NormalizationConfig(clip=normalization.clip), features=features)
+    return TrainingData(dataset, train, val, normalization, dataset_fingerprint(normalization))

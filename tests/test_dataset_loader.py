@@ -127,13 +127,10 @@ def test_unknown_protocol(toy):
         WindowLoader(list(toy), toy.normalization, observe="later")
 
 
-def test_toy_dataset_is_fast_and_complete(tmp_path):
-    import time
-
-    start = time.perf_counter()
+def test_toy_dataset_is_complete(tmp_path):
+    # (its speed is not a test's business: speed lives in bench/)
     ds = write_toy_dataset(tmp_path / "raw", tmp_path / "g", scenarios=8, seed=3)
-    elapsed = time.perf_counter() - start
-    assert len(ds) == 8 and len(ds.split("train")) == 6 and elapsed < 5.0  # ~0.4 s on an idle core
+    assert len(ds) == 8 and len(ds.split("train")) == 6
     intents = {int(i) for sc in ds for i in np.unique(sc.intent[sc.active])}
     assert intents == set(range(5))
     phases = {int(p) for sc in ds for p in np.unique(sc.phase[sc.active])}

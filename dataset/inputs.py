@@ -1,0 +1,195 @@
+"""Model inputs: feature sets computed from the stored features, and label-preserving scene augmentation.
+
+The graph files store the paper's features (:mod:`mrtgn.dataset.features`, raw units). What a
+model sees is a *feature set* of them, chosen by ``ModelConfig.input_features`` and computed on
+the fly by the loader and the streaming Predictor, so one graph folder serves every choice:
+
+``paper``
+    The stored 10 node / 11 edge features unchanged (the paper's definition).
+
+``invariant``
+    Features that do not identify a scenario: nothing depends on where the scene is or which way
+    it faces (invariant under any rotation about the vertical axis and any horizontal
+    translation). In this simulator target positions and approach bearings are random, so
+    absolute x, y, heading and horizontal velocity components carry no intent, only a way to
+    recognise a training scenario. Distances are log-compressed so that the short distances
+    that separate formations (0.4-5 km) stay resolvable next to the 50 km ones.
+
+    Node (6): ``z`` (m), ``vz`` (m/s), ``speed`` (m/s), ``turn_rate`` (rad/s), ``acceleration``
+    (m/s^2), ``climb_angle = atan2(vz, |v_h|)`` (rad).
+
+    Edge i -> j (11), expressed in agent i's horizontal frame (forward ``f_i = (sin th_i,
+    cos th_i)``, right ``r_i = (cos th_i, -sin th_i)``; th = heading clockwise from north)::
+
+        log_distance   log(1 + d / 100 m)
+        fwd, right     slog(dp . f_i), slog(dp . r_i), slog(u) = sign(u) log(1 + |u| / 100 m)
+        dz             slog(dz) with a 10 m unit
+        dv_fwd, dv_right, dvz   (v_j - v_i) in i's frame (m/s)
+        speed_diff     s_j - s_i (m/s)
+        sin_dheading, cos_dheading   of wrap(th_j - th_i) (no jump at +-pi)
+        closing        closing velocity (m/s)
+
+Normalisation (:mod:`mrtgn.dataset.normalization`) is fitted per feature set on the training
+split; the ``invariant`` set uses the wider of the IQR and the 1-99 % range as its scale
+(``FeatureSet.wide_scale``), so level-flight-dominated features such as ``vz`` are not clipped
+on the climbs and dives that matter.
+
+Scene augmentation (:class:`SceneAugmentation`, training only) rotates a whole scenario about the
+vertical axis by a random angle and translates it horizontally, consistently for positions,
+velocities, headings and every edge feature; labels are unchanged. One draw per scenario and
+epoch (memory carries over the scenario's windows, so the scene must not turn between them).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from mrtgn.dataset.features import EDGE_FEATURE_NAMES, NODE_FEATURE_NAMES, wrap_angle
+
+# Column indices of the stored (paper) features.
+_X, _Y, _Z, _VX, _VY, _VZ, _SPEED, _HEADING, _TURN, _ACCEL = range(10)
+_E_D, _E_DX, _E_DY, _E_DZ, _E_DVX, _E_DVY, _E_DVZ, _E_DS, _E_DALT, _E_DH, _E_CLOSE = range(11)
+
+DISTANCE_UNIT_M = 100.0
+"""Unit of the log-compressed horizontal distances: resolution ~1 % of the distance above 100 m."""
+ALTITUDE_UNIT_M = 10.0
+"""Unit of the log-compressed altitude difference."""
+
+
+@dataclass(frozen=True)
+class FeatureSet:
+    """One choice of model inputs, computed from the stored features."""
+
+    name: str
+    node_names: tuple[str, ...]
+    edge_names: tuple[str, ...]
+    nodes: Callable[[np.ndarray], np.ndarray]
+    """(..., N, 10) stored node features -> (..., N, node_dim)."""
+    edges: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    """(..., N, 10) stored node features, (..., N, N, 11) stored edges -> (..., N, N, edge_dim)."""
+    wide_scale: bool
+    """Normalise with max(IQR, 1-99 % range) instead of the IQR (see the module docstring)."""
+    identity: bool = False
+    """The stored features themselves (nothing to compute)."""
+
+    @property
+    def node_dim(self) -> int:
+        return len(self.node_names)
+
+    @property
+    def edge_dim(self) -> int:
+        return len(self.edge_names)
+
+
+def _slog(u: np.ndarray, unit: float) -> np.ndarray:
+    """Signed log compression ``sign(u) log(1 + |u| / unit)``."""
+    return np.sign(u) * np.log1p(np.abs(u) / unit)
+
+
+def invariant_nodes(nodes: np.ndarray) -> np.ndarray:
+    """(..., N, 10) stored -> (..., N, 6) invariant node features (float32; 0 stays 0)."""
+    nodes = nodes.astype(np.float64, copy=False)
+    vh = np.hypot(nodes[..., _VX], nodes[..., _VY])
+    climb = np.arctan2(nodes[..., _VZ], vh)
+    out = np.stack([nodes[..., _Z], nodes[..., _VZ], nodes[..., _SPEED], nodes[..., _TURN],
+                    nodes[..., _ACCEL], climb], axis=-1)
+    return out.astype(np.float32)
+
+
+def invariant_edges(nodes: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """(..., N, 10) stored nodes, (..., N, N, 11) stored edges -> (..., N, N, 11) invariant edges.
+
+    Rows whose stored edge is all zeros (self-edges, inactive ends) stay all zeros.
+    """
+    e = edges.astype(np.float64, copy=False)
+    heading = nodes[..., _HEADING].astype(np.float64)[..., :, None]  # (..., N, 1): agent i
+    sin_h, cos_h = np.sin(heading), np.cos(heading)
+    dx, dy = e[..., _E_DX], e[..., _E_DY]
+    dvx, dvy = e[..., _E_DVX], e[..., _E_DVY]
+    fwd = dx * sin_h + dy * cos_h
+    right = dx * cos_h - dy * sin_h
+    dv_fwd = dvx * sin_h + dvy * cos_h
+    dv_right = dvx * cos_h - dvy * sin_h
+    dh = e[..., _E_DH]
+    exists = np.any(e != 0.0, axis=-1)
+    out = np.stack([
+        np.log1p(e[..., _E_D] / DISTANCE_UNIT_M),
+        _slog(fwd, DISTANCE_UNIT_M), _slog(right, DISTANCE_UNIT_M), _slog(e[..., _E_DZ], ALTITUDE_UNIT_M),
+        dv_fwd, dv_right, e[..., _E_DVZ], e[..., _E_DS],
+        np.sin(dh), np.cos(dh) * exists, e[..., _E_CLOSE],
+    ], axis=-1)
+    return out.astype(np.float32)
+
+
+FEATURE_SETS: dict[str, FeatureSet] = {
+    "paper": FeatureSet("paper", NODE_FEATURE_NAMES, EDGE_FEATURE_NAMES,
+                        nodes=lambda nodes: nodes, edges=lambda nodes, edges: edges,
+                        wide_scale=False, identity=True),
+    "invariant": FeatureSet(
+        "invariant",
+        ("z", "vz", "speed", "turn_rate", "acceleration", "climb_angle"),
+        ("log_distance", "fwd", "right", "dz", "dv_fwd", "dv_right", "dvz", "speed_diff",
+         "sin_dheading", "cos_dheading", "closing_velocity"),
+        nodes=invariant_nodes, edges=invariant_edges, wide_scale=True),
+}
+"""``ModelConfig.input_features`` -> feature set."""
+
+
+def feature_set(name: str) -> FeatureSet:
+    try:
+        return FEATURE_SETS[name]
+    except KeyError:
+        raise KeyError(f"unknown feature set {name!r} (known: {', '.join(FEATURE_SETS)})") from None
+
+
+# --- scene augmentation ------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class SceneAugmentation:
+    """Random rigid motion of a whole scenario (training only; see the module docstring)."""
+
+    rotate: bool = True
+    """Rotate about the vertical axis by an angle uniform in [0, 2 pi)."""
+    translate_m: float = 0.0
+    """Shift x and y each by a uniform draw in [-translate_m, +translate_m] (m)."""
+
+    @property
+    def active(self) -> bool:
+        return self.rotate or self.translate_m > 0.0
+
+    def draw(self, rng: np.random.Generator) -> tuple[float, float, float]:
+        """(angle rad, shift x m, shift y m) for one scenario."""
+        angle = float(rng.uniform(0.0, 2.0 * np.pi)) if self.rotate else 0.0
+        shift = rng.uniform(-self.translate_m, self.translate_m, size=2) if self.translate_m > 0 else np.zeros(2)
+        return angle, float(shift[0]), float(shift[1])
+
+
+def _rotate_xy(u: np.ndarray, v: np.ndarray, angle: float) -> tuple[np.ndarray, np.ndarray]:
+    """Rotate the horizontal vectors (u east, v north) clockwise by ``angle`` (seen from above),
+    so a heading th becomes th + angle."""
+    c, s = np.cos(angle), np.sin(angle)
+    return u * c + v * s, -u * s + v * c
+
+
+def augment_scene(nodes: np.ndarray, edges: np.ndarray, active: np.ndarray, angle: float,
+                  shift_x_m: float, shift_y_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Stored features of a scenario (slice) moved rigidly: ``nodes (..., N, 10)``, ``edges (..., N, N,
+    11)``, ``active (..., N)`` -> new float32 arrays (inactive entries stay 0).
+
+    Rotation by ``angle`` clockwise about the vertical axis, then a horizontal shift. Invariant
+    under it: z, speed, turn rate, acceleration, distance, dz, speed and altitude differences,
+    heading difference, closing velocity.
+    """
+    n = nodes.astype(np.float64)  # a copy: the stored arrays are read-only memory maps
+    x, y = _rotate_xy(n[..., _X], n[..., _Y], angle)
+    n[..., _X], n[..., _Y] = x + shift_x_m, y + shift_y_m
+    n[..., _VX], n[..., _VY] = _rotate_xy(n[..., _VX], n[..., _VY], angle)
+    n[..., _HEADING] = wrap_angle(n[..., _HEADING] + angle)
+    n *= active[..., None]
+    e = edges.astype(np.float64)
+    e[..., _E_DX], e[..., _E_DY] = _rotate_xy(e[..., _E_DX], e[..., _E_DY], angle)
+    e[..., _E_DVX], e[..., _E_DVY] = _rotate_xy(e[..., _E_DVX], e[..., _E_DVY], angle)
+    return n.astype(np.float32), e.astype(np.float32)

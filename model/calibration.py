@@ -1,0 +1,104 @@
+"""Team-decoder calibration: the same-team probability threshold chosen on the validation split.
+
+The team head is trained with a class-balanced BCE, so its probabilities are not calibrated for
+the hard partition: at the default 0.5, one ambiguous pair is enough for connected components to
+chain two teams into one (and the merged team then gets one intent). After training,
+:func:`calibrate_team_decoder` scores the best checkpoint on the *validation* split for every
+threshold of :data:`THRESHOLDS` and every decoder, and keeps per decoder the threshold with the
+highest same-team pair F1 (ties: the higher pairwise accuracy, then the lower threshold).
+
+Pair F1, not pairwise accuracy (TA), is the objective because TA is dominated by the easy
+cross-team pairs: predicting every agent alone already scores ~89 % TA on this data, while its
+pair F1 is 0. The chosen thresholds go to ``RUN_DIR/calibration.json`` with the whole sweep
+(TA, pair precision / recall / F1 and IP per threshold), and :func:`~mrtgn.model.run.load_run`
+applies them: the calibration changes nothing but the decode threshold, never the weights.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterable
+
+import torch
+from torch import Tensor
+
+from mrtgn.dataset.graphs import ScenarioGraph
+from mrtgn.dataset.loader import WindowLoader
+from mrtgn.dataset.normalization import Normalization
+from mrtgn.model.decode import PARTITIONERS, same_team_matrix
+from mrtgn.model.parts import team_pool
+from mrtgn.model.windows import carried_windows
+
+THRESHOLDS: tuple[float, ...] = (0.3, 0.4, 0.5, 0.6, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95)
+"""Candidate same-team probability thresholds."""
+OBJECTIVE = "pair_f1"
+
+
+@dataclass
+class _Counts:
+    """Unordered observed pairs and intents of one (decoder, threshold)."""
+
+    pairs: int = 0
+    agree: int = 0  # same-team decision right (TA numerator)
+    tp: int = 0  # same team in truth and prediction
+    pred_same: int = 0
+    true_same: int = 0
+    ip_correct: int = 0
+    ip_total: int = 0
+
+    def add(self, team_pred: Tensor, team: Tensor, intent_pred: Tensor, intent: Tensor, observed: Tensor) -> None:
+        n = observed.shape[-1]
+        upper = torch.ones(n, n, dtype=torch.bool, device=observed.device).triu(1)
+        pairs = observed[..., :, None] & observed[..., None, :] & upper & (team[..., :, None] >= 0) & (team[..., None, :] >= 0)
+        same_pred = (team_pred[..., :, None] == team_pred[..., None, :]) & pairs
+        same_true = (team[..., :, None] == team[..., None, :]) & pairs
+        self.pairs += int(pairs.sum())
+        self.agree += int(((same_pred == same_true) & pairs).sum())
+        self.tp += int((same_pred & same_true).sum())
+        self.pred_same += int(same_pred.sum())
+        self.true_same += int(same_true.sum())
+        scored = observed & (intent >= 0)
+        self.ip_correct += int(((intent_pred == intent) & scored).sum())
+        self.ip_total += int(scored.sum())
+
+    def row(self, threshold: float) -> dict[str, float | None]:
+        precision = self.tp / self.pred_same if self.pred_same else None
+        recall = self.tp / self.true_same if self.true_same else None
+        f1 = 2 * self.tp / (self.pred_same + self.true_same) if self.pred_same + self.true_same else None
+        return {"threshold": threshold, "ta_accuracy": self.agree / self.pairs if self.pairs else None,
+                "pair_precision": precision, "pair_recall": recall, "pair_f1": f1,
+                "ip_accuracy": self.ip_correct / self.ip_total if self.ip_total else None}
+
+
+def _key(row: dict) -> tuple:
+    return (row[OBJECTIVE] or 0.0, row["ta_accuracy"] or 0.0, -row["threshold"])
+
+
+@torch.no_grad()
+def calibrate_team_decoder(model: torch.nn.Module, scenarios: Iterable[ScenarioGraph], normalization: Normalization, *,
+                           window: int, batch_size: int, observe: str, device: torch.device | str = "cpu",
+                           decoders: tuple[str, ...] = tuple(PARTITIONERS),
+                           thresholds: tuple[float, ...] = THRESHOLDS) -> dict:
+    """Sweep ``thresholds`` for each decoder on ``scenarios``; returns the ``calibration.json`` dict:
+    ``{"objective", "thresholds": {decoder: best}, "sweep": {decoder: [row per threshold]}}``.
+    A model without a team head gets empty tables."""
+    if getattr(model, "team_head", None) is None:
+        return {"objective": OBJECTIVE, "thresholds": {}, "sweep": {}}
+    loader = WindowLoader(list(scenarios), normalization, window=window, batch_size=batch_size,
+                          observe=observe, shuffle=False)
+    was_training = model.training
+    model.eval()
+    counts = {(d, t): _Counts() for d in decoders for t in thresholds}
+    for batch, out in carried_windows(model, loader, device):
+        observed = batch.observed & batch.valid_time[..., None]
+        prob = torch.sigmoid(out.team_logits)
+        for decoder in decoders:
+            for t in thresholds:
+                team_pred = PARTITIONERS[decoder](prob, observed, t)
+                logits = model.intent_head(team_pool(out.embeddings, same_team_matrix(team_pred), observed))
+                intent_pred = torch.where(observed, logits.argmax(-1), torch.full_like(team_pred, -1))
+                counts[(decoder, t)].add(team_pred, batch.team, intent_pred, batch.intent, observed)
+    model.train(was_training)
+    sweep = {d: [counts[(d, t)].row(t) for t in thresholds] for d in decoders}
+    best = {d: max(rows, key=_key)["threshold"] for d, rows in sweep.items()}
+    return {"objective": OBJECTIVE, "split": "val", "observe": observe, "thresholds": best, "sweep": sweep}
