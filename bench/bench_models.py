@@ -21,11 +21,15 @@ from mrtgn.dataset.loader import WindowLoader
 from mrtgn.model.config import ModelConfig
 from mrtgn.model.registry import MODELS, build_model
 
+CONFIG = ModelConfig(input_features="paper")
+"""The graph folder's stored features and normalisation feed the models directly (the models'
+relative cost; the invariant feature set changes only the input width)."""
+
 
 def time_model(name: str, windows: list, batch_size: int) -> float:
     """Seconds per training window of model ``name``."""
     torch.manual_seed(0)
-    model = build_model(name, ModelConfig())
+    model = build_model(name, CONFIG)
     optimizer = torch.optim.Adam(model.parameters(), lr=1e-3)
     state = model.initial_state(batch_size, windows[0].node_features.shape[2], "cpu")
     start = 0.0
@@ -50,11 +54,11 @@ def main() -> None:
     torch.set_num_threads(1)
     data = load_graphs(args.graph_dir)
     train = data.split("train")
-    loader = WindowLoader(train[: args.batch_size], data.normalization, window=ModelConfig().window,
+    loader = WindowLoader(train[: args.batch_size], data.normalization, window=CONFIG.window,
                           batch_size=args.batch_size, shuffle=False, seed=0)
     windows = [w for _, w in zip(range(args.windows), loader)]
     samples = max(len(sc.time) for sc in train)
-    epoch_windows = math.ceil(len(train) / args.batch_size) * math.ceil(samples / ModelConfig().window)
+    epoch_windows = math.ceil(len(train) / args.batch_size) * math.ceil(samples / CONFIG.window)
     seconds = {name: time_model(name, windows, args.batch_size) for name in MODELS}
     print(f"{len(train)} training scenarios, batch {args.batch_size}: {epoch_windows} windows per epoch")
     print(f"{'model':12s} {'ms/window':>10s} {'epoch s':>8s} {'vs tgn':>7s}")

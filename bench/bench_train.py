@@ -53,7 +53,7 @@ def group_windows(batch_size: int, window: int, samples: int, seed: int):
 def epoch_seconds(name: str, batch_size: int, groups: int | None, seed: int = 0) -> tuple[float, int]:
     """Wall seconds of one (possibly partial, extrapolated) training epoch and its step count."""
     torch.manual_seed(seed)
-    config = ModelConfig()
+    config = ModelConfig(input_features="paper")  # the synthetic windows have the paper's widths
     model = build_model(name, config).train()
     optimizer = torch.optim.Adam(model.parameters(), lr=1e-3)
     sizes = [min(batch_size, SCENARIOS - i) for i in range(0, SCENARIOS, batch_size)]
@@ -124,32 +124,36 @@ def predictor_latencies(model, norm, n: int, samples: int, engine: str) -> list[
 
 def bench_predictor(agent_counts: list[int], samples: int) -> None:
     """The dense engine (the default for MR-TGN) against the window engine (padded one-sample
-    windows through ``forward``, the reference) in the same run, and the features' share."""
+    windows through ``forward``, the reference) in the same run, and the features' share, for the
+    default ``invariant`` feature set and the paper's (side by side: the invariant set costs its
+    feature transform every sample). The team decoder is the default (threshold + connected
+    components); a calibrated threshold changes its value only, not its cost."""
     torch.set_num_threads(1)
-    torch.manual_seed(0)
-    model = build_model("mr-tgn", ModelConfig()).eval()
-    norm = Normalization.identity(clip=10.0)
     print(f"Predictor latency per sample, mr-tgn, 1 thread, {samples} samples after 10 warm-up")
-    print(f"{'agents':>6} {'median_ms':>10} {'p90_ms':>7} {'features_ms':>12} {'window_engine_ms':>17} "
-          f"{'dense/window':>13} {'goal_ms':>8}")
+    print(f"{'features':>9} {'agents':>6} {'median_ms':>10} {'p90_ms':>7} {'features_ms':>12} "
+          f"{'window_engine_ms':>17} {'dense/window':>13} {'goal_ms':>8}")
     for n in agent_counts:
-        times = predictor_latencies(model, norm, n, samples, "dense")
-        reference = predictor_latencies(model, norm, n, samples, "window")
-        states = random_flight(n, samples + 10, seed=n)
-        ids = np.arange(n)
-        features = OnlineFeatures()
-        f_times = []
-        for t in range(samples + 10):
-            t0 = time.perf_counter()
-            nodes, edges, _ = features.update(0.1 * t, ids, states[t])
-            norm.apply_nodes(nodes), norm.apply_edges(edges)
-            if t >= 10:
-                f_times.append(time.perf_counter() - t0)
-        goal = LATENCY_GOALS_MS.get(n)
-        median, ref = statistics.median(times), statistics.median(reference)
-        print(f"{n:>6} {1e3 * median:>10.3f} {1e3 * times[int(0.9 * len(times))]:>7.3f} "
-              f"{1e3 * statistics.median(f_times):>12.3f} {1e3 * ref:>17.3f} {median / ref:>13.2f} "
-              f"{'' if goal is None else f'{goal:.0f}':>8}")
+        for features in ("invariant", "paper"):
+            torch.manual_seed(0)
+            model = build_model("mr-tgn", ModelConfig(input_features=features)).eval()
+            norm = Normalization.identity(clip=10.0, features=features)
+            times = predictor_latencies(model, norm, n, samples, "dense")
+            reference = predictor_latencies(model, norm, n, samples, "window")
+            states = random_flight(n, samples + 10, seed=n)
+            ids = np.arange(n)
+            online = OnlineFeatures()
+            f_times = []
+            for t in range(samples + 10):
+                t0 = time.perf_counter()
+                nodes, edges, _ = online.update(0.1 * t, ids, states[t])
+                norm.apply(nodes, edges)
+                if t >= 10:
+                    f_times.append(time.perf_counter() - t0)
+            goal = LATENCY_GOALS_MS.get(n)
+            median, ref = statistics.median(times), statistics.median(reference)
+            print(f"{features:>9} {n:>6} {1e3 * median:>10.3f} {1e3 * times[int(0.9 * len(times))]:>7.3f} "
+                  f"{1e3 * statistics.median(f_times):>12.3f} {1e3 * ref:>17.3f} {median / ref:>13.2f} "
+                  f"{'' if goal is None else f'{goal:.0f}':>8}")
 
 
 def profile_step(batch_size: int) -> None:
@@ -157,7 +161,7 @@ def profile_step(batch_size: int) -> None:
     from torch.profiler import ProfilerActivity, profile
 
     torch.set_num_threads(1)
-    model = build_model("mr-tgn", ModelConfig()).train()
+    model = build_model("mr-tgn", ModelConfig(input_features="paper")).train()
     optimizer = torch.optim.Adam(model.parameters(), lr=1e-3)
     window = synthetic_scenarios(batch_size, AGENTS, 20, seed=0)
 

@@ -86,7 +86,7 @@ class FeatureSet:
 
 def _slog(u: np.ndarray, unit: float) -> np.ndarray:
     """Signed log compression ``sign(u) log(1 + |u| / unit)``."""
-    return np.sign(u) * np.log1p(np.abs(u) / unit)
+    return np.copysign(np.log1p(np.abs(u) * (1.0 / unit)), u)
 
 
 def invariant_nodes(nodes: np.ndarray) -> np.ndarray:
@@ -102,26 +102,31 @@ def invariant_nodes(nodes: np.ndarray) -> np.ndarray:
 def invariant_edges(nodes: np.ndarray, edges: np.ndarray) -> np.ndarray:
     """(..., N, 10) stored nodes, (..., N, N, 11) stored edges -> (..., N, N, 11) invariant edges.
 
-    Rows whose stored edge is all zeros (self-edges, inactive ends) stay all zeros.
+    Entries whose stored distance is 0 (self-edges, inactive ends) are all zeros. Computed in
+    float32 (the stored precision) with one product for the four frame projections: the streaming
+    Predictor calls this every sample.
     """
-    e = edges.astype(np.float64, copy=False)
-    heading = nodes[..., _HEADING].astype(np.float64)[..., :, None]  # (..., N, 1): agent i
+    e = np.asarray(edges, dtype=np.float32)
+    heading = np.asarray(nodes[..., _HEADING], dtype=np.float32)[..., :, None, None]  # (..., N, 1, 1): agent i
     sin_h, cos_h = np.sin(heading), np.cos(heading)
-    dx, dy = e[..., _E_DX], e[..., _E_DY]
-    dvx, dvy = e[..., _E_DVX], e[..., _E_DVY]
-    fwd = dx * sin_h + dy * cos_h
-    right = dx * cos_h - dy * sin_h
-    dv_fwd = dvx * sin_h + dvy * cos_h
-    dv_right = dvx * cos_h - dvy * sin_h
+    xy = e[..., [_E_DX, _E_DY, _E_DVX, _E_DVY]].reshape(*e.shape[:-1], 2, 2)  # (..., N, N, 2 [dp, dv], 2 [x, y])
+    fwd = xy[..., 0] * sin_h + xy[..., 1] * cos_h  # (..., N, N, 2): dp . f_i, dv . f_i
+    right = xy[..., 0] * cos_h - xy[..., 1] * sin_h  # dp . r_i, dv . r_i
+    dist = e[..., _E_D]
+    out = np.empty(e.shape[:-1] + (11,), dtype=np.float32)
+    out[..., 0] = np.log1p(dist / DISTANCE_UNIT_M)
+    out[..., 1] = _slog(fwd[..., 0], DISTANCE_UNIT_M)
+    out[..., 2] = _slog(right[..., 0], DISTANCE_UNIT_M)
+    out[..., 3] = _slog(e[..., _E_DZ], ALTITUDE_UNIT_M)
+    out[..., 4] = fwd[..., 1]
+    out[..., 5] = right[..., 1]
+    out[..., 6] = e[..., _E_DVZ]
+    out[..., 7] = e[..., _E_DS]
     dh = e[..., _E_DH]
-    exists = np.any(e != 0.0, axis=-1)
-    out = np.stack([
-        np.log1p(e[..., _E_D] / DISTANCE_UNIT_M),
-        _slog(fwd, DISTANCE_UNIT_M), _slog(right, DISTANCE_UNIT_M), _slog(e[..., _E_DZ], ALTITUDE_UNIT_M),
-        dv_fwd, dv_right, e[..., _E_DVZ], e[..., _E_DS],
-        np.sin(dh), np.cos(dh) * exists, e[..., _E_CLOSE],
-    ], axis=-1)
-    return out.astype(np.float32)
+    out[..., 8] = np.sin(dh)
+    out[..., 9] = np.cos(dh) * (dist > 0.0)
+    out[..., 10] = e[..., _E_CLOSE]
+    return out
 
 
 FEATURE_SETS: dict[str, FeatureSet] = {

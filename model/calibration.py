@@ -29,8 +29,10 @@ from mrtgn.model.decode import PARTITIONERS, same_team_matrix
 from mrtgn.model.parts import team_pool
 from mrtgn.model.windows import carried_windows
 
-THRESHOLDS: tuple[float, ...] = (0.3, 0.4, 0.5, 0.6, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95)
-"""Candidate same-team probability thresholds."""
+THRESHOLDS: tuple[float, ...] = tuple(round(0.3 + 0.05 * k, 2) for k in range(14))
+"""Candidate same-team probability thresholds, 0.30 to 0.95 by 0.05 (with the ``distance`` team
+score the probability of a pair never exceeds sigmoid(beta), often ~0.8: the useful thresholds
+sit just below it, so the grid must be fine there)."""
 OBJECTIVE = "pair_f1"
 
 

@@ -76,12 +76,14 @@ class ModelConfig:
     partition at decode (team_pred = -1) ("w/o team head")."""
 
     # --- design switches -----------------------------------------------------------------------
-    input_features: InputFeaturesKind = "paper"
+    input_features: InputFeaturesKind = "invariant"
     """What the model sees (``mrtgn.dataset.inputs``): ``paper`` = the stored node (10) and edge
-    (11) features as the paper defines them; ``invariant`` = features that do not identify a
-    scenario (no absolute x, y, heading or horizontal velocity; edges in the observing agent's
-    frame, log-compressed distances, sin/cos heading differences; 6 node / 11 edge features),
-    normalised with statistics fitted on the run's training split."""
+    (11) features as the paper defines them; ``invariant`` (default) = features that do not
+    identify a scenario (no absolute x, y, heading or horizontal velocity; edges in the
+    observing agent's frame, log-compressed distances, sin/cos heading differences; 6 node / 11
+    edge features), normalised with statistics fitted on the run's training split. Measured on
+    the validation split (docs/results/levers): best-epoch IP 87.2 +- 2.4 % against 83.2 +- 4.1 %
+    with the paper's features (MR-TGN, 6 epochs, 3 seeds)."""
     edge_encoder: EdgeEncoderKind = "linear"
     """f_e: ``linear`` (g = W_e e + b, folded into W_K and W_V so no (B, N, N, d) tensor is
     built: the fast default) or ``mlp`` (two ReLU layers, materialised)."""

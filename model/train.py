@@ -15,6 +15,7 @@ continues a killed run to the same weights as an uninterrupted one.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time
@@ -201,6 +202,17 @@ def set_learning_rate(optimizer: torch.optim.Optimizer, train_config: TrainConfi
         group["lr"] = learning_rate(train_config, epoch)
 
 
+def with_input_noise(batch, std: float):
+    """``batch`` with N(0, std^2) added to the normalised features of observed agents and edges
+    (torch's global generator: seeded by the run, saved in checkpoints)."""
+    obs = batch.observed
+    pair = obs[..., :, None] & obs[..., None, :]
+    pair &= ~torch.eye(obs.shape[-1], dtype=torch.bool)
+    nodes = batch.node_features + std * torch.randn_like(batch.node_features) * obs[..., None]
+    edges = batch.edge_features + std * torch.randn_like(batch.edge_features) * pair[..., None]
+    return dataclasses.replace(batch, node_features=nodes, edge_features=edges)
+
+
 BAR_LOSSES = (("loss", "loss"), ("intent", "loss/intent"), ("team", "loss/team"))
 """Running epoch-mean losses shown on the progress bar: (label, name in the loss parts)."""
 
@@ -222,7 +234,9 @@ def _train_epoch(model, optimizer, loader: WindowLoader, train_config: TrainConf
     model.train()
     sums: dict[str, float] = {}
     steps = 0
-    for batch, out in carried_windows(model, loader, train_config.device):
+    batches = loader if train_config.input_noise == 0.0 else (
+        with_input_noise(b, train_config.input_noise) for b in loader)
+    for batch, out in carried_windows(model, batches, train_config.device):
         loss, parts = model.loss(out, batch)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()

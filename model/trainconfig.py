@@ -31,9 +31,11 @@ class TrainConfig:
     """Passes over the training split (paper: 100)."""
     lr: float = 0.001
     """Adam learning rate (paper: 0.001)."""
-    lr_schedule: str = "constant"
-    """``constant`` (paper) or ``cosine``: the rate decays from ``lr`` to 0 along a half cosine
-    over the ``epochs`` asked for (stepped once per epoch)."""
+    lr_schedule: str = "cosine"
+    """``cosine`` (default) or ``constant`` (the paper's): with ``cosine`` the rate decays from
+    ``lr`` to 0 along a half cosine over the ``epochs`` asked for (set once per epoch), which
+    steadies the last epochs (docs/results/levers). Resuming with more ``epochs`` than the run
+    was started with stretches the remaining schedule."""
     weight_decay: float = 0.0
     """Decoupled weight decay (AdamW; 0 = plain Adam, the paper's optimiser)."""
     tbptt_window: int = 0
@@ -45,6 +47,10 @@ class TrainConfig:
     (:class:`mrtgn.dataset.inputs.SceneAugmentation`; labels unchanged)."""
     augment_translate_m: float = 0.0
     """Shift each training scenario horizontally by up to this much in x and y (m), once per epoch."""
+    input_noise: float = 0.0
+    """Standard deviation of Gaussian noise added to the normalised node and edge features of
+    the observed agents while training (0 = none): the exact feature values of a training
+    scenario stop being a way to recognise it."""
     calibrate_team_decoder: bool = True
     """After training, choose each team decoder's same-team threshold on the validation split
     (best pair F1; :mod:`mrtgn.model.calibration`) and keep it in ``calibration.json``, which
@@ -83,6 +89,8 @@ class TrainConfig:
                              field="lr_schedule")
         if not self.weight_decay >= 0.0:
             raise MrtgnError(f"must be >= 0, got {self.weight_decay!r}", field="weight_decay")
+        if not self.input_noise >= 0.0:
+            raise MrtgnError(f"must be >= 0, got {self.input_noise!r}", field="input_noise")
         if not self.augment_translate_m >= 0.0:
             raise MrtgnError(f"must be >= 0, got {self.augment_translate_m!r}", field="augment_translate_m")
         if isinstance(self.tbptt_window, bool) or not isinstance(self.tbptt_window, int) or self.tbptt_window < 0:

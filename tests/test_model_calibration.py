@@ -123,7 +123,7 @@ def test_runs_written_before_the_new_fields_load_as_they_were(run_dir, tmp_path)
     (old / "calibration.json").unlink()
     # strip the fields that did not exist yet from config.toml and both checkpoints
     new_model = {"input_features"}
-    new_train = {"lr_schedule", "weight_decay", "tbptt_window", "augment_rotate", "augment_translate_m",
+    new_train = {"lr_schedule", "weight_decay", "tbptt_window", "augment_rotate", "augment_translate_m", "input_noise",
                  "calibrate_team_decoder"}
     text = "\n".join(line for line in (old / "config.toml").read_text().splitlines()
                      if line.split("=")[0].strip() not in new_model | new_train)

@@ -11,7 +11,8 @@ from mrtgn.model import MODELS, ModelConfig, build_model
 from mrtgn.model.synthetic import synthetic_scenarios
 
 SMALL = ModelConfig(embed_dim=8, memory_dim=8, message_dim=8, edge_embed_dim=8, num_heads=2, num_prototypes=4,
-                    window=4, behaviour_window=3, team_dim=4, dropout=0.3)
+                    window=4, behaviour_window=3, team_dim=4, dropout=0.3,
+                    input_features="paper")  # the synthetic windows have the paper's 10 / 11 feature widths
 
 VARIANTS = [(name, {}) for name in MODELS] + [
     ("mr-tgn", {"use_node_memory": False}),

@@ -6,6 +6,7 @@ import torch
 
 from mrtgn.dataset.loader import WindowLoader, stream
 from mrtgn.dataset.synthetic import write_toy_dataset
+from mrtgn.dataset.normalization import fit_normalization
 from mrtgn.model import MODELS, ModelConfig, build_model
 
 SMALL = ModelConfig(embed_dim=8, memory_dim=8, message_dim=8, edge_embed_dim=8, num_heads=2, num_prototypes=4,
@@ -26,7 +27,8 @@ def test_batched_windows_equal_streaming(dataset, name, observe):
     scenarios = list(dataset)
     torch.manual_seed(0)
     model = build_model(name, SMALL).eval()
-    loader = WindowLoader(scenarios, dataset.normalization, window=7, batch_size=len(scenarios),
+    norm = fit_normalization(dataset.split("train"), features=SMALL.input_features)  # the default feature set
+    loader = WindowLoader(scenarios, norm, window=7, batch_size=len(scenarios),
                           observe=observe, shuffle=False)
     batched, state = [], None
     with torch.no_grad():
@@ -37,7 +39,7 @@ def test_batched_windows_equal_streaming(dataset, name, observe):
             batched.append((batch, out))
         for k, sc in enumerate(scenarios):
             st = model.initial_state(1, sc.num_agents)
-            for t, sample in enumerate(stream(sc, dataset.normalization, observe)):
+            for t, sample in enumerate(stream(sc, norm, observe)):
                 out, st = model(sample, st)
                 batch, bout = batched[t // 7]
                 obs = sample.observed[0, 0]

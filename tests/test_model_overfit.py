@@ -7,7 +7,8 @@ from mrtgn.model import ModelConfig, build_model
 from mrtgn.model.synthetic import synthetic_scenarios
 
 TINY = ModelConfig(embed_dim=16, memory_dim=16, message_dim=16, edge_embed_dim=16, num_heads=2, num_prototypes=4,
-                   window=4, behaviour_window=4, team_dim=8, dropout=0.0)
+                   window=4, behaviour_window=4, team_dim=8, dropout=0.0,
+                   input_features="paper")  # synthetic windows: the paper's 10 / 11 feature widths
 
 VARIANTS = [("mr-tgn", {}), ("tgn", {}), ("gat", {}), ("attn-lstm", {}), ("gnn-bilstm", {}), ("stgcn", {}),
             ("dysat", {}), ("mr-tgn", {"use_node_memory": False}), ("mr-tgn", {"use_attention": False}),

@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from mrtgn.dataset.build import graph_from_dense
+from mrtgn.dataset.normalization import fit_normalization
 from mrtgn.dataset.raw import read_mrtgn_parquet
 from mrtgn.dataset.synthetic import write_raw_parquet, write_toy_dataset
 from mrtgn.errors import MrtgnError
@@ -88,13 +89,20 @@ def t_seed(scenario) -> int:
     return len(scenario.agent_ids)
 
 
+def _norm(dataset, model):
+    """The normalisation of the model's feature set (the graph folder's for ``paper``)."""
+    if model.config.input_features == dataset.normalization.features:
+        return dataset.normalization
+    return fit_normalization(dataset.split("train"), features=model.config.input_features)
+
+
 @pytest.mark.parametrize("name", sorted(MODELS))
 def test_stream_equals_batch_for_every_model(toy, name):
     _, dataset, scenario, edited = toy
     torch.manual_seed(0)
     model = build_model(name, SMALL).eval()
     run = Run(root=None, model_name=name, model=model, config=RunConfig(model.config, TrainConfig()),
-              normalization=dataset.normalization, info={}, epoch=0)
+              normalization=_norm(dataset, model), info={}, epoch=0)
     compared = _assert_stream_equals_batch(run, scenario, edited)
     assert compared == int(scenario.active.sum())
 
@@ -108,6 +116,7 @@ DENSE_VARIANTS = {
     "dot-roles": {"role_similarity": "dot"}, "both-descriptor": {"behaviour_descriptor": "both"},
     "abs-descriptor": {"behaviour_descriptor": "mean-abs-diff"}, "long-behaviour": {"behaviour_window": 8},
     "bilinear-team": {"team_score": "bilinear"}, "average-linkage": {"team_decoder": "average-linkage"},
+    "paper-features": {"input_features": "paper"},
 }
 
 
@@ -118,7 +127,7 @@ def test_dense_and_window_engines_equal_batch(toy, variant):
     _, dataset, scenario, edited = toy
     torch.manual_seed(0)
     model = build_model("mr-tgn", SMALL.replace(**DENSE_VARIANTS[variant])).eval()
-    run = Run(None, "mr-tgn", model, RunConfig(model.config, TrainConfig()), dataset.normalization, {}, 0)
+    run = Run(None, "mr-tgn", model, RunConfig(model.config, TrainConfig()), _norm(dataset, model), {}, 0)
     assert run.predictor().engine_name == "dense"
     for engine in ("dense", "window"):
         assert _assert_stream_equals_batch(run, scenario, edited, engine) == int(scenario.active.sum())
@@ -127,7 +136,7 @@ def test_dense_and_window_engines_equal_batch(toy, variant):
 def test_engine_choice_is_checked(toy):
     _, dataset, _, _ = toy
     gat = build_model("gat", SMALL)
-    run = Run(None, "gat", gat, RunConfig(gat.config, TrainConfig()), dataset.normalization, {}, 0)
+    run = Run(None, "gat", gat, RunConfig(gat.config, TrainConfig()), _norm(dataset, gat), {}, 0)
     assert run.predictor().engine_name == "window"  # no streaming plan: padded windows
     with pytest.raises(MrtgnError, match="engine: unknown engine 'dense' for model 'gat'"):
         run.predictor(engine="dense")
@@ -165,7 +174,7 @@ def test_batch_prediction_does_not_depend_on_the_window_length(toy):
     short = build_model("mr-tgn", SMALL).eval()
     whole = build_model("mr-tgn", SMALL.replace(window=scenario.num_samples)).eval()
     whole.load_state_dict(short.state_dict())
-    preds = [Run(None, "mr-tgn", m, RunConfig(m.config, TrainConfig()), dataset.normalization, {}, 0)
+    preds = [Run(None, "mr-tgn", m, RunConfig(m.config, TrainConfig()), _norm(dataset, m), {}, 0)
              .predict_scenario(scenario) for m in (short, whole)]
     assert scenario.num_samples > SMALL.window
     np.testing.assert_allclose(preds[0].intent_prob, preds[1].intent_prob, rtol=0, atol=1e-6)
@@ -179,7 +188,7 @@ def test_released_slots_change_nothing_for_the_agents_present(toy):
     _, dataset, scenario, edited = toy
     torch.manual_seed(0)
     model = build_model("mr-tgn", SMALL).eval()
-    run = Run(None, "mr-tgn", model, RunConfig(model.config, TrainConfig()), dataset.normalization, {}, 0)
+    run = Run(None, "mr-tgn", model, RunConfig(model.config, TrainConfig()), _norm(dataset, model), {}, 0)
     batch = run.predict_scenario(scenario)
     col = {int(a): k for k, a in enumerate(scenario.agent_ids)}
     bounded, unbounded = run.predictor(max_absence_samples=2), run.predictor()
@@ -197,7 +206,7 @@ def test_released_slots_change_nothing_for_the_agents_present(toy):
 def test_predictor_rejects_bad_samples(toy):
     _, dataset, _, _ = toy
     model = build_model("tgn", SMALL)
-    run = Run(None, "tgn", model, RunConfig(model.config, TrainConfig()), dataset.normalization, {}, 0)
+    run = Run(None, "tgn", model, RunConfig(model.config, TrainConfig()), _norm(dataset, model), {}, 0)
     predictor = run.predictor()
     states = np.zeros((2, 6))
     with pytest.raises(MrtgnError, match="states"):

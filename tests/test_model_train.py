@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 
+from mrtgn.dataset.normalization import fit_normalization
 from mrtgn.dataset.synthetic import write_toy_dataset
 from mrtgn.errors import MrtgnError
 from mrtgn.model.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
@@ -88,7 +89,9 @@ def test_run_folder_contents(three_epochs):
     assert load_checkpoint(paths.last).epoch == 3
     log = paths.log.read_text().splitlines()
     assert log[0].startswith("train mr-tgn on ") and "3 train / 1 val scenarios, 4 steps per epoch" in log[0]
-    assert [line.split()[:2] for line in log[1:]] == [["epoch", "1"], ["epoch", "2"], ["epoch", "3"]]
+    assert [line.split()[:2] for line in log[1:4]] == [["epoch", "1"], ["epoch", "2"], ["epoch", "3"]]
+    assert log[4].startswith("team decoder calibrated on val") and len(log) == 5
+    assert paths.calibration.is_file()
     # config.toml is the resolved config and parses back to the same dataclasses
     cfg = load_run_config(paths.config)
     assert cfg.model == SMALL and cfg.train == FAST
@@ -123,9 +126,13 @@ def test_resume_of_a_run_killed_in_its_first_epoch_starts_over(graphs, three_epo
 
 
 def test_fixed_seed_is_deterministic_and_seed_matters(graphs, three_epochs, tmp_path):
-    """Same seed, separate run: identical weights and metrics; another seed: different."""
-    out_a, _ = three_epochs
-    two = FAST.replace(epochs=2)
+    """Same seed, separate run: identical weights and metrics; another seed: different.
+    (Constant rate: a cosine schedule depends on the epochs asked for, so a 2-epoch run is not
+    the first two epochs of a 3-epoch one.)"""
+    out_a = tmp_path / "a"
+    const = FAST.replace(lr_schedule="constant")
+    train(graphs, out_a, model_name="mr-tgn", model_config=SMALL, train_config=const)
+    two = const.replace(epochs=2)
     train(graphs, tmp_path / "c", model_name="mr-tgn", model_config=SMALL, train_config=two)
     train(graphs, tmp_path / "e", model_name="mr-tgn", model_config=SMALL, train_config=two.replace(seed=1))
     rows_a = _without_time(read_metrics_csv(RunPaths(out_a).metrics))
@@ -136,7 +143,7 @@ def test_fixed_seed_is_deterministic_and_seed_matters(graphs, three_epochs, tmp_
     c, e = (_weights(RunPaths(tmp_path / x).last) for x in "ce")
     assert not _same_weights(c, e)
     # the 2-epoch run is the 3-epoch run's state after epoch 2: resume it to 3 -> run a's weights
-    train(graphs, tmp_path / "c", model_name="mr-tgn", model_config=SMALL, train_config=FAST, resume=True)
+    train(graphs, tmp_path / "c", model_name="mr-tgn", model_config=SMALL, train_config=const, resume=True)
     assert _same_weights(_weights(RunPaths(tmp_path / "c").last), _weights(RunPaths(out_a).last))
 
 
@@ -214,12 +221,13 @@ def test_state_resets_between_groups_and_carries_within(graphs):
     from mrtgn.model.windows import carried_windows
 
     dataset = load_graphs(graphs)
+    norm = fit_normalization(dataset.split("train"), features=SMALL.input_features)
     a, b = dataset[0], dataset[1]
     torch.manual_seed(0)
     model = build_model("mr-tgn", SMALL).eval()
 
     def intent_logits(scenarios, window):
-        loader = WindowLoader(scenarios, dataset.normalization, window=window, batch_size=1, shuffle=False)
+        loader = WindowLoader(scenarios, norm, window=window, batch_size=1, shuffle=False)
         with torch.no_grad():
             return [(batch.scenario_ids[0], out.intent_logits) for batch, out in carried_windows(model, loader)]
 
