@@ -22,6 +22,23 @@ aircraft are their own one-agent teams). The overall figure includes NM agents. 
 belongs to phase p when *both* agents are in phase p (``ta_accuracy``; teams share a phase, so
 these are the within-phase pairs) and, as a looser variant, when *either* agent is in phase p
 (``ta_accuracy_any``, which adds the cross-phase pairs to both phases).
+
+Honest companions of the headline figures (TA has a high floor: cross-team pairs dominate, so
+"every agent alone" already scores ~89 % on the default test split; NM aircraft are ~35 % of the
+agent-samples and trivially their own teams):
+
+- same-team pair precision / recall / F1 beside TA, pooled like TA (counts summed, ratio at the
+  end), overall and per phase; ARI of each sample's partition (mean over eligible samples);
+- mission-only IP (:func:`mission_only`): IP over agent-samples whose true intent is not NM. The
+  phase-wise IP of phases 1-3 is mission-only by construction (NM aircraft have phase 0);
+- :func:`reference_scores`: the scores of two label-only predictors, "every agent alone" (the TA
+  floor) and "always the majority intent" (the IP floor), on the same agent-samples.
+
+scikit-learn computes what it has a function for: the intent confusion matrix
+(``confusion_matrix(labels=...)``) and the per-class / macro F1 (``f1_score``). Pair counting and
+the ARI stay vectorised over all samples of a scenario at once (sklearn's ``pair_confusion_matrix``
+and ``adjusted_rand_score`` take one partition per call, 1-5 ms each, and an evaluation has
+thousands of samples); the tests check both against sklearn sample by sample.
 """
 
 from __future__ import annotations
@@ -29,12 +46,19 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable, Iterable, Sequence
 
-import numpy as np
+import dataclasses
 
-from mrtgn.labels import INTENT_NAMES, PHASE_NONE, PHASES
+import numpy as np
+from sklearn.metrics import confusion_matrix as sk_confusion_matrix
+from sklearn.metrics import f1_score
+
+from mrtgn.labels import INTENT_INDEX, INTENT_NAMES, MISSION_INTENTS, PHASE_NONE, PHASES
 
 PHASE_KEYS: dict[str, int] = {**{str(p): p for p in PHASES}, "NM": PHASE_NONE}
 """Phase-wise report keys -> phase label in the graph files."""
+
+NM_INDEX = INTENT_INDEX["NM"]
+MISSION_INDICES: tuple[int, ...] = tuple(INTENT_INDEX[name] for name in MISSION_INTENTS)
 
 
 @dataclass(frozen=True)
@@ -126,12 +150,14 @@ def pair_counts(
 
 
 def adjusted_rand_from_pairs(c: PairCounts) -> np.ndarray:
-    """Adjusted Rand index per sample from pair counts, equal to sklearn's ``adjusted_rand_score``.
+    """Adjusted Rand index per sample from pair counts: sklearn's ``adjusted_rand_score``,
+    vectorised over samples (the tests check equality on hand-made and random partitions).
 
-    ARI = 2 (tp tn - fn fp) / ((tp + fn)(fn + tn) + (tp + fp)(fp + tn)), and 1.0 when the two
-    partitions agree on every pair (fn = fp = 0; sklearn's convention, which also makes "all
-    singletons predicted as all singletons" score 1). sklearn counts ordered pairs, which
-    doubles every count and leaves the ratio unchanged.
+    sklearn computes the ARI from the pair confusion matrix (``pair_confusion_matrix``, ordered
+    pairs: every count doubled, ratio unchanged) as 2 (tp tn - fn fp) / ((tp + fn)(fn + tn) +
+    (tp + fp)(fp + tn)), and returns 1.0 when the two partitions agree on every pair (fn = fp = 0,
+    which also covers "all singletons predicted as all singletons" and one team on both sides).
+    This is that formula on :func:`pair_counts`, for every sample of a scenario at once.
     """
     tp, fp, fn, tn = (x.astype(np.float64) for x in (c.tp, c.fp, c.fn, c.tn))
     den = (tp + fn) * (fn + tn) + (tp + fp) * (fp + tn)
@@ -195,7 +221,9 @@ def team_assignment(results: Iterable[ScenarioResult]) -> dict | None:
       unordered pairs of scored agents of all eligible samples, pairs pooled across samples and
       scenarios (not averaged per sample).
     - ``precision``, ``recall``, ``f1`` of the "same team" relation over the same pooled pairs
-      (None when undefined, e.g. precision when no pair is predicted together).
+      (None when undefined, e.g. precision when no pair is predicted together): equal to
+      sklearn's ``precision_score`` / ``recall_score`` / ``f1_score`` on the binary "same team"
+      labels of every pair, truth against prediction. ``same_team_pairs`` = tp + fn.
     - ``exact_match``: fraction of eligible samples whose predicted partition equals the true one
       up to relabelling (fp = fn = 0).
     - ``ari``: mean over eligible samples of the adjusted Rand index of that sample's partition.
@@ -244,82 +272,113 @@ def team_assignment_by_phase(results: Sequence[ScenarioResult]) -> dict[str, dic
 
 
 def confusion_matrix(true: np.ndarray, pred: np.ndarray, n_classes: int = len(INTENT_NAMES)) -> np.ndarray:
-    """(n, n) counts, rows = true class, columns = predicted class (classes 0..n-1).
+    """(n, n) counts, rows = true class, columns = predicted class (classes 0..n-1): sklearn's
+    ``confusion_matrix(labels=range(n))``.
 
-    Predictions outside 0..n-1 (an agent left undecided, -1) count in no column, so they lower
-    accuracy (they are never correct) but not the matrix of decided predictions; true labels
-    must be valid.
+    Predictions outside 0..n-1 (an agent left undecided, -1) count in no column (sklearn drops a
+    sample whose label is not in ``labels``), so they lower accuracy (they are never correct)
+    but do not enter the matrix of decided predictions; true labels must be valid.
     """
     true = np.asarray(true, dtype=np.int64).ravel()
     pred = np.asarray(pred, dtype=np.int64).ravel()
-    ok = (pred >= 0) & (pred < n_classes)
-    return np.bincount(true[ok] * n_classes + pred[ok], minlength=n_classes * n_classes).reshape(
-        n_classes, n_classes
-    )
+    if true.size == 0:
+        return np.zeros((n_classes, n_classes), dtype=np.int64)
+    return sk_confusion_matrix(true, pred, labels=np.arange(n_classes)).astype(np.int64)
 
 
-def f1_per_class(confusion: np.ndarray) -> list[float | None]:
-    """F1 of each class from a confusion matrix: 2 tp / (2 tp + fp + fn); None for a class that
-    is neither present nor predicted (undefined)."""
-    tp = np.diag(confusion)
-    fp = confusion.sum(axis=0) - tp
-    fn = confusion.sum(axis=1) - tp
-    return [ratio(2 * a, 2 * a + b + c) for a, b, c in zip(tp, fp, fn)]
+def f1_per_class(true: np.ndarray, pred: np.ndarray, n_classes: int = len(INTENT_NAMES)) -> list[float | None]:
+    """F1 of each class 0..n-1, sklearn's ``f1_score(labels=range(n), average=None)``
+    (= 2 tp / (2 tp + fp + fn); an undecided prediction, -1, is a false negative of its true
+    class); None for a class that is neither present nor predicted (undefined)."""
+    true = np.asarray(true, dtype=np.int64).ravel()
+    pred = np.asarray(pred, dtype=np.int64).ravel()
+    if true.size == 0:
+        return [None] * n_classes
+    f1 = f1_score(true, pred, labels=np.arange(n_classes), average=None, zero_division=np.nan)
+    return [None if np.isnan(v) else float(v) for v in f1]
 
 
-def macro_f1(confusion: np.ndarray) -> float | None:
-    """Unweighted mean of the per-class F1 over the classes that occur (as truth or prediction).
+def macro_f1(per_class: Sequence[float | None], classes: Sequence[int] | None = None) -> float | None:
+    """Unweighted mean of the per-class F1 over the classes that occur (as truth or decided
+    prediction), optionally only among ``classes``.
 
-    Equal to ``sklearn.metrics.f1_score(average="macro")`` without a ``labels`` argument: a class
-    absent from both truth and predictions (e.g. no Recon mission in a small test split) is left
-    out rather than counted as F1 = 0.
+    Equal to ``sklearn.metrics.f1_score(average="macro", labels=<the classes that occur>)``:
+    a class absent from both truth and predictions (e.g. no Recon mission in a small test split)
+    is left out rather than counted as F1 = 0.
     """
-    f1 = [f for f in f1_per_class(confusion) if f is not None]
+    keep = range(len(per_class)) if classes is None else classes
+    f1 = [per_class[c] for c in keep if per_class[c] is not None]
     return float(np.mean(f1)) if f1 else None
 
 
 @dataclass
 class IntentScores:
-    """Pooled IP counts: confusion of decided predictions plus the number scored."""
+    """Pooled IP: every scored agent-sample's true and predicted intent, scored at the end."""
 
-    confusion: np.ndarray
-    scored: int = 0
-    correct: int = 0
+    true: list[np.ndarray] = dataclasses.field(default_factory=list)
+    pred: list[np.ndarray] = dataclasses.field(default_factory=list)
 
     @classmethod
     def empty(cls) -> "IntentScores":
-        return cls(confusion=np.zeros((len(INTENT_NAMES), len(INTENT_NAMES)), dtype=np.int64))
+        return cls()
 
     def add(self, true: np.ndarray, pred: np.ndarray) -> None:
-        self.confusion += confusion_matrix(true, pred)
-        self.scored += int(true.size)
-        self.correct += int((true == pred).sum())
+        self.true.append(np.asarray(true, dtype=np.int64).ravel())
+        self.pred.append(np.asarray(pred, dtype=np.int64).ravel())
 
-    def to_dict(self) -> dict:
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        empty = np.zeros(0, dtype=np.int64)
+        return (np.concatenate(self.true) if self.true else empty, np.concatenate(self.pred) if self.pred else empty)
+
+    @property
+    def scored(self) -> int:
+        return int(sum(t.size for t in self.true))
+
+    @property
+    def correct(self) -> int:
+        return int(sum((t == p).sum() for t, p in zip(self.true, self.pred)))
+
+    def to_dict(self, classes: Sequence[int] | None = None) -> dict:
+        """``classes``: the classes ``macro_f1`` averages over (default every class)."""
+        true, pred = self.arrays()
+        per_class = f1_per_class(true, pred)
         return {
             "accuracy": ratio(self.correct, self.scored),
-            "macro_f1": macro_f1(self.confusion),
-            "f1": dict(zip(INTENT_NAMES, f1_per_class(self.confusion))),
+            "macro_f1": macro_f1(per_class, classes),
+            "f1": dict(zip(INTENT_NAMES, per_class)),
             "scored": self.scored,
-            "confusion": self.confusion.tolist(),
+            "confusion": confusion_matrix(true, pred).tolist(),
         }
 
 
 def intent_prediction(
-    results: Iterable[ScenarioResult], select: Callable[[ScenarioResult], np.ndarray] | None = None
+    results: Iterable[ScenarioResult], select: Callable[[ScenarioResult], np.ndarray] | None = None,
+    classes: Sequence[int] | None = None,
 ) -> dict:
     """Pooled IP scores over every scored agent-sample: the predicted intent (that of the agent's
     predicted team) against the agent's true intent.
 
-    ``accuracy`` (headline) = correct / scored; ``macro_f1`` see :func:`macro_f1`; ``confusion``
-    5 x 5, rows true, columns predicted, in the order of ``labels.INTENT_NAMES``. ``select``
-    optionally narrows the (T, N) mask (phase-wise scores).
+    ``accuracy`` (headline) = correct / scored; ``macro_f1`` see :func:`macro_f1` (over
+    ``classes``, default all); ``f1`` per class; ``confusion`` 5 x 5, rows true, columns
+    predicted, in the order of ``labels.INTENT_NAMES``. ``select`` optionally narrows the (T, N)
+    mask (phase-wise and mission-only scores).
     """
     scores = IntentScores.empty()
     for r in results:
         mask = r.ip_mask if select is None else r.ip_mask & select(r)
         scores.add(r.intent[mask], r.intent_pred[mask])
-    return scores.to_dict()
+    return scores.to_dict(classes)
+
+
+def is_mission(r: ScenarioResult) -> np.ndarray:
+    """(T, N): agents whose true intent is a mission (not NM)."""
+    return (r.intent >= 0) & (r.intent != NM_INDEX)
+
+
+def mission_only(results: Sequence[ScenarioResult]) -> dict:
+    """:func:`intent_prediction` over agent-samples whose true intent is not NM (a mission
+    agent predicted NM counts as wrong); ``macro_f1`` averages the four mission intents only."""
+    return intent_prediction(results, select=is_mission, classes=MISSION_INDICES)
 
 
 def intent_prediction_by_phase(results: Sequence[ScenarioResult]) -> dict[str, dict]:
@@ -332,7 +391,11 @@ def intent_prediction_by_phase(results: Sequence[ScenarioResult]) -> dict[str, d
 
 def by_phase(results: Sequence[ScenarioResult]) -> dict[str, dict]:
     """The phase table: per phase key ``ta_accuracy`` (both-in-phase pairs; None without a team
-    head), ``ta_accuracy_any``, ``ip_accuracy``, ``ip_macro_f1`` and the counts behind them."""
+    head), ``ta_accuracy_any``, the same-team pair ``ta_pair_precision`` / ``ta_pair_recall`` /
+    ``ta_pair_f1`` over the both-in-phase pairs, ``ip_accuracy``, ``ip_macro_f1`` and the counts
+    behind them (``ta_pairs``, ``ta_same_team_pairs``, ``ip_scored``). Phases 1-3 hold mission
+    aircraft only, so their IP is mission-only IP; "NM" pairs are never on one team (pair recall
+    and F1 undefined there)."""
     ta = team_assignment_by_phase(results)
     ip = intent_prediction_by_phase(results)
     out = {}
@@ -342,8 +405,99 @@ def by_phase(results: Sequence[ScenarioResult]) -> dict[str, dict]:
             "ta_accuracy": None if t is None else t["accuracy"],
             "ta_accuracy_any": None if t is None else t["accuracy_any"],
             "ta_pairs": None if t is None else t["pairs"],
+            "ta_pair_precision": None if t is None else t["precision"],
+            "ta_pair_recall": None if t is None else t["recall"],
+            "ta_pair_f1": None if t is None else t["f1"],
+            "ta_same_team_pairs": None if t is None else t["same_team_pairs"],
             "ip_accuracy": ip[key]["accuracy"],
             "ip_macro_f1": ip[key]["macro_f1"],
             "ip_scored": ip[key]["scored"],
         }
+    return out
+
+
+# --- reference predictors (labels only, no model) ----------------------------------------------
+
+
+def every_agent_alone(r: ScenarioResult) -> ScenarioResult:
+    """``r`` with every observed agent predicted as its own team (the TA floor)."""
+    alone = np.broadcast_to(np.arange(r.team.shape[1], dtype=np.int64), r.team.shape)
+    return dataclasses.replace(r, team_pred=np.where(r.observed, alone, -1))
+
+
+def intent_counts(intents: Iterable[np.ndarray]) -> np.ndarray:
+    """(5,) agent-sample count of each intent over label arrays (entries < 0 are skipped)."""
+    counts = np.zeros(len(INTENT_NAMES), dtype=np.int64)
+    for a in intents:
+        a = np.asarray(a, dtype=np.int64).ravel()
+        counts += np.bincount(a[a >= 0], minlength=len(INTENT_NAMES))[: len(INTENT_NAMES)]
+    return counts
+
+
+def majority(counts: np.ndarray, classes: Sequence[int] | None = None) -> int | None:
+    """The most frequent class (among ``classes``; ties -> the lowest index); None if no count."""
+    keep = list(range(len(counts))) if classes is None else list(classes)
+    best = max(keep, key=lambda c: (counts[c], -c))
+    return int(best) if counts[best] > 0 else None
+
+
+def _constant_intent(results: Sequence[ScenarioResult], intent: int | None) -> dict:
+    """IP of always predicting ``intent``: overall, mission-only and per phase (accuracies)."""
+
+    def acc(select: Callable[[ScenarioResult], np.ndarray] | None) -> float | None:
+        scored = correct = 0
+        for r in results:
+            mask = r.ip_mask if select is None else r.ip_mask & select(r)
+            scored += int(mask.sum())
+            correct += 0 if intent is None else int((r.intent[mask] == intent).sum())
+        return ratio(correct, scored)
+
+    return {
+        "intent": None if intent is None else INTENT_NAMES[intent],
+        "ip_accuracy": acc(None),
+        "ip_mission_accuracy": acc(is_mission),
+        "by_phase": {key: {"ip_accuracy": acc(lambda r, p=label: r.phase == p)} for key, label in PHASE_KEYS.items()},
+    }
+
+
+def reference_scores(results: Sequence[ScenarioResult], counts: np.ndarray | None = None,
+                     source: str = "evaluated split") -> dict:
+    """Scores of label-only reference predictors on the agent-samples of ``results`` (the
+    results' own predictions are ignored; only labels and the ``observed`` mask are read):
+
+    - ``every_agent_alone``: every agent its own team, the TA floor. Pooled ``ta_accuracy``
+      (= the fraction of cross-team pairs), ``ta_pair_precision`` (None: no pair is predicted
+      together), ``ta_pair_recall`` and ``ta_pair_f1`` (0 when any same-team pair exists),
+      ``ta_ari`` (mean per-sample ARI: 0 for a sample with a team of two or more, 1 for a
+      sample of singletons only), ``ta_exact_match`` and ``by_phase`` {key: ``ta_accuracy``,
+      ``ta_pair_f1``}.
+    - ``majority_class``: always the most frequent intent in ``counts`` (the IP floor);
+      ``majority_mission_class``: always the most frequent mission intent (the floor of
+      mission-only IP, where the majority class NM scores 0). Each gives ``intent`` (its name),
+      ``source`` (where ``counts`` come from), ``ip_accuracy``, ``ip_mission_accuracy`` and
+      ``by_phase`` {key: ``ip_accuracy``}.
+
+    ``counts`` (5,) are the intent counts the majority is taken from (e.g. the training split's,
+    :func:`intent_counts`); None takes them from ``results`` themselves (the evaluated split),
+    and ``source`` should say which.
+    """
+    if counts is None:
+        counts = intent_counts(r.intent[r.ip_mask] for r in results)
+    alone = [every_agent_alone(r) for r in results]
+    ta = team_assignment(alone)
+    ta_phase = team_assignment_by_phase(alone)
+    out: dict = {
+        "every_agent_alone": {
+            "ta_accuracy": ta["accuracy"],
+            "ta_pair_precision": ta["precision"],
+            "ta_pair_recall": ta["recall"],
+            "ta_pair_f1": ta["f1"],
+            "ta_ari": ta["ari"],
+            "ta_exact_match": ta["exact_match"],
+            "by_phase": {key: {"ta_accuracy": v["accuracy"], "ta_pair_f1": v["f1"]} for key, v in ta_phase.items()},
+        },
+    }
+    for name, classes in (("majority_class", None), ("majority_mission_class", MISSION_INDICES)):
+        out[name] = {**_constant_intent(results, majority(counts, classes)), "source": source}
+    out["intent_counts"] = dict(zip(INTENT_NAMES, (int(c) for c in counts)))
     return out

@@ -1,10 +1,13 @@
 """Eval metrics on hand-made cases: every expected value below is worked out by hand."""
 
+import itertools
 import math
 
 import numpy as np
 import pytest
-from sklearn.metrics import adjusted_rand_score, f1_score, normalized_mutual_info_score
+from sklearn.metrics import (adjusted_rand_score, confusion_matrix, f1_score, normalized_mutual_info_score,
+                             precision_score, recall_score)
+from sklearn.metrics.cluster import pair_confusion_matrix
 
 from mrtgn.eval import early, metrics, roles
 from mrtgn.eval.metrics import ScenarioResult
@@ -98,6 +101,65 @@ def test_ari_matches_sklearn_on_random_partitions():
         assert metrics.adjusted_rand_from_pairs(c)[0] == pytest.approx(adjusted_rand_score(t, p))
 
 
+def test_pair_counts_equal_sklearn_pair_confusion_matrix():
+    # sklearn counts ordered pairs: [[tn, fp], [fn, tp]], every count twice
+    cases = [([0, 0, 0, 0], [0, 0, 1, 1]), ([0, 0, 1, 1], [5, 5, 5, 5]), ([0, 1, 2], [7, 8, 9]),
+             ([0, 0, 1, 1, 2], [0, 0, 1, 2, 2]), ([3, 3], [1, 1])]
+    rng = np.random.default_rng(1)
+    cases += [(rng.integers(0, 4, n), rng.integers(0, 4, n)) for n in rng.integers(2, 9, 100)]
+    for t, p in cases:
+        t, p = np.asarray(t), np.asarray(p)
+        c = metrics.pair_counts(t[None], p[None], np.ones((1, t.size), bool))
+        (tn, fp), (fn, tp) = pair_confusion_matrix(t, p) // 2
+        assert (c.tp[0], c.fp[0], c.fn[0], c.tn[0]) == (tp, fp, fn, tn)
+
+
+@pytest.mark.parametrize("true, pred, expected", [
+    ([0, 0, 0, 0], [1, 1, 1, 1], 1.0),  # one team on both sides, relabelled
+    ([0, 0, 0, 0], [0, 0, 1, 1], 0.0),  # 4 predicted as 2 + 2
+    ([0, 0, 1, 1], [0, 0, 0, 0], 0.0),  # 2 + 2 predicted as 4
+    ([0, 1, 2, 3], [4, 5, 6, 7], 1.0),  # all singletons on both sides
+    ([0, 1, 2, 3], [0, 0, 0, 0], 0.0),  # all singletons predicted as one team
+    # tp 1 (0,1), fp 1 (3,4), fn 1 (2,3), tn 7: 2 (1*7 - 1*1) / ((1+1)(1+7) + (1+1)(1+7)) = 12/32
+    ([0, 0, 1, 1, 2], [0, 0, 1, 2, 2], 0.375),
+])
+def test_ari_edge_cases_by_hand_and_sklearn(true, pred, expected):
+    ta = metrics.team_assignment([make([true], [pred])])
+    assert ta["ari"] == pytest.approx(expected) and ta["ari"] == pytest.approx(adjusted_rand_score(true, pred))
+    assert ta["exact_match"] == (1.0 if expected == 1.0 else 0.0)
+
+
+def test_pooled_pair_precision_recall_f1_equal_sklearn_on_pair_labels():
+    # s0 t0: truth {0,1} {2}, pred {0,1,2}: tp 1, fp 2; s0 t1: agent 2 unobserved, pair (0,1)
+    # split: fn 1; s1: truth {0,1,2}, pred {0,1} {2}: tp 1, fn 2.
+    # Pooled: tp 2, fp 2, fn 3, tn 0 -> precision 2/4, recall 2/5, F1 4/9 (not a mean of samples)
+    a = make(team=[[0, 0, 1], [0, 0, 1]], team_pred=[[0, 0, 0], [0, 1, 1]], observed=[[1, 1, 1], [1, 1, 0]])
+    b = make(team=[[0, 0, 0]], team_pred=[[4, 4, 5]], sid="s1")
+    ta = metrics.team_assignment([a, b])
+    assert (ta["precision"], ta["recall"]) == (pytest.approx(2 / 4), pytest.approx(2 / 5))
+    assert ta["f1"] == pytest.approx(4 / 9) and ta["same_team_pairs"] == 5 and ta["pairs"] == 7
+    same_true, same_pred = [], []  # the binary "same team" label of every scored pair, by brute force
+    for r in (a, b):
+        for t in range(r.team.shape[0]):
+            idx = np.flatnonzero(r.ta_mask[t])
+            for i, j in itertools.combinations(idx, 2):
+                same_true.append(r.team[t, i] == r.team[t, j])
+                same_pred.append(r.team_pred[t, i] == r.team_pred[t, j])
+    assert ta["precision"] == pytest.approx(precision_score(same_true, same_pred))
+    assert ta["recall"] == pytest.approx(recall_score(same_true, same_pred))
+    assert ta["f1"] == pytest.approx(f1_score(same_true, same_pred))
+
+
+def test_pair_f1_by_phase():
+    # phase 1 team {0,1} kept, phase 2 team {2,3} split, NM agents 4, 5 apart
+    r = make(team=[[0, 0, 1, 1, 2, 3]], team_pred=[[0, 0, 0, 1, 2, 3]], phase=[[1, 1, 2, 2, 0, 0]])
+    bp = metrics.by_phase([r])
+    assert bp["1"]["ta_pair_f1"] == 1.0 and bp["1"]["ta_pair_precision"] == 1.0
+    assert bp["2"]["ta_pair_f1"] == 0.0 and bp["2"]["ta_pair_recall"] == 0.0 and bp["2"]["ta_same_team_pairs"] == 1
+    assert bp["2"]["ta_pair_precision"] is None  # no both-in-phase-2 pair predicted together
+    assert bp["NM"]["ta_pair_f1"] is None and bp["NM"]["ta_same_team_pairs"] == 0  # nothing to find
+
+
 def test_no_team_head_gives_none():
     r = make([[0, 0]])
     assert metrics.team_assignment([r]) is None
@@ -147,6 +209,102 @@ def test_undecided_prediction_is_wrong_and_not_in_confusion():
     r = make(team=[[0, 0]], intent=[[SSS, EPS]], intent_pred=[[SSS, -1]])
     ip = metrics.intent_prediction([r])
     assert ip["accuracy"] == 0.5 and np.array(ip["confusion"]).sum() == 1
+    # ... but it is a false negative of its true class (sklearn's f1_score)
+    assert ip["f1"]["SSS"] == 1.0 and ip["f1"]["EPS"] == 0.0 and ip["f1"]["NM"] is None
+
+
+def test_confusion_and_f1_equal_sklearn_pooled_over_scenarios():
+    rng = np.random.default_rng(2)
+    results, true, pred = [], [], []
+    for i in range(3):
+        t = rng.integers(0, 5, (4, 6))
+        p = rng.integers(-1, 5, (4, 6))  # some undecided
+        t[:, 0] = np.where(rng.random(4) < 0.5, t[:, 0], RECON)
+        obs = rng.random((4, 6)) < 0.8
+        results.append(make(team=np.zeros((4, 6)), intent=t, intent_pred=p, observed=obs, sid=f"s{i}"))
+        true.append(t[obs])
+        pred.append(p[obs])
+    true, pred = np.concatenate(true), np.concatenate(pred)
+    ip = metrics.intent_prediction(results)
+    assert ip["scored"] == true.size and ip["accuracy"] == pytest.approx((true == pred).mean())
+    ok = pred >= 0
+    assert ip["confusion"] == confusion_matrix(true[ok], pred[ok], labels=range(5)).tolist()
+    assert [ip["f1"][n] for n in INTENT_INDEX] == pytest.approx(list(f1_score(true, pred, labels=range(5), average=None)))
+    assert ip["macro_f1"] == pytest.approx(f1_score(true, pred, labels=range(5), average="macro"))
+
+
+def test_empty_selection_scores_none():
+    ip = metrics.intent_prediction([make([[0, 0]])], select=lambda r: r.phase == 3)
+    assert ip["scored"] == 0 and ip["accuracy"] is None and ip["macro_f1"] is None
+    assert np.array(ip["confusion"]).sum() == 0 and set(ip["f1"].values()) == {None}
+
+
+def test_mission_only_ip_by_hand():
+    true = [SSS, EPS, NM, NM, ASS]
+    pred = [SSS, SSS, NM, SSS, NM]
+    r = make(team=[[0, 0, 1, 2, 3]], intent=[true], intent_pred=[pred])
+    assert metrics.intent_prediction([r])["accuracy"] == pytest.approx(2 / 5)
+    mo = metrics.mission_only([r])
+    # SSS, EPS, ASS scored; the ASS agent predicted NM is wrong
+    assert mo["scored"] == 3 and mo["accuracy"] == pytest.approx(1 / 3)
+    # mission classes only: SSS 2*1/(2+1) = 2/3, EPS 0, ASS 0, Recon absent
+    assert mo["macro_f1"] == pytest.approx(2 / 9)
+    assert mo["macro_f1"] == pytest.approx(f1_score([SSS, EPS, ASS], [SSS, SSS, NM], labels=[SSS, EPS, ASS],
+                                                    average="macro"))
+    assert np.array(mo["confusion"])[NM].sum() == 0 and np.array(mo["confusion"])[ASS, NM] == 1
+
+
+# --- reference rows ----------------------------------------------------------------------------
+
+
+def reference_case():
+    """s0: team {0,1} (SSS; phase 1 then 2) + two NM; s1: an EPS trio, agent 2 unobserved;
+    s2: two NM alone. Predictions are garbage: the references must not read them."""
+    a = make(team=[[0, 0, 1, 2], [0, 0, 1, 2]], team_pred=[[0, 0, 0, 0]] * 2,
+             intent=[[SSS, SSS, NM, NM]] * 2, intent_pred=[[ASS] * 4] * 2,
+             phase=[[1, 1, 0, 0], [2, 2, 0, 0]], sid="s0")
+    b = make(team=[[0, 0, 0]], team_pred=[[1, 2, 3]], intent=[[EPS] * 3], intent_pred=[[NM] * 3],
+             phase=[[1, 1, 1]], observed=[[1, 1, 0]], sid="s1")
+    c = make(team=[[0, 1]], team_pred=[[0, 0]], intent=[[NM, NM]], intent_pred=[[SSS, SSS]], phase=[[0, 0]], sid="s2")
+    return [a, b, c]
+
+
+def test_reference_every_agent_alone_by_hand():
+    ref = metrics.reference_scores(reference_case())["every_agent_alone"]
+    # pairs: s0 6 + 6 (one same-team each), s1 1 (same team), s2 1 (apart): 14, 11 apart
+    assert ref["ta_accuracy"] == pytest.approx(11 / 14)
+    assert ref["ta_pair_precision"] is None and ref["ta_pair_recall"] == 0.0 and ref["ta_pair_f1"] == 0.0
+    # ARI 0 for the three samples with a team, 1 for s2's singletons; only s2 matches exactly
+    assert ref["ta_ari"] == pytest.approx(1 / 4) and ref["ta_exact_match"] == pytest.approx(1 / 4)
+    bp = ref["by_phase"]
+    assert bp["1"]["ta_accuracy"] == 0.0 and bp["1"]["ta_pair_f1"] == 0.0  # (0,1) in s0 t0 and s1
+    assert bp["2"]["ta_accuracy"] == 0.0 and bp["3"]["ta_accuracy"] is None
+    assert bp["NM"]["ta_accuracy"] == 1.0 and bp["NM"]["ta_pair_f1"] is None
+
+
+def test_reference_majority_class_by_hand():
+    ref = metrics.reference_scores(reference_case())
+    # scored agent-samples: SSS 4, EPS 2 (one agent unobserved), NM 6 -> NM; mission majority SSS
+    assert ref["intent_counts"] == {"SSS": 4, "EPS": 2, "ASS": 0, "Recon": 0, "NM": 6}
+    maj, mis = ref["majority_class"], ref["majority_mission_class"]
+    assert maj["intent"] == "NM" and maj["source"] == "evaluated split"
+    assert maj["ip_accuracy"] == pytest.approx(6 / 12) and maj["ip_mission_accuracy"] == 0.0
+    assert maj["by_phase"]["NM"]["ip_accuracy"] == 1.0 and maj["by_phase"]["1"]["ip_accuracy"] == 0.0
+    assert mis["intent"] == "SSS"
+    assert mis["ip_accuracy"] == pytest.approx(4 / 12) and mis["ip_mission_accuracy"] == pytest.approx(4 / 6)
+    assert mis["by_phase"]["1"]["ip_accuracy"] == pytest.approx(2 / 4) and mis["by_phase"]["2"]["ip_accuracy"] == 1.0
+    assert mis["by_phase"]["3"]["ip_accuracy"] is None
+    # the majority from other counts (e.g. the training split's): always EPS
+    train = metrics.reference_scores(reference_case(), counts=np.array([1, 9, 0, 0, 3]), source="training split")
+    assert train["majority_class"]["intent"] == "EPS" and train["majority_class"]["source"] == "training split"
+    assert train["majority_class"]["ip_accuracy"] == pytest.approx(2 / 12)
+    assert train["majority_class"]["ip_mission_accuracy"] == pytest.approx(2 / 6)
+
+
+def test_intent_counts_and_majority_ties():
+    assert metrics.intent_counts([np.array([[0, -1, 4], [4, 4, 1]])]).tolist() == [1, 1, 0, 0, 3]
+    assert metrics.majority(np.array([2, 2, 0, 0, 1])) == 0  # a tie goes to the lowest index
+    assert metrics.majority(np.array([0, 0, 0, 0, 5]), classes=metrics.MISSION_INDICES) is None
 
 
 def test_intent_by_phase_pools_per_phase_and_overall_includes_nm():
