@@ -96,14 +96,30 @@ def _load_run(run_dir: Path) -> "Run":
     return load_run(run_dir)
 
 
-def _scenarios(graph_dir: Path, target: EvalTarget) -> list["ScenarioGraph"]:
+def _scenarios(graph_dir: Path, target: EvalTarget) -> tuple[list["ScenarioGraph"], "Reference"]:
+    """The split's scenarios, and where the majority-class reference takes its intent counts
+    from: the training split (every active agent-sample), or the evaluated split where the
+    folder has no training scenarios."""
     from mrtgn.dataset import load_graphs
 
     dataset = load_graphs(graph_dir)
     scenarios = list(dataset) if target.split == "all" else list(dataset.split(target.split))
     if not scenarios:
         raise MrtgnError(f"split {target.split!r} has no scenarios", path=graph_dir, field=target.split)
-    return scenarios
+    train = list(dataset.split("train"))
+    counts = metrics.intent_counts(np.where(sc.active, sc.intent, -1) for sc in train)
+    if counts.sum() == 0:
+        return scenarios, Reference(None, f"the evaluated split ({target.split}): no training scenarios")
+    return scenarios, Reference(counts, "training split")
+
+
+@dataclass(frozen=True)
+class Reference:
+    """Intent counts the majority-class reference predicts from (None: the scored samples
+    themselves) and how to say where they come from."""
+
+    counts: np.ndarray | None
+    source: str
 
 
 def check_compatible(run: "Run", scenario: "ScenarioGraph", run_dir: Path) -> None:
@@ -209,20 +225,44 @@ def predictions_table(results: Sequence[ScenarioResult], active: Sequence[np.nda
 # --- scoring ---------------------------------------------------------------------------------------
 
 
-def score(results: Sequence[ScenarioResult], k: int = EARLY_K) -> dict:
-    """Every metric over a list of scenario results (the body of ``metrics.json``)."""
+METRICS_VERSION = 2
+"""Bumped when metrics.json gains or changes scores (2: same-team pair precision / recall / F1,
+ARI, mission-only IP and the reference rows); a study re-runs its evaluations (never its
+trainings) when it changes, so every REPORT.md row has the new scores."""
+
+
+def score(results: Sequence[ScenarioResult], k: int = EARLY_K, reference: Reference | None = None) -> dict:
+    """Every metric over a list of scenario results (the body of ``metrics.json``).
+
+    ``reference``: the intent counts of the majority-class reference row (default: the scored
+    samples' own, "evaluated split")."""
     ta = metrics.team_assignment(results)
     ip = metrics.intent_prediction(results)
+    mission = metrics.mission_only(results)
     early_all = early.early_metrics(results, k=k, accuracy=ip["accuracy"])
     n_agents = sum(int(r.ip_mask.any(axis=0).sum()) for r in results)
+    ref = reference or Reference(None, "evaluated split")
+
+    def ta_key(key: str) -> float | None:
+        return None if ta is None else ta[key]
+
     return {
-        "ta_accuracy": None if ta is None else ta["accuracy"],
+        "metrics_version": METRICS_VERSION,
+        "ta_accuracy": ta_key("accuracy"),
+        "ta_pair_precision": ta_key("precision"),
+        "ta_pair_recall": ta_key("recall"),
+        "ta_pair_f1": ta_key("f1"),
+        "ta_ari": ta_key("ari"),
         "ip_accuracy": ip["accuracy"],
         "ip_macro_f1": ip["macro_f1"],
+        "ip_mission_accuracy": mission["accuracy"],
+        "ip_mission_macro_f1": mission["macro_f1"],
         "confusion": ip["confusion"],
         "confusion_labels": list(INTENT_NAMES),
         "ta": ta,
         "ip": {key: v for key, v in ip.items() if key != "confusion"},
+        "ip_mission": mission,
+        "reference": metrics.reference_scores(results, ref.counts, ref.source),
         "by_phase": metrics.by_phase(results),
         "early": early_all,
         "accuracy_by_observed_index": early.accuracy_by_observed_index(results),
@@ -261,14 +301,25 @@ def summary_markdown(m: dict, title: str) -> str:
              "| metric | value |", "|---|---|",
              f"| TA accuracy (pairwise, pooled) | {_pct(m['ta_accuracy'])} |",
              f"| IP accuracy | {_pct(m['ip_accuracy'])} |",
+             f"| IP mission-only (true intent not NM) | {_pct(m.get('ip_mission_accuracy'))} |",
              f"| IP macro-F1 | {_pct(m['ip_macro_f1'])} |"]
     if m["ta"] is not None:
-        lines += [f"| TA same-team F1 | {_pct(m['ta']['f1'])} |",
+        lines += [f"| TA same-team pair precision | {_pct(m['ta']['precision'])} |",
+                  f"| TA same-team pair recall | {_pct(m['ta']['recall'])} |",
+                  f"| TA same-team pair F1 | {_pct(m['ta']['f1'])} |",
                   f"| TA exact partition match | {_pct(m['ta']['exact_match'])} |",
                   f"| TA mean ARI | {_frac(m['ta']['ari'])} |"]
-    lines += ["", "## By phase", "", "| phase | TA acc. | IP acc. | IP scored |", "|---|---|---|---|"]
+    lines += ["", "## By phase", "",
+              "| phase | TA acc. | pair precision | pair recall | pair F1 | IP acc. | IP scored |",
+              "|---|---|---|---|---|---|---|"]
     for key, row in m["by_phase"].items():
-        lines.append(f"| {key} | {_pct(row['ta_accuracy'])} | {_pct(row['ip_accuracy'])} | {row['ip_scored']} |")
+        lines.append(f"| {key} | {_pct(row['ta_accuracy'])} | {_pct(row.get('ta_pair_precision'))} | "
+                     f"{_pct(row.get('ta_pair_recall'))} | {_pct(row.get('ta_pair_f1'))} | "
+                     f"{_pct(row['ip_accuracy'])} | {row['ip_scored']} |")
+    lines += ["", "Pairs of a phase: both agents in it. Phases 1-3 hold mission aircraft only (their IP is "
+              "mission-only); NM aircraft are never on one team (pair recall and F1 undefined)."]
+    if m.get("reference"):
+        lines += ["", "## Reference rows (labels only, no model)", "", reference_markdown(m["reference"])]
     lines += ["", f"## Early prediction (samples from each agent's first observed sample; k = {k})", "",
               "| metric | <5 | <10 | <15 | <20 | median | never | agents | earliness |",
               "|---|---|---|---|---|---|---|---|---|"]
@@ -288,6 +339,21 @@ def summary_markdown(m: dict, title: str) -> str:
                   f"effective prototypes {_num(r['effective_number'])} of {r['k']}, purity {_pct(r['purity'])}, "
                   f"NMI vs true roles {_frac(r['nmi'])}"]
     return "\n".join(lines) + "\n"
+
+
+def reference_markdown(ref: dict) -> str:
+    """The label-only reference predictors of :func:`mrtgn.eval.metrics.reference_scores` as a
+    small table: what a model's TA and IP must be read against."""
+    alone = ref["every_agent_alone"]
+    lines = ["| reference | TA | pair F1 | ARI | IP | IP mission-only |", "|---|---|---|---|---|---|",
+             f"| every agent alone (TA floor) | {_pct(alone['ta_accuracy'])} | {_pct(alone['ta_pair_f1'])} | "
+             f"{_frac(alone['ta_ari'])} | -- | -- |"]
+    what_of = {"majority_class": "majority class", "majority_mission_class": "majority mission intent"}
+    for key in metrics.majority_keys(ref):
+        r, what = ref[key], what_of[key]
+        lines.append(f"| {what}: always {r['intent'] or '--'} (IP floor; from the {r['source']}) | -- | -- | -- | "
+                     f"{_pct(r['ip_accuracy'])} | {_pct(r['ip_mission_accuracy'])} |")
+    return "\n".join(lines)
 
 
 def _write_plots(m: dict, out_dir: Path, label: str) -> list[str]:
@@ -324,10 +390,17 @@ def evaluate_run(
     """Evaluate one run on ``split`` under protocol ``observe``; return the ``metrics.json`` dict.
 
     Top-level keys: ``ta_accuracy`` (pooled pairwise same-team accuracy; null without a team
-    head), ``ip_accuracy``, ``ip_macro_f1``, ``confusion`` (5 x 5, rows true, columns predicted,
-    ``confusion_labels`` order), ``by_phase`` {"1", "2", "3", "NM"}, ``early`` {"ecs", "ttss@3",
+    head), ``ta_pair_precision`` / ``ta_pair_recall`` / ``ta_pair_f1`` (the same-team relation
+    over the same pooled pairs), ``ta_ari`` (mean ARI of each eligible sample's partition),
+    ``ip_accuracy``, ``ip_macro_f1``, ``ip_mission_accuracy`` / ``ip_mission_macro_f1`` (IP over
+    agent-samples whose true intent is not NM; detail in ``ip_mission``), ``confusion`` (5 x 5,
+    rows true, columns predicted, ``confusion_labels`` order), ``by_phase`` {"1", "2", "3", "NM"}
+    (with ``ta_pair_precision`` / ``ta_pair_recall`` / ``ta_pair_f1`` per phase), ``reference``
+    (label-only floors: ``every_agent_alone`` for TA, ``majority_class`` and
+    ``majority_mission_class`` for IP, the majority taken from the training split; see
+    :func:`mrtgn.eval.metrics.reference_scores`), ``early`` {"ecs", "ttss@3",
     "decision", "per_agent"}, ``ta`` / ``ip`` / ``roles`` detail, ``accuracy_by_observed_index``,
-    ``counts``, ``run``, ``data``, ``split``, ``observe``, ``team_decoder`` (the one used;
+    ``counts``, ``metrics_version``, ``run``, ``data``, ``split``, ``observe``, ``team_decoder`` (the one used;
     ``team_decoder`` replaces the run's own, e.g. ``average-linkage`` for a run trained with
     ``components``). Accuracies are fractions in [0, 1]. Metric definitions:
     :mod:`mrtgn.eval.metrics`, :mod:`mrtgn.eval.early`, :mod:`mrtgn.eval.roles`.
@@ -337,7 +410,7 @@ def evaluate_run(
     out = Path(out_dir) if out_dir is not None else default_out_dir(run_dir, target)
     run = _load_run(run_dir)
     decoder = _use_team_decoder(run, target.team_decoder)
-    scenarios = _scenarios(graph_dir, target)
+    scenarios, reference = _scenarios(graph_dir, target)
     for sc in scenarios:
         check_compatible(run, sc, run_dir)
 
@@ -357,7 +430,7 @@ def evaluate_run(
     results = [scenario_result(sc, p, team_head) for sc, p in zip(scenarios, preds)]
     active = [sc.active for sc in scenarios]
 
-    m = score(results)
+    m = score(results, reference=reference)
     m.update(
         split=target.split,
         observe=target.observe,
@@ -401,6 +474,9 @@ COMPARISON_COLUMNS: tuple[tuple[str, tuple[str, ...], str], ...] = (
     ("TA", ("ta_accuracy",), "pct"),
     ("IP", ("ip_accuracy",), "pct"),
     ("IP F1", ("ip_macro_f1",), "pct"),
+    ("IP mission", ("ip_mission_accuracy",), "pct"),
+    ("pair F1", ("ta", "f1"), "pct"),
+    ("ARI", ("ta", "ari"), "frac"),
     *((f"TA p{p}", ("by_phase", p, "ta_accuracy"), "pct") for p in ("1", "2", "3")),
     *((f"IP p{p}", ("by_phase", p, "ip_accuracy"), "pct") for p in ("1", "2", "3", "NM")),
     *((f"ECS<{t}", ("early", "ecs", f"within_{t}"), "int") for t in (5, 10, 15, 20)),
@@ -424,12 +500,35 @@ def comparison_rows(results: dict[str, dict]) -> list[dict[str, Any]]:
     return [{"run": name, **{h: _lookup(m, path) for h, path, _ in COMPARISON_COLUMNS}} for name, m in results.items()]
 
 
-def comparison_markdown(results: dict[str, dict]) -> str:
-    """One markdown table, one row per run; accuracies in percent, counts as numbers."""
-    fmt = {"pct": _pct, "int": _num}
+def reference_rows(ref: dict | None) -> dict[str, dict]:
+    """The label-only reference predictors of a metrics.json ``reference`` entry, each shaped
+    like a metrics.json (only the keys it has a value for), labelled for a results table."""
+    if not ref:
+        return {}
+    alone = ref["every_agent_alone"]
+    out = {"every agent alone (reference, TA floor)": {
+        "ta_accuracy": alone["ta_accuracy"], "ta": {"f1": alone["ta_pair_f1"], "ari": alone["ta_ari"]},
+        "by_phase": {key: {"ta_accuracy": v["ta_accuracy"]} for key, v in alone["by_phase"].items()}}}
+    what_of = {"majority_class": "majority class", "majority_mission_class": "majority mission intent"}
+    for key in metrics.majority_keys(ref):
+        r, what = ref[key], what_of[key]
+        out[f"{what} {r['intent'] or '--'} (reference, IP floor)"] = {
+            "ip_accuracy": r["ip_accuracy"], "ip_mission_accuracy": r["ip_mission_accuracy"],
+            "by_phase": {p: {"ip_accuracy": v["ip_accuracy"]} for p, v in r["by_phase"].items()}}
+    return out
+
+
+def comparison_markdown(results: dict[str, dict], references: bool = True) -> str:
+    """One markdown table, one row per run; accuracies in percent, counts as numbers. With
+    ``references`` the label-only reference rows of the first run's evaluation follow (the same
+    split and protocol for every run)."""
+    fmt = {"pct": _pct, "int": _num, "frac": _frac}
     head = ["run", *(h for h, _, _ in COMPARISON_COLUMNS)]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for name, m in results.items():
+    rows = dict(results)
+    if references and results:
+        rows.update(reference_rows(next(iter(results.values())).get("reference")))
+    for name, m in rows.items():
         cells = [fmt[f](_lookup(m, path)) for _, path, f in COMPARISON_COLUMNS]
         lines.append("| " + " | ".join([name, *cells]) + " |")
     return "\n".join(lines) + "\n"
@@ -490,6 +589,7 @@ def compare_runs(
     atomic_write_text(cmp_dir / "comparison.md", header + table)
     atomic_write_json(cmp_dir / "comparison.json", {
         "split": target.split, "observe": target.observe, "team_decoder": target.team_decoder, "rows": rows,
+        "reference": next(iter(results.values())).get("reference"),
         "metrics": {lab: str(run_out[lab] / "metrics.json") for lab in labels},
     })
     return {"table": table, "rows": rows, "runs": results, "out_dir": str(cmp_dir),

@@ -45,7 +45,7 @@ from typing import Any, Callable, Iterator, Mapping, Sequence
 from mrtgn.dataset.protocols import PROTOCOLS as PROTOCOL_REGISTRY
 from mrtgn.errors import MrtgnError
 from mrtgn.eval import plots
-from mrtgn.eval.evaluate import SPLITS, evaluate_run, validation_curve
+from mrtgn.eval.evaluate import METRICS_VERSION, SPLITS, evaluate_run, validation_curve
 from mrtgn.eval.report import ReportContext, ResultRow, display_name, metric_value, write_report
 from mrtgn.io import atomic_write_json, atomic_write_text, file_hash, spec_hash
 from mrtgn.progress import NullProgress, Progress
@@ -442,9 +442,10 @@ def plan_study(spec: ExperimentSpec) -> StudyPlan:
             for split in spec.splits:
                 for protocol in spec.protocols:
                     train_id = f"train/{v.name}/seed-{seed}"
+                    # metrics: new scores re-run the evaluations (never the trainings)
                     jobs.append(Job(f"eval/{v.name}/seed-{seed}/{split}-{protocol}", "evaluate",
                                     f"runs/{v.name}/seed-{seed}/eval/{split}-{protocol}",
-                                    {"seed": seed, "split": split, "observe": protocol},
+                                    {"seed": seed, "split": split, "observe": protocol, "metrics": METRICS_VERSION},
                                     depends=(train_id, *data_dep), variant=v.name))
     hashes: dict[str, str] = {}
     hashed = []
@@ -835,7 +836,13 @@ RESULT_COLUMNS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("ta_accuracy", ("ta_accuracy",)),
     ("ip_accuracy", ("ip_accuracy",)),
     ("ip_macro_f1", ("ip_macro_f1",)),
-    *((f"{p}/{m}", ("by_phase", p, m)) for p in ("1", "2", "3", "NM") for m in ("ta_accuracy", "ip_accuracy")),
+    ("ta_pair_precision", ("ta", "precision")),
+    ("ta_pair_recall", ("ta", "recall")),
+    ("ta_pair_f1", ("ta", "f1")),
+    ("ta_ari", ("ta", "ari")),
+    ("ip_mission_accuracy", ("ip_mission_accuracy",)),
+    *((f"{p}/{m}", ("by_phase", p, m)) for p in ("1", "2", "3", "NM")
+      for m in ("ta_accuracy", "ip_accuracy", "ta_pair_f1")),
     *((f"{e}/{c}", ("early", e, c)) for e in ("ecs", "ttss@3")
       for c in ("within_5", "within_10", "within_15", "within_20", "median", "never", "agents")),
 )

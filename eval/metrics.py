@@ -501,3 +501,13 @@ def reference_scores(results: Sequence[ScenarioResult], counts: np.ndarray | Non
         out[name] = {**_constant_intent(results, majority(counts, classes)), "source": source}
     out["intent_counts"] = dict(zip(INTENT_NAMES, (int(c) for c in counts)))
     return out
+
+
+def majority_keys(reference: dict) -> list[str]:
+    """The majority references worth a row: ``majority_class``, plus ``majority_mission_class``
+    when the overall majority is not already a mission intent (else the two rows are equal)."""
+    keys = ["majority_class"]
+    mission = reference.get("majority_mission_class")
+    if mission is not None and mission.get("intent") != (reference.get("majority_class") or {}).get("intent"):
+        keys.append("majority_mission_class")
+    return keys

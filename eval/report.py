@@ -4,9 +4,14 @@ Every cell is the mean +- sample standard deviation (``ddof = 1``) over the stud
 metric from the runs' ``metrics.json`` files, in percent for accuracies; with a single seed the
 cell is the bare value (a standard deviation needs two). The paper's own figure follows in
 parentheses where the paper reports one (copied from its tables; "Results and Discussion").
-Tables: phase-wise TA / IP accuracy under full history and from phase 2, the ablation, the K
-sensitivity, early-prediction counts; then the plain statement of which targets of the
-evaluation issue are met; then the figures.
+Tables: the targets of the evaluation issue, stated plainly with the numbers; the headline scores
+per protocol (TA with the same-team pair precision / recall / F1 and the ARI beside it, IP with
+mission-only IP beside it); phase-wise TA / IP accuracy under full history and from phase 2; the
+same-team pair F1 per phase; the ablation, the K sensitivity, early-prediction counts; then the
+figures. The headline, phase and pair-F1 tables end with labelled *reference rows*: label-only
+predictors computed on the same split and protocol (no model), "every agent alone" (the TA
+floor) and "majority class" (the IP floor, the majority taken from the training split), read
+from the ``reference`` entry of the evaluations' metrics.json.
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
+from mrtgn.eval.metrics import majority_keys
 from mrtgn.io import atomic_write_text
 
 # ----------------------------------------------------------------------------------------------
@@ -177,6 +183,15 @@ class ResultTable:
         values = [metric_value(r.metrics, path) for r in rows]
         return seed_stat([None if v is None else v * scale for v in values], of=len(rows))
 
+    def reference(self, observe: str) -> Mapping[str, Any] | None:
+        """The label-only reference scores of one protocol (``metrics.json`` ``reference``; the
+        same for every run evaluated on this split and protocol): those of the first row."""
+        for r in self.select(observe=observe):
+            ref = r.metrics.get("reference")
+            if isinstance(ref, Mapping):
+                return ref
+        return None
+
     def variants(self, table: str) -> list[ResultRow]:
         """One representative row per variant used by ``table``, in first-seen order."""
         seen: dict[str, ResultRow] = {}
@@ -232,6 +247,71 @@ def model_label(row: ResultRow) -> str:
 # tables
 
 
+REFERENCE_ALONE = "*Reference: every agent alone* (TA floor)"
+
+
+def fmt_value(value: float | None, scale: float = 100.0, digits: int = 1) -> str:
+    """One number that does not vary over seeds (a reference row): no ``±``."""
+    return "--" if value is None else f"{value * scale:.{digits}f}"
+
+
+def majority_label(ref: Mapping[str, Any], key: str) -> str:
+    """``*Reference: majority class (NM, training split)* (IP floor)`` and the mission one."""
+    r = ref.get(key) or {}
+    source = r.get("source", "")
+    what = "majority class" if key == "majority_class" else "majority mission intent"
+    floor = "IP floor" if key == "majority_class" else "mission-only IP floor"
+    return f"*Reference: {what} ({r.get('intent') or '--'}, {source})* ({floor})"
+
+
+HEADLINE_COLUMNS: tuple[tuple[str, tuple[str, ...], float, int], ...] = (
+    ("TA (%)", ("ta_accuracy",), 100.0, 1),
+    ("Pair precision (%)", ("ta", "precision"), 100.0, 1),
+    ("Pair recall (%)", ("ta", "recall"), 100.0, 1),
+    ("Pair F1 (%)", ("ta", "f1"), 100.0, 1),
+    ("ARI", ("ta", "ari"), 1.0, 3),
+    ("IP (%)", ("ip_accuracy",), 100.0, 1),
+    ("Mission-only IP (%)", ("ip_mission_accuracy",), 100.0, 1),
+    ("IP macro-F1 (%)", ("ip_macro_f1",), 100.0, 1),
+)
+"""(header, path into metrics.json, scale, digits) of the headline table."""
+
+
+def _reference_headline(ref: Mapping[str, Any]) -> list[list[str]]:
+    """The headline table's reference rows, cells in :data:`HEADLINE_COLUMNS` order."""
+    alone = ref.get("every_agent_alone") or {}
+    ta_cells = {"TA (%)": alone.get("ta_accuracy"), "Pair precision (%)": alone.get("ta_pair_precision"),
+                "Pair recall (%)": alone.get("ta_pair_recall"), "Pair F1 (%)": alone.get("ta_pair_f1"),
+                "ARI": alone.get("ta_ari")}
+    rows = [[REFERENCE_ALONE] + [fmt_value(ta_cells.get(h), scale, d) if h in ta_cells else "--"
+                                 for h, _, scale, d in HEADLINE_COLUMNS]]
+    for key in majority_keys(dict(ref)):
+        r = ref.get(key) or {}
+        ip_cells = {"IP (%)": r.get("ip_accuracy"), "Mission-only IP (%)": r.get("ip_mission_accuracy")}
+        rows.append([majority_label(ref, key)] + [fmt_value(ip_cells.get(h), scale, d) if h in ip_cells else "--"
+                                                  for h, _, scale, d in HEADLINE_COLUMNS])
+    return rows
+
+
+def headline_table(table: ResultTable, observe: str, paper: Mapping[str, Mapping[str, PhasePair]]) -> str:
+    """Overall scores of every model under one protocol, with the honest companions of TA (same-
+    team pair precision / recall / F1, ARI) and of IP (mission-only IP), then the reference rows."""
+    header = ["Model"] + [h for h, _, _, _ in HEADLINE_COLUMNS]
+    body = []
+    for rep in table.variants("models"):
+        rows = table.select(observe=observe, variant=rep.variant)
+        ta_ref, ip_ref = (paper.get(rep.model, {}) if rep.variant == rep.model else {}).get("overall", (None, None))
+        cells = [model_label(rep)]
+        for h, path, scale, digits in HEADLINE_COLUMNS:
+            cell = fmt_stat(table.stat(rows, path, scale), digits)
+            cells.append(cell + fmt_paper({"TA (%)": ta_ref, "IP (%)": ip_ref}.get(h)))
+        body.append(cells)
+    ref = table.reference(observe)
+    if ref is not None:
+        body += _reference_headline(ref)
+    return md_table(header, body)
+
+
 def phase_table(table: ResultTable, observe: str, columns: Sequence[tuple[str, str]],
                 paper: Mapping[str, Mapping[str, PhasePair]]) -> str:
     header = ["Model"] + [f"{label} {m}" for _, label in columns for m in ("TA", "IP")]
@@ -245,11 +325,41 @@ def phase_table(table: ResultTable, observe: str, columns: Sequence[tuple[str, s
             for metric, p in (("ta_accuracy", ta_ref), ("ip_accuracy", ip_ref)):
                 cells.append(fmt_stat(table.stat(rows, phase_path(phase, metric), 100.0)) + fmt_paper(p))
         body.append(cells)
+    ref = table.reference(observe)
+    if ref is not None:
+        body.append([REFERENCE_ALONE] + [cell for phase, _ in columns for cell in (
+            fmt_value(metric_value(ref, ("every_agent_alone", *phase_path(phase, "ta_accuracy")))), "--")])
+        for key in majority_keys(dict(ref)):
+            body.append([majority_label(ref, key)] + [cell for phase, _ in columns for cell in (
+                "--", fmt_value(metric_value(ref, (key, *phase_path(phase, "ip_accuracy")))))])
+    return md_table(header, body)
+
+
+def pair_f1_table(table: ResultTable, observe: str, columns: Sequence[tuple[str, str]]) -> str:
+    """Same-team pair F1 (%) per phase (pairs with both agents in the phase) and overall. NM has
+    no same-team pairs, so no column."""
+    columns = [(p, label) for p, label in columns if p != "NM"]
+    header = ["Model"] + [label for _, label in columns]
+
+    def path(phase: str) -> tuple[str, ...]:
+        return ("ta", "f1") if phase == "overall" else ("by_phase", phase, "ta_pair_f1")
+
+    body = []
+    for rep in table.variants("models"):
+        rows = table.select(observe=observe, variant=rep.variant)
+        body.append([model_label(rep)] + [fmt_stat(table.stat(rows, path(p), 100.0)) for p, _ in columns])
+    ref = table.reference(observe)
+    if ref is not None:
+        alone = ref.get("every_agent_alone") or {}
+        body.append([REFERENCE_ALONE] + [fmt_value(alone.get("ta_pair_f1") if p == "overall" else
+                                                   metric_value(alone, ("by_phase", p, "ta_pair_f1")))
+                                         for p, _ in columns])
     return md_table(header, body)
 
 
 def ablation_table(table: ResultTable, observe: str) -> str:
-    header = ["Variant", "Intent accuracy (%)", "Paper (%)", "TA accuracy (%)", "Intent macro-F1 (%)"]
+    header = ["Variant", "Intent accuracy (%)", "Paper (%)", "TA accuracy (%)", "Intent macro-F1 (%)",
+              "Pair F1 (%)", "Mission-only IP (%)"]
     body = []
     for rep in table.variants("ablations"):
         rows = table.select(observe=observe, variant=rep.variant)
@@ -261,6 +371,8 @@ def ablation_table(table: ResultTable, observe: str) -> str:
             "--" if ref is None else f"{ref[0]:.2f} ± {ref[1]:.2f}",
             fmt_stat(table.stat(rows, ("ta_accuracy",), 100.0), 2),
             fmt_stat(table.stat(rows, ("ip_macro_f1",), 100.0), 2),
+            fmt_stat(table.stat(rows, ("ta", "f1"), 100.0), 2),
+            fmt_stat(table.stat(rows, ("ip_mission_accuracy",), 100.0), 2),
         ])
     return md_table(header, body)
 
@@ -330,8 +442,10 @@ def roles_table(table: ResultTable, observe: str) -> str:
 # targets (from the evaluation issue; checked on the held-out split, never tuned on it)
 
 
-def _mean(table: ResultTable, observe: str, variant: str, metric: str) -> Stat | None:
-    return table.stat(table.select(observe=observe, variant=variant), (metric,), 100.0)
+def _mean(table: ResultTable, observe: str, variant: str, metric: str | Sequence[str],
+          scale: float = 100.0) -> Stat | None:
+    path = (metric,) if isinstance(metric, str) else tuple(metric)
+    return table.stat(table.select(observe=observe, variant=variant), path, scale)
 
 
 def _base_variant(table: ResultTable) -> str | None:
@@ -341,32 +455,67 @@ def _base_variant(table: ResultTable) -> str | None:
     return None
 
 
-def _threshold(metric: str, observe: str, at_least_pct: float) -> Callable[[ResultTable], tuple[bool | None, str]]:
+def _seeds(stat: Stat) -> str:
+    return f"mean over {stat.n} seed(s)"
+
+
+def _threshold(metric: str | Sequence[str], observe: str,
+               at_least_pct: float) -> Callable[[ResultTable], tuple[bool | None, str]]:
     def check(table: ResultTable) -> tuple[bool | None, str]:
         base = _base_variant(table)
         stat = None if base is None else _mean(table, observe, base, metric)
         if stat is None:
             return None, "not evaluated"
-        return stat.mean >= at_least_pct, f"{fmt_stat(stat, 2)} % (mean over {stat.n} seed(s))"
+        return stat.mean >= at_least_pct, f"{fmt_stat(stat, 2)} % ({_seeds(stat)})"
+
+    return check
+
+
+def _ta_with_pair_f1(ta_pct: float, f1: float) -> Callable[[ResultTable], tuple[bool | None, str]]:
+    """TA alone has a high floor (every agent alone scores ~89 %), so the TA target holds only
+    together with the same-team pair F1 (a fraction, as the issue states it)."""
+
+    def check(table: ResultTable) -> tuple[bool | None, str]:
+        base = _base_variant(table)
+        ta = None if base is None else _mean(table, "full", base, "ta_accuracy")
+        pair = None if base is None else _mean(table, "full", base, ("ta", "f1"), scale=1.0)
+        if ta is None or pair is None:
+            return None, "not evaluated" if ta is None else f"TA {fmt_stat(ta, 2)} %, pair F1 not evaluated"
+        ref = table.reference("full")
+        floor = metric_value(ref, ("every_agent_alone", "ta_accuracy")) if ref is not None else None
+        floor_text = "" if floor is None else f"; every agent alone: TA {100 * floor:.2f} %"
+        return (ta.mean >= ta_pct and pair.mean >= f1,
+                f"TA {fmt_stat(ta, 2)} %, pair F1 {fmt_stat(pair, 3)} ({_seeds(ta)}){floor_text}")
 
     return check
 
 
 def _ahead_of_tgn(table: ResultTable) -> tuple[bool | None, str]:
+    """MR-TGN's IP ahead of TGN's in each protocol by more than the seed spread: MR-TGN's mean
+    minus its sample standard deviation above TGN's mean plus its standard deviation. With one
+    seed there is no spread: behind on the mean is missed, ahead is left open (not evaluated)."""
     base = _base_variant(table)
-    observes = sorted({r.observe for r in table.rows})
-    parts, verdicts = [], []
-    for observe in observes:
-        for metric, name in (("ip_accuracy", "IP"), ("ta_accuracy", "TA")):
-            ours = None if base is None else _mean(table, observe, base, metric)
-            tgn = _mean(table, observe, "tgn", metric)
-            if ours is None or tgn is None:
-                continue
-            verdicts.append(ours.mean > tgn.mean)
-            parts.append(f"{name} {observe}: MR-TGN {ours.mean:.2f} vs TGN {tgn.mean:.2f}")
-    if not verdicts:
+    parts, verdicts, compared = [], [], 0
+    for observe in PROTOCOL_LABELS:
+        ours = None if base is None else _mean(table, observe, base, "ip_accuracy")
+        tgn = _mean(table, observe, "tgn", "ip_accuracy")
+        if ours is None or tgn is None:
+            parts.append(f"IP {observe}: not evaluated")
+            verdicts.append(None)
+            continue
+        compared += 1
+        text = f"IP {observe}: MR-TGN {fmt_stat(ours, 2)} vs TGN {fmt_stat(tgn, 2)}"
+        if ours.std is None or tgn.std is None:  # behind on the mean is behind; ahead needs a spread
+            behind = ours.mean <= tgn.mean
+            parts.append(text + (" (behind)" if behind else " (one seed: no spread to clear)"))
+            verdicts.append(False if behind else None)
+            continue
+        verdicts.append(ours.mean - ours.std > tgn.mean + tgn.std)
+        parts.append(text)
+    if not compared:
         return None, "not evaluated (needs mr-tgn and tgn)"
-    return all(verdicts), "; ".join(parts)
+    verdict = False if False in verdicts else (True if all(v is True for v in verdicts) else None)
+    return verdict, "; ".join(parts)
 
 
 def _ablations_below(table: ResultTable) -> tuple[bool | None, str]:
@@ -391,12 +540,17 @@ def _ablations_below(table: ResultTable) -> tuple[bool | None, str]:
 
 
 TARGETS: tuple[Target, ...] = (
-    Target("MR-TGN intent accuracy >= 95 % (full history)", _threshold("ip_accuracy", "full", 95.0)),
-    Target("MR-TGN intent accuracy >= 93 % (from phase 2)", _threshold("ip_accuracy", "from-phase-2", 93.0)),
-    Target("MR-TGN team-assignment accuracy >= 98 % (full history)", _threshold("ta_accuracy", "full", 98.0)),
-    Target("MR-TGN ahead of TGN (IP and TA accuracy, every protocol)", _ahead_of_tgn),
-    Target("every ablation below the full model (intent accuracy, full history)", _ablations_below),
+    Target("MR-TGN IP >= 93 % (full history)", _threshold("ip_accuracy", "full", 93.0)),
+    Target("MR-TGN IP >= 92 % (observed from phase 2)", _threshold("ip_accuracy", "from-phase-2", 92.0)),
+    Target("MR-TGN TA >= 97.5 % with same-team pair F1 >= 0.90 (full history)", _ta_with_pair_f1(97.5, 0.90)),
+    Target("MR-TGN phase-3 IP >= 96 % (full history)",
+           _threshold(phase_path("3", "ip_accuracy"), "full", 96.0)),
+    Target("MR-TGN ahead of TGN on IP in both protocols, outside the seed spread "
+           "(MR-TGN mean - sd > TGN mean + sd)", _ahead_of_tgn),
+    Target("every ablation below the full model (IP, full history)", _ablations_below),
 )
+"""The targets table of the evaluation issue (test split of the default dataset, mean over the
+seeds): IP, from-phase-2 IP, TA with pair F1, phase-3 IP, MR-TGN vs TGN, the ablations."""
 
 
 def targets_section(table: ResultTable) -> str:
@@ -473,12 +627,26 @@ def render_report(rows: Sequence[ResultRow], ctx: ReportContext) -> str:
             "applicable (a model without a team head has no TA) or no value. "
             "NM aircraft are shown on their own and are included in Overall.", ""]
     out += ["## Targets", "", targets_section(table), ""]
-    if "full" in observes:
-        out += [f"## Phase-wise TA and IP accuracy, {PROTOCOL_LABELS['full']}", "",
-                phase_table(table, "full", PHASE_COLUMNS_FULL, PAPER_FULL_HISTORY), ""]
-    if "from-phase-2" in observes:
-        out += [f"## Phase-wise TA and IP accuracy, {PROTOCOL_LABELS['from-phase-2']}", "",
-                phase_table(table, "from-phase-2", PHASE_COLUMNS_P2, PAPER_FROM_PHASE_2), ""]
+    protocols = [(o, cols, paper) for o, cols, paper in (("full", PHASE_COLUMNS_FULL, PAPER_FULL_HISTORY),
+                                                         ("from-phase-2", PHASE_COLUMNS_P2, PAPER_FROM_PHASE_2))
+                 if o in observes]
+    if table.variants("models"):
+        out += ["TA is pairwise accuracy over all agent pairs, dominated by cross-team pairs: read it next to "
+                "the same-team pair precision / recall / F1 (pairs truly on one team, pooled like TA), the ARI "
+                "(mean over samples of the adjusted Rand index of the predicted partition) and the reference "
+                "row *every agent alone*. Mission-only IP leaves out the agent-samples whose true intent is NM. "
+                "Reference rows are label-only predictors on the same split and protocol (no model, the same "
+                "for every seed).", ""]
+        for observe, _, paper in protocols:
+            out += [f"## Headline scores, {PROTOCOL_LABELS[observe]}", "", headline_table(table, observe, paper), ""]
+    for observe, columns, paper in protocols:
+        out += [f"## Phase-wise TA and IP accuracy, {PROTOCOL_LABELS[observe]}", "",
+                phase_table(table, observe, columns, paper), ""]
+    for observe, columns, _ in protocols:
+        if any(r.metrics.get("ta") for r in table.select(observe=observe)):
+            out += [f"## Same-team pair F1 by phase (%), {PROTOCOL_LABELS[observe]}", "",
+                    "Pairs with both agents in the phase; phases 1-3 hold mission aircraft only.", "",
+                    pair_f1_table(table, observe, columns), ""]
     primary = "full" if "full" in observes else next(iter(sorted(observes)), "full")
     where = PROTOCOL_LABELS.get(primary, primary)
     if table.variants("ablations"):

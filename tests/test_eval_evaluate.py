@@ -113,7 +113,57 @@ def test_oracle_scores_one_everywhere(graphs, scripted, tmp_path):
                                   "role", "team_pred", "intent_pred", *(f"p_{n}" for n in INTENT_NAMES)}
     for name in ("confusion", "accuracy_vs_samples", "ecs_cumulative", "ttss_heatmap", "role_usage"):
         assert (out / f"{name}.png").stat().st_size > 1000
-    assert "IP accuracy | 100.0" in (out / "summary.md").read_text()
+    summary = (out / "summary.md").read_text()
+    assert "IP accuracy | 100.0" in summary and "| TA same-team pair F1 | 100.0 |" in summary
+    assert "| IP mission-only (true intent not NM) | 100.0 |" in summary
+    assert "## Reference rows (labels only, no model)" in summary and "| every agent alone (TA floor) |" in summary
+
+
+def _cross_team_fraction(scenarios, observe="full"):
+    """Independently of eval: the fraction of agent pairs (both observed, known team) that are
+    on different teams, i.e. the TA of "every agent alone"."""
+    apart = pairs = 0
+    for sc in scenarios:
+        mask = observation_mask(sc, observe) & sc.active & (sc.team >= 0)
+        for t in range(mask.shape[0]):
+            team = sc.team[t][mask[t]]
+            same = team[:, None] == team[None, :]
+            n = team.size
+            pairs += n * (n - 1) // 2
+            apart += int((~same).sum()) // 2
+    return apart / pairs
+
+
+def test_new_scores_and_reference_rows(graphs, scripted):
+    m = ev.evaluate_run(scripted("honest", "oracle"), graphs, split="test")
+    assert m["metrics_version"] == ev.METRICS_VERSION
+    assert m["ta_pair_precision"] == m["ta_pair_recall"] == m["ta_pair_f1"] == m["ta_ari"] == 1.0
+    assert m["ip_mission_accuracy"] == 1.0 and m["ip_mission"]["scored"] < m["counts"]["agent_samples"]
+    assert all(m["by_phase"][p]["ta_pair_f1"] == 1.0 for p in ("1", "2", "3"))
+    ds = load_graphs(graphs)
+    test = ds.split("test")
+    nm = INTENT_NAMES.index("NM")
+    assert m["ip_mission"]["scored"] == sum(int((sc.active & (sc.intent != nm)).sum()) for sc in test)
+    ref = m["reference"]
+    alone = ref["every_agent_alone"]
+    assert alone["ta_accuracy"] == pytest.approx(_cross_team_fraction(test)) and alone["ta_accuracy"] < 1.0
+    assert alone["ta_pair_f1"] == 0.0 and alone["ta_pair_recall"] == 0.0
+    # the majority intent of the training split's active agent-samples, counted here by hand
+    counts = np.zeros(len(INTENT_NAMES), int)
+    for sc in ds.split("train"):
+        np.add.at(counts, sc.intent[sc.active], 1)
+    maj = ref["majority_class"]
+    assert maj["intent"] == INTENT_NAMES[int(np.argmax(counts))] and maj["source"] == "training split"
+    scored = sum(int(sc.active.sum()) for sc in test)
+    hits = sum(int((sc.intent[sc.active] == INTENT_NAMES.index(maj["intent"])).sum()) for sc in test)
+    assert maj["ip_accuracy"] == pytest.approx(hits / scored)
+    mission = counts.copy()
+    mission[nm] = -1
+    assert ref["majority_mission_class"]["intent"] == INTENT_NAMES[int(np.argmax(mission))]
+    # the one-row table that evaluate prints ends with the reference rows
+    table = ev.headline_markdown("honest", m)
+    assert "| every agent alone (reference, TA floor) | " + f"{100 * alone['ta_accuracy']:.1f} |" in table
+    assert f"| majority class {maj['intent']} (reference, IP floor) | -- | {100 * maj['ip_accuracy']:.1f} |" in table
 
 
 def test_always_wrong_is_never_correct(graphs, scripted):
@@ -158,6 +208,12 @@ def test_resume_reuses_cached_predictions(graphs, scripted, tmp_path, monkeypatc
     again = ev.evaluate_run(run, graphs, split="all", out_dir=tmp_path / "o")
     assert fake.calls == first["counts"]["scenarios"] + 1  # only the missing scenario was predicted
     assert again["ip_accuracy"] == first["ip_accuracy"] and again["counts"] == first["counts"]
+    # every evaluate scores the cached predictions afresh: scores added to eval later appear in
+    # metrics.json without predicting (let alone training) again
+    (tmp_path / "o" / "metrics.json").unlink()
+    rescored = ev.evaluate_run(run, graphs, split="all", out_dir=tmp_path / "o")
+    assert fake.calls == first["counts"]["scenarios"] + 1
+    assert rescored["ta_pair_f1"] == 1.0 and rescored["reference"] == first["reference"]
     # a new checkpoint invalidates the cache
     (run / "checkpoints" / "best.pt").write_bytes(b"retrained")
     ev.evaluate_run(run, graphs, split="all", out_dir=tmp_path / "o")

@@ -185,6 +185,15 @@ def test_plan_merges_identical_variants_and_orders_jobs(tmp_path, toy_graphs):
     assert [a.job_id for a in plan.jobs] == [b.job_id for b in other.jobs]
 
 
+def test_new_metrics_rerun_the_evaluations_not_the_trainings(tmp_path, toy_graphs, monkeypatch):
+    spec = ex.load_spec(write_spec(tmp_path, TOY_SPEC.format(graphs=toy_graphs)))
+    plan = ex.plan_study(spec)
+    monkeypatch.setattr(ex, "METRICS_VERSION", ex.METRICS_VERSION + 1)
+    newer = ex.plan_study(spec)
+    for a, b in zip(plan.jobs, newer.jobs):
+        assert (a.hash == b.hash) == (a.kind == "train"), a.job_id
+
+
 def test_plan_with_a_simulation_recipe(tmp_path):
     recipe = Path(__file__).resolve().parent.parent / "scenarios" / "default.toml"
     text = f'name = "r"\nmodels = ["tgn"]\n[data]\nrecipe = "{recipe}"\ncount = 4\nworkers = 2\n'
@@ -223,13 +232,24 @@ def test_toy_study_end_to_end(toy_study):
     journal = json.loads((out / "journal.json").read_text())["jobs"]
     assert len(journal) == 9 and all(e["status"] == "done" for e in journal.values())
     report = (out / "REPORT.md").read_text()
-    for heading in ("## Targets", "## Phase-wise TA and IP accuracy, full history",
+    for heading in ("## Targets", "## Headline scores, full history", "## Headline scores, observation from phase 2",
+                    "## Phase-wise TA and IP accuracy, full history",
                     "## Phase-wise TA and IP accuracy, observation from phase 2",
+                    "## Same-team pair F1 by phase (%), full history",
                     "## Sensitivity to the number of role prototypes K", "### ECS", "### TTSS@3"):
         assert heading in report
     assert "mrtgn experiment" in report and "1 for every run" in report and "CPU" in report
     assert "Reduced training: at most 1 epoch(s) per run instead of the paper's 100 on CPU" in report
     assert "## Latent roles (full history)" in report
+    # the label-only reference rows, from the evaluations' metrics.json, in the main tables
+    ref = json.loads((out / "runs" / "tgn" / "seed-0" / "eval" / "test-full" / "metrics.json").read_text())["reference"]
+    headline = report.split("## Headline scores, full history")[1].split("\n## ")[0]
+    alone = ref["every_agent_alone"]
+    assert f"| *Reference: every agent alone* (TA floor) | {100 * alone['ta_accuracy']:.1f} | -- | 0.0 | 0.0 |" in headline
+    maj = ref["majority_class"]
+    assert f"| *Reference: majority class ({maj['intent']}, training split)* (IP floor) |" in headline
+    assert f"| {100 * maj['ip_accuracy']:.1f} | {100 * maj['ip_mission_accuracy']:.1f} | -- |" in headline
+    assert all(r["ta_pair_f1"] != "" and r["ip_mission_accuracy"] != "" for r in rows)
     for png in ("validation_accuracy", "accuracy_vs_samples", "cumulative_ecs", "ttss3_heatmap", "role_usage",
                 "k_sweep_ecs_ttss"):
         path = out / "plots" / f"{png}.png"
@@ -353,12 +373,33 @@ def test_parallel_study_gives_the_same_results(toy_graphs, toy_study, tmp_path):
 # --- REPORT.md from fake metrics ----------------------------------------------------------------
 
 
-def fake_metrics(ip: float, ta: float | None, ecs_within_5: int) -> dict:
-    phase = {p: {"ta_accuracy": ta, "ip_accuracy": ip} for p in ("1", "2", "3", "NM")}
+FAKE_REFERENCE = {
+    "every_agent_alone": {"ta_accuracy": 0.886, "ta_pair_precision": None, "ta_pair_recall": 0.0, "ta_pair_f1": 0.0,
+                          "ta_ari": 0.125, "ta_exact_match": 0.1,
+                          "by_phase": {"1": {"ta_accuracy": 0.70, "ta_pair_f1": 0.0},
+                                       "2": {"ta_accuracy": 0.71, "ta_pair_f1": 0.0},
+                                       "3": {"ta_accuracy": 0.72, "ta_pair_f1": 0.0},
+                                       "NM": {"ta_accuracy": 1.0, "ta_pair_f1": None}}},
+    "majority_class": {"intent": "NM", "source": "training split", "ip_accuracy": 0.35, "ip_mission_accuracy": 0.0,
+                       "by_phase": {"1": {"ip_accuracy": 0.0}, "2": {"ip_accuracy": 0.0}, "3": {"ip_accuracy": 0.0},
+                                    "NM": {"ip_accuracy": 1.0}}},
+    "majority_mission_class": {"intent": "SSS", "source": "training split", "ip_accuracy": 0.20,
+                               "ip_mission_accuracy": 0.31,
+                               "by_phase": {"1": {"ip_accuracy": 0.40}, "2": {"ip_accuracy": 0.30},
+                                            "3": {"ip_accuracy": 0.25}, "NM": {"ip_accuracy": 0.0}}},
+}
+
+
+def fake_metrics(ip: float, ta: float | None, ecs_within_5: int, f1: float | None = None) -> dict:
+    phase = {p: {"ta_accuracy": ta, "ip_accuracy": ip, "ta_pair_f1": None if ta is None else f1}
+             for p in ("1", "2", "3", "NM")}
     early = {name: {"within_5": ecs_within_5, "within_10": 10, "within_15": 12, "within_20": 13,
                     "median": 4.0, "never": 0, "agents": 13} for name in ("ecs", "ttss@3")}
     early["per_agent"] = [{"scenario_id": "s", "agent_id": i, "ecs": i, "ttss@3": i + 1} for i in range(3)]
-    return {"ta_accuracy": ta, "ip_accuracy": ip, "ip_macro_f1": ip - 0.1, "by_phase": phase, "early": early}
+    pairs = None if ta is None else {"accuracy": ta, "precision": f1, "recall": f1, "f1": f1,
+                                     "ari": None if f1 is None else f1 - 0.1}
+    return {"ta_accuracy": ta, "ip_accuracy": ip, "ip_macro_f1": ip - 0.1, "ip_mission_accuracy": ip - 0.02,
+            "ta": pairs, "by_phase": phase, "early": early, "reference": FAKE_REFERENCE}
 
 
 def test_report_cells_are_mean_and_std_over_seeds_by_hand(tmp_path, toy_graphs):
@@ -370,16 +411,17 @@ def test_report_cells_are_mean_and_std_over_seeds_by_hand(tmp_path, toy_graphs):
     journal = ex.Journal(out)
     # by hand: MR-TGN IP 0.90 / 0.94 -> mean 92.0, sample std sqrt(((90-92)^2 + (94-92)^2) / 1) = 2.83
     # TA 0.98 / 1.00 -> 99.0 +- 1.41; TGN IP 0.80 / 0.81 -> 80.5 +- 0.71; ECS within 5: 8 / 11 -> 9.5 +- 2.1
-    values = {("mr-tgn", 0): (0.90, 0.98, 8), ("mr-tgn", 1): (0.94, 1.00, 11),
-              ("tgn", 0): (0.80, 0.90, 6), ("tgn", 1): (0.81, 0.92, 6),
-              ("mr-tgn-no-team-head", 0): (0.93, None, 7), ("mr-tgn-no-team-head", 1): (0.95, None, 7)}
+    # pair F1 0.88 / 0.94 -> 91.0 +- 4.2 (0.910 +- 0.042 in the target); ARI = F1 - 0.1
+    values = {("mr-tgn", 0): (0.90, 0.98, 8, 0.88), ("mr-tgn", 1): (0.94, 1.00, 11, 0.94),
+              ("tgn", 0): (0.80, 0.90, 6, 0.5), ("tgn", 1): (0.81, 0.92, 6, 0.5),
+              ("mr-tgn-no-team-head", 0): (0.93, None, 7, None), ("mr-tgn-no-team-head", 1): (0.95, None, 7, None)}
     for job in plan.eval_jobs():
-        ip, ta, w5 = values[(job.variant, job.params["seed"])]
+        ip, ta, w5, f1 = values[(job.variant, job.params["seed"])]
         if job.params["observe"] == "from-phase-2":
             ip -= 0.05
         path = out / job.folder / "metrics.json"
         path.parent.mkdir(parents=True)
-        metrics = fake_metrics(ip, ta, w5)
+        metrics = fake_metrics(ip, ta, w5, f1)
         if job.variant == "mr-tgn":  # purity 0.5 / 0.7 -> 60.0 +- 14.1; NMI 0.2 / 0.4 -> 0.300 +- 0.141
             metrics["roles"] = {"effective_number": 3.0, "purity": 0.5 + 0.2 * job.params["seed"],
                                 "nmi": 0.2 + 0.2 * job.params["seed"], "contingency": [[1, 0], [0, 1]],
@@ -404,8 +446,26 @@ def test_report_cells_are_mean_and_std_over_seeds_by_hand(tmp_path, toy_graphs):
     assert tgn[-1] == "80.5 ± 0.7 (91.5)"
     p2 = row("## Phase-wise TA and IP accuracy, observation from phase 2", "MR-TGN")
     assert p2[2] == "87.0 ± 2.8 (90.6)" and len(p2) == 1 + 2 * 4
+    # the reference rows at the foot of the phase table (one value each: labels only, no seeds)
+    alone = row("## Phase-wise TA and IP accuracy, full history", "*Reference: every agent alone* (TA floor)")
+    assert alone[1:] == ["70.0", "--", "71.0", "--", "72.0", "--", "100.0", "--", "88.6", "--"]
+    nm = row("## Phase-wise TA and IP accuracy, full history", "*Reference: majority class (NM, training split)* (IP floor)")
+    assert nm[1:] == ["--", "0.0", "--", "0.0", "--", "0.0", "--", "100.0", "--", "35.0"]
+    head = row("## Headline scores, full history", "MR-TGN")
+    assert head[1:] == ["99.0 ± 1.4 (96.7)", "91.0 ± 4.2", "91.0 ± 4.2", "91.0 ± 4.2", "0.810 ± 0.042",
+                        "92.0 ± 2.8 (92.7)", "90.0 ± 2.8", "82.0 ± 2.8"]
+    assert row("## Headline scores, full history", "*Reference: every agent alone* (TA floor)")[1:] == [
+        "88.6", "--", "0.0", "0.0", "0.125", "--", "--", "--"]
+    assert row("## Headline scores, full history",
+               "*Reference: majority mission intent (SSS, training split)* (mission-only IP floor)")[1:] == [
+        "--", "--", "--", "--", "--", "20.0", "31.0", "--"]
+    assert row("## Headline scores, observation from phase 2", "TGN")[6] == "75.5 ± 0.7 (90.8)"
+    f1_rows = row("## Same-team pair F1 by phase (%), full history", "MR-TGN")
+    assert f1_rows[1:] == ["91.0 ± 4.2"] * 4  # phases 1-3 and overall, no NM column
+    assert row("## Same-team pair F1 by phase (%), full history", "*Reference: every agent alone* (TA floor)")[1:] == [
+        "0.0"] * 4
     ablation = row("## Ablation (full history)", "w/o Team Assignment Head")
-    assert ablation[1:] == ["94.00 ± 1.41", "89.43 ± 0.56", "--", "84.00 ± 1.41"]
+    assert ablation[1:] == ["94.00 ± 1.41", "89.43 ± 0.56", "--", "84.00 ± 1.41", "--", "92.00 ± 1.41"]
     assert row("## Ablation (full history)", "MR-TGN (Full)")[1:3] == ["92.00 ± 2.83", "92.73 ± 0.37"]
     ecs = row("### ECS", "MR-TGN")
     assert ecs[1] == "9.5 ± 2.1 (8/13)" and ecs[7] == "13"
@@ -414,9 +474,14 @@ def test_report_cells_are_mean_and_std_over_seeds_by_hand(tmp_path, toy_graphs):
     assert row("## Latent roles (full history)", "MR-TGN")[1:] == ["8", "3.0 ± 0.0", "60.0 ± 14.1", "0.300 ± 0.141"]
     assert "| TGN |" not in report.split("## Latent roles")[1].split("##")[0]  # no role module
     # targets, stated plainly with the numbers
-    assert "**missed**: MR-TGN intent accuracy >= 95 % (full history): 92.00 ± 2.83 %" in report
-    assert "**met**: MR-TGN team-assignment accuracy >= 98 % (full history): 99.00 ± 1.41 %" in report
-    assert re.search(r"\*\*met\*\*: MR-TGN ahead of TGN .*IP full: MR-TGN 92.00 vs TGN 80.50", report)
+    assert "**missed**: MR-TGN IP >= 93 % (full history): 92.00 ± 2.83 % (mean over 2 seed(s))" in report
+    assert "**missed**: MR-TGN IP >= 92 % (observed from phase 2): 87.00 ± 2.83 %" in report
+    assert ("**met**: MR-TGN TA >= 97.5 % with same-team pair F1 >= 0.90 (full history): TA 99.00 ± 1.41 %, "
+            "pair F1 0.910 ± 0.042 (mean over 2 seed(s)); every agent alone: TA 88.60 %") in report
+    assert "**missed**: MR-TGN phase-3 IP >= 96 % (full history): 92.00 ± 2.83 %" in report
+    # 92.0 - 2.83 > 80.5 + 0.71 and 87.0 - 2.83 > 75.5 + 0.71: ahead outside the spread in both
+    assert re.search(r"\*\*met\*\*: MR-TGN ahead of TGN on IP in both protocols, outside the seed spread .*"
+                     r"IP full: MR-TGN 92.00 ± 2.83 vs TGN 80.50 ± 0.71; IP from-phase-2: MR-TGN 87.00", report)
     assert "**missed**: every ablation below the full model" in report  # 94.0 > 92.0
     assert "Incomplete study: 6 job(s) not finished" in report  # the trainings were never run
     rows = list(csv.DictReader(open(csv_path)))
@@ -441,3 +506,34 @@ def test_seed_stat_and_formatting():
     # no by_phase in the metrics: phase cells are "--" (paper figure kept), Overall has the value
     assert "| GAT | -- (95.0) | -- (70.1) |" in text and "| 50.0 (89.0) | 25.0 (79.1) |" in text
     assert "2 for every run (configured 2)" in text
+
+
+def _rows(values: dict[tuple[str, str], list[float]]) -> ResultTable:
+    rows = [ResultRow(variant, variant, seed, "test", observe, {"ip_accuracy": ip})
+            for (variant, observe), ips in values.items() for seed, ip in enumerate(ips)]
+    return ResultTable(rows, "test")
+
+
+@pytest.mark.parametrize("mr_tgn, tgn, verdict, evidence", [
+    # ahead on the mean but within the spread: 84.0 - 2.83 < 80.5 + 0.71
+    ([0.82, 0.86], [0.80, 0.81], False, "IP full: MR-TGN 84.00 ± 2.83 vs TGN 80.50 ± 0.71"),
+    ([0.92, 0.94], [0.80, 0.81], True, "IP from-phase-2: MR-TGN 93.00 ± 1.41 vs TGN 80.50 ± 0.71"),
+    # one seed: no spread, so ahead is left open and behind is missed
+    ([0.92], [0.80], None, "IP full: MR-TGN 92.00 vs TGN 80.00 (one seed: no spread to clear)"),
+    ([0.78], [0.80], False, "IP full: MR-TGN 78.00 vs TGN 80.00 (behind)"),
+])
+def test_ahead_of_tgn_outside_the_seed_spread(mr_tgn, tgn, verdict, evidence):
+    from mrtgn.eval.report import _ahead_of_tgn
+
+    table = _rows({("mr-tgn", o): mr_tgn for o in ("full", "from-phase-2")}
+                  | {("tgn", o): tgn for o in ("full", "from-phase-2")})
+    met, text = _ahead_of_tgn(table)
+    assert met is verdict and evidence in text
+
+
+def test_ahead_of_tgn_needs_both_protocols():
+    from mrtgn.eval.report import _ahead_of_tgn
+
+    met, text = _ahead_of_tgn(_rows({("mr-tgn", "full"): [0.92, 0.94], ("tgn", "full"): [0.80, 0.81]}))
+    assert met is None and "IP from-phase-2: not evaluated" in text
+    assert _ahead_of_tgn(_rows({("mr-tgn", "full"): [0.9]}))[0] is None
