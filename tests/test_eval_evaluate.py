@@ -48,6 +48,12 @@ class ScriptedRun:
         self.info = {"model": self.model_name, "seed": 0, "dataset": dict(FINGERPRINT)}
         self.calls = 0
 
+    def use_team_decoder(self, decoder=None):
+        """mrtgn.model.run.Run's decoder switch (no calibrated thresholds here)."""
+        decoder = decoder or self.model.config.team_decoder
+        self.model.config = self.model.config.replace(team_decoder=decoder)
+        return decoder
+
     def predict_scenario(self, sc, observe="full"):
         self.calls += 1
         obs = observation_mask(sc, observe)
