@@ -126,7 +126,8 @@ def test_evaluate_with_another_team_decoder(trained, tmp_path):
 
     run = load_run(run_dir)
     assert run.model.config.team_decoder == "components"  # the run itself is unchanged
-    run.model.config = run.model.config.replace(team_decoder="average-linkage")
+    run.use_team_decoder("average-linkage")  # at the threshold calibrated for it on validation
+    assert run.model.config.team_threshold == run.team_thresholds["average-linkage"] == m["team_threshold"]
     results = []
     for sc in load_graphs(graphs):
         p = run.predict_scenario(sc)
@@ -139,7 +140,7 @@ def test_evaluate_with_another_team_decoder(trained, tmp_path):
     assert own["team_decoder"] == "components"
     switched = ev.evaluate_run(run_dir, graphs, split="all", out_dir=out, team_decoder="average-linkage")
     assert switched["ta_accuracy"] == pytest.approx(m["ta_accuracy"])
-    keys = {str(np.load(f)["key"]).rsplit(":", 1)[1] for f in (out / "cache").glob("*.npz")}
+    keys = {str(np.load(f)["key"]).rsplit(":", 2)[1] for f in (out / "cache").glob("*.npz")}
     assert keys == {"average-linkage"}
 
     bad = CliRunner().invoke(app, ["evaluate", str(run_dir), "--data", str(graphs), "--team-decoder", "kmeans"])
