@@ -35,6 +35,8 @@ from mrtgn.eval.metrics import ScenarioResult, ratio
 from mrtgn.labels import INTENT_NAMES
 
 THRESHOLDS: tuple[int, ...] = (5, 10, 15, 20)
+DEFAULT_K = 3
+"""The k of TTSS@k that ``mrtgn evaluate`` reports (and ``plot-predictions`` marks)."""
 
 
 @dataclass(frozen=True)

@@ -43,7 +43,7 @@ if TYPE_CHECKING:  # torch is imported only when a run is actually loaded
     from mrtgn.model.run import Run
 
 SPLITS: tuple[str, ...] = ("train", "val", "test", "all")
-EARLY_K = 3
+EARLY_K = early.DEFAULT_K
 CACHE_VERSION = 1
 
 

@@ -16,12 +16,15 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Callable, Mapping
+
+import pandas as pd
 
 from mrtgn.errors import MrtgnError
 from mrtgn.io import atomic_write_text
 from mrtgn.sim.frames import EnuProjector, GeoOrigin
 from mrtgn.sim.missions import TargetTrack
-from mrtgn.sim.scenario import scenario_from_dict
+from mrtgn.sim.scenario import Scenario, scenario_from_dict
 
 REFERENCE_TIME = "2026-01-01T00:00:00Z"
 """Fixed, so an export is a pure function of the recording."""
@@ -33,15 +36,36 @@ TARGET_ID_BASE = 0x10000
 """Targets get ids above every aircraft id (aircraft: agent_id + 1, ACMI ids must be non-zero)."""
 
 
-def export_acmi(trajectory_file: str | Path, out_file: str | Path) -> int:
-    """Write the ACMI text of ``trajectory_file``; returns the number of aircraft objects."""
+AircraftOverlay = Callable[[int, int], Mapping[str, str]]
+"""``(frame index, agent id) -> properties`` for that aircraft's line of that frame: what
+:func:`acmi_text` adds to (or replaces in) the aircraft's own properties (Name, Color, ...).
+Frame k is the k-th distinct time of the recording. A property is written when it first
+appears and again only when its value changes (Tacview keeps the last value), values escaped."""
+
+
+def read_recording(trajectory_file: str | Path) -> tuple[pd.DataFrame, Scenario]:
+    """The trajectory table and the resolved scenario of a file written by ``mrtgn simulate``."""
     from mrtgn.sim.recorder import read_trajectory
 
     path = Path(trajectory_file)
     df, meta = _read(path, read_trajectory)
     if "scenario" not in meta:
         raise MrtgnError("no mrtgn metadata: not a trajectory file written by `mrtgn simulate`", path=path)
-    scenario = scenario_from_dict(meta["scenario"], path)
+    return df, scenario_from_dict(meta["scenario"], path)
+
+
+def export_acmi(trajectory_file: str | Path, out_file: str | Path) -> int:
+    """Write the ACMI text of ``trajectory_file``; returns the number of aircraft objects."""
+    df, scenario = read_recording(trajectory_file)
+    text, n = acmi_text(df, scenario)
+    atomic_write_text(out_file, text)
+    return n
+
+
+def acmi_text(df: pd.DataFrame, scenario: Scenario, overlay: AircraftOverlay | None = None,
+              comments: str | None = None) -> tuple[str, int]:
+    """(ACMI text, number of aircraft objects) of a recording; ``overlay`` adds per-frame
+    aircraft properties (see :data:`AircraftOverlay`), ``comments`` a global ``Comments``."""
     o = scenario.origin
     projector = EnuProjector(GeoOrigin(o.lat_deg, o.lon_deg, o.alt_m))
     mission_teams = [t.id for t in scenario.teams if t.mission != "NM"]
@@ -57,13 +81,17 @@ def export_acmi(trajectory_file: str | Path, out_file: str | Path) -> int:
         f"0,Title=mrtgn scenario {scenario.id}",
         "0,DataSource=mrtgn simulate (JSBSim)",
     ]
+    if comments is not None:
+        lines.append(f"0,Comments={escape(comments)}")
     seen: set[int] = set()
     previous: set[int] = set()
-    for time_s, frame in df.groupby("time", sort=True):
+    written: dict[int, dict[str, str]] = {}  # overlay properties last written, per aircraft
+    for k_frame, (time_s, frame) in enumerate(df.groupby("time", sort=True)):
         lines.append(f"#{time_s:.2f}")
         now = set(int(a) for a in frame.agent_id)
         for gone in sorted(previous - now):
             lines.append(f"-{gone + 1:x}")
+            written.pop(gone, None)  # a removed object comes back without its properties
         for row in frame.itertuples(index=False):
             agent = int(row.agent_id)
             lat, lon, alt = projector.to_geodetic(row.x, row.y, row.z)
@@ -71,14 +99,20 @@ def export_acmi(trajectory_file: str | Path, out_file: str | Path) -> int:
                 f"{agent + 1:x},T={lon - o.lon_deg:.7f}|{lat - o.lat_deg:.7f}|{alt:.1f}|"
                 f"{math.degrees(row.roll):.1f}|{math.degrees(row.pitch):.1f}|{math.degrees(row.yaw) % 360.0:.1f}"
             )
+            extra = {} if overlay is None else {key: escape(str(v)) for key, v in overlay(k_frame, agent).items()}
             if agent not in seen:
                 seen.add(agent)
                 team = int(row.team_id)
-                line += (
-                    f",Type=Air+FixedWing,Name={row.airframe} {row.role} #{agent}"
-                    f",Coalition=Team {team} {row.intent},Color={colour.get(team, NM_COLOUR)}"
-                    f",Group={row.intent} {row.role}"
-                )
+                own = {"Type": "Air+FixedWing", "Name": f"{row.airframe} {row.role} #{agent}",
+                       "Coalition": f"Team {team} {row.intent}", "Color": colour.get(team, NM_COLOUR),
+                       "Group": f"{row.intent} {row.role}"}
+                line += "".join(f",{key}={extra.get(key, v)}" for key, v in own.items())
+                line += "".join(f",{key}={v}" for key, v in extra.items() if key not in own)
+                written[agent] = extra
+            elif extra:
+                last = written.setdefault(agent, {})
+                line += "".join(f",{key}={v}" for key, v in extra.items() if last.get(key) != v)
+                last.update(extra)
             lines.append(line)
         for k, track in enumerate(tracks):
             x, y = track.position(float(time_s))
@@ -88,8 +122,12 @@ def export_acmi(trajectory_file: str | Path, out_file: str | Path) -> int:
                 line += f",Type={TARGET_TYPES[track.spec.kind]},Name=target {track.spec.id},Color=Grey"
             lines.append(line)
         previous = now
-    atomic_write_text(out_file, "\n".join(lines) + "\n")
-    return len(seen)
+    return "\n".join(lines) + "\n", len(seen)
+
+
+def escape(value: str) -> str:
+    """An ACMI property value: commas (the property separator) and backslashes escaped."""
+    return value.replace("\\", "\\\\").replace(",", "\\,")
 
 
 def _read(path: Path, reader):
