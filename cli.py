@@ -116,7 +116,7 @@ def main(
     """mrtgn: team-level intent prediction in multi-agent systems."""
 
 
-# --- sim stage: simulate, plot-scenario, export-acmi ------------------------------------------
+# --- sim stage: simulate, plot-scenario, export-acmi -------------------------------------------
 
 
 @app.command()
@@ -156,12 +156,31 @@ def plot_scenario(
 def export_acmi(
     file: Annotated[Path, typer.Argument(help="A trajectory parquet written by `mrtgn simulate`.")],
     out: Annotated[Path, typer.Option("--out", help="Tacview .acmi text file to write.")],
+    predictions: Annotated[Optional[Path], typer.Option(
+        "--predictions", metavar="RUN_DIR_OR_PREDICTIONS",
+        help="Add a model's predicted team (colour) and intent (in the name; WRONG where wrong) per aircraft and "
+             "sample: a predictions.parquet, an evaluation folder, or a run folder (its eval/<--eval>/).")] = None,
+    eval_name: Annotated[str, typer.Option(
+        "--eval", help="With a run folder: which evaluation, eval/<split>-<observe>[-<decoder>].")] = "test-full",
 ) -> None:
-    """Export one scenario to Tacview ACMI 2.2 text (teams as coalitions, roles in names)."""
-    from mrtgn.sim.acmi import export_acmi as run_export
+    """Export one scenario to Tacview ACMI 2.2 text (teams as coalitions, roles in names).
 
-    n = run_export(file, out)
-    typer.echo(f"{out}: {n} aircraft")
+    With --predictions (a run folder: its eval/test-full/predictions.parquet, or eval/<--eval>/; an
+    evaluation folder; or the file itself) each aircraft's colour is its predicted team and its name
+    carries the predicted intent and probability, WRONG where team or intent is wrong; custom
+    properties PredTeam, PredIntent, PredProb, PredCorrect. Without it the export is unchanged."""
+    if predictions is None:
+        from mrtgn.sim.acmi import export_acmi as run_export
+
+        n = run_export(file, out)
+        typer.echo(f"{out}: {n} aircraft")
+        return
+    from mrtgn.eval.replay import export_acmi_predictions
+
+    res = export_acmi_predictions(file, out, predictions, eval_name=eval_name)
+    typer.echo(f"{out}: {res.aircraft} aircraft, predictions from {res.predictions} "
+               f"({res.wrong_samples} wrong agent-samples)")
+
 
 # --- dataset stage: build-graphs ---------------------------------------------------------------
 
@@ -218,7 +237,7 @@ def train_command(
                f"({result.best_metric} {result.best_value:.4f}) -> {result.run_dir}")
 
 
-# --- eval stage: evaluate, experiment --------------------------------------------------------------
+# --- eval stage: evaluate, plot-predictions, experiment --------------------------------------------------------------
 
 # evaluate
 
@@ -245,6 +264,45 @@ def evaluate_command(
         typer.echo(f"results: {folder}")
     if result.comparison_dir is not None:
         typer.echo(f"comparison: {result.comparison_dir}")
+
+
+# plot-predictions
+
+
+@app.command("plot-predictions")
+@cli_errors
+def plot_predictions_command(
+    scenario_id: Annotated[str, typer.Argument(metavar="SCENARIO_ID", help="A scenario of the graph folder, e.g. default_007.")],
+    run: Annotated[Path, typer.Option(
+        "--run", metavar="RUN_DIR_OR_PREDICTIONS",
+        help="A run folder (reads RUN_DIR/eval/<--eval>/predictions.parquet), an evaluation folder, or a "
+             "predictions.parquet written by `mrtgn evaluate`: no model is loaded.")],
+    data: Annotated[Path, typer.Option("--data", help="The graph folder the predictions were evaluated on.")],
+    out: Annotated[Path, typer.Option("--out", help=".gif or .mp4 (animation; .mp4 needs ffmpeg) or .png (snapshot grid).")],
+    eval_name: Annotated[str, typer.Option(
+        "--eval", help="With a run folder: which evaluation, eval/<split>-<observe>[-<decoder>].")] = "test-full",
+    raw: Annotated[Optional[Path], typer.Option(
+        "--raw", help="The raw folder of `mrtgn simulate`: phase changes and engagements from its events table, "
+                      "targets from its metadata (without it: phase changes from the labels only).")] = None,
+    fps: Annotated[float, typer.Option("--fps", help="Animation frames per second of scenario time.")] = 2.0,
+    playback_fps: Annotated[float, typer.Option("--playback-fps", help="Frames per second the animation plays at.")] = 10.0,
+    snapshots: Annotated[int, typer.Option("--snapshots", help="Snapshots in a .png grid, evenly spread over the scenario.")] = 4,
+    dpi: Annotated[Optional[int], typer.Option("--dpi", help="Resolution (default: 64 gif, 100 mp4 / png).")] = None,
+) -> None:
+    """Replay one scenario with a model's predictions: top view coloured by predicted team (shape =
+    true team), predicted intent labels, wrong predictions ringed, events, altitude strip, and a
+    per-aircraft timeline of predicted vs true intent with ECS / TTSS@3 marked.
+
+    Reads only predictions.parquet (no model): --run is a run folder (its
+    eval/test-full/predictions.parquet, or eval/<--eval>/), an evaluation folder or the file
+    itself. The predictions must be of this graph folder's scenario (checked row by row)."""
+    from mrtgn.eval.replay_plot import plot_predictions
+
+    with progress_bar() as bar:
+        res = plot_predictions(scenario_id, run, data, out, eval_name=eval_name, raw_dir=raw, fps=fps,
+                               playback_fps=playback_fps, snapshots=snapshots, dpi=dpi, progress=bar)
+    typer.echo(f"{res.path}: {len(res.frames)} {'frames' if res.kind == 'animation' else 'snapshots'}, "
+               f"predictions from {res.predictions}")
 
 
 # experiment
