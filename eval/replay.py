@@ -52,6 +52,7 @@ PRED_COLUMNS: tuple[str, ...] = ("scenario_id", "t", "time", "agent_id", "observ
 """Columns of ``predictions.parquet`` a replay reads."""
 
 NO_TEAM = -1
+LABEL_RADIUS_M = 6000.0
 EXTRA_GROUP_BASE = 1_000_000
 """Shown-team id of an unmatched predicted group: this plus the group's lowest agent id."""
 
@@ -405,12 +406,13 @@ class AircraftMark:
 
 @dataclass(frozen=True)
 class GroupLabel:
-    """One label per shown predicted team: its predicted intent(s) and mean probability."""
+    """The label of a shown predicted team: its predicted intent(s) and mean probability; one per
+    place where its members fly (members within ``LABEL_RADIUS_M`` of each other)."""
 
     shown_team: int
     text: str
-    members: tuple[int, ...]  # agent ids
-    x_m: float  # anchor: the member furthest north
+    members: tuple[int, ...]  # agent ids of the whole group
+    x_m: float  # anchor: the northernmost member of this place
     y_m: float
 
 
@@ -457,8 +459,9 @@ def frame_data(replay: Replay, sample: int, events: Sequence[ReplayEvent] = ()) 
         top = ranked[0][0]
         p = np.mean([m.prob for m in members if m.intent_pred == top and m.prob is not None])
         text = f"{top} {100 * p:.0f}%" if len(ranked) == 1 else " ".join(f"{name}x{c}" for name, c in ranked)
-        north = max(members, key=lambda m: (m.y_m, -m.agent_id))
-        groups.append(GroupLabel(team, text, tuple(m.agent_id for m in members), north.x_m, north.y_m))
+        for chunk in _near(members, LABEL_RADIUS_M):  # a group flying apart gets a label per place
+            north = max(chunk, key=lambda m: (m.y_m, -m.agent_id))
+            groups.append(GroupLabel(team, text, tuple(m.agent_id for m in members), north.x_m, north.y_m))
     phases = sorted({(m.true_team, int(tr.phase[sample, replay_col])) for m, replay_col in
                      zip(marks, np.flatnonzero(tr.active[sample])) if tr.phase[sample, replay_col] >= 1})
     by_team: dict[int, int] = {}
@@ -466,6 +469,22 @@ def frame_data(replay: Replay, sample: int, events: Sequence[ReplayEvent] = ()) 
         by_team[team] = max(by_team.get(team, 0), phase)
     return FrameData(int(sample), float(tr.time[sample]), tuple(marks), tuple(groups),
                      tuple(e for e in events if e.sample <= sample), tuple(sorted(by_team.items())))
+
+
+def _near(marks: Sequence[AircraftMark], radius_m: float) -> list[list[AircraftMark]]:
+    """``marks`` split into places: connected components of "within ``radius_m`` horizontally"."""
+    left = list(marks)
+    out = []
+    while left:
+        chunk, frontier = [left.pop(0)], 0
+        while frontier < len(chunk):
+            c = chunk[frontier]
+            close = [m for m in left if math.hypot(m.x_m - c.x_m, m.y_m - c.y_m) <= radius_m]
+            chunk += close
+            left = [m for m in left if m not in close]
+            frontier += 1
+        out.append(sorted(chunk, key=lambda m: m.agent_id))
+    return out
 
 
 def frame_samples(time: np.ndarray, fps: float) -> np.ndarray:
