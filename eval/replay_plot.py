@@ -59,7 +59,7 @@ EXTRA_PALETTE = ("#000000", "#6b3d9a", "#b15928", "#1b9e77", "#e7298a")
 TEAM_MARKERS = ("o", "s", "^", "D", "p", "h", "<", ">")
 NM_MARKER = "X"
 TARGET_MARKER = "v"
-SUBROWS, TRUE_BAND, PRED_BAND, TEAM_BAND = 10, (0, 3), (3, 7), (7, 8)
+SUBROWS, TRUE_BAND, PRED_BAND, TEAM_BAND = 12, (0, 4), (4, 8), (8, 10)
 """Timeline image rows per aircraft: true intent, predicted intent, wrong team, then a gap."""
 
 
@@ -326,7 +326,6 @@ def _draw_timeline(ax, replay: Replay, style: _Style, fontsize: float) -> None:
     T = tr.time.size
     img = np.ones((SUBROWS * len(rows), T, 3))
     rgb = {name: matplotlib.colors.to_rgb(c) for name, c in INTENT_COLOURS.items()}
-    unobs = matplotlib.colors.to_rgb("#ececec")
     wrong = matplotlib.colors.to_rgb(WRONG)
     for r, n in enumerate(rows):
         base = SUBROWS * r
@@ -337,8 +336,6 @@ def _draw_timeline(ax, replay: Replay, style: _Style, fontsize: float) -> None:
                 img[base + PRED_BAND[0]:base + PRED_BAND[1], t] = rgb[INTENT_NAMES[replay.intent_pred[t, n]]]
                 if not replay.team_ok[t, n]:
                     img[base + TEAM_BAND[0]:base + TEAM_BAND[1], t] = wrong
-            else:
-                img[base + PRED_BAND[0]:base + PRED_BAND[1], t] = unobs
     step = float(np.median(np.diff(tr.time))) if T > 1 else 1.0
     x0, x1 = float(tr.time[0]) - step / 2, float(tr.time[-1]) + step / 2
     ax.imshow(img, aspect="auto", interpolation="nearest", extent=(x0, x1, len(rows), 0))
@@ -363,7 +360,7 @@ def _draw_timeline(ax, replay: Replay, style: _Style, fontsize: float) -> None:
     ax.tick_params(axis="y", length=0)
     ax.tick_params(axis="x", labelsize=fontsize - 1)
     ax.set_xlabel("time (s)", fontsize=fontsize)
-    ax.set_title("intent per aircraft: upper band true, lower band predicted (light grey: not observed), "
+    ax.set_title("intent per aircraft: upper band true, lower band predicted (white: not observed), "
                  f"red: wrong team;  \u25bc ECS, \u25c6 TTSS@{replay.k}", fontsize=fontsize, loc="left")
 
 
