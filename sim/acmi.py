@@ -10,6 +10,10 @@ line ``-<hex id>`` removes it when it leaves.
 
 Aircraft are ``Air+FixedWing`` named ``<airframe> <role> #<agent>``; each team is a coalition
 (``Team <id> <intent>``) with its own colour (NM aircraft grey); targets are ground or sea objects.
+
+:func:`acmi_text` takes an optional overlay of per-frame aircraft properties (what ``mrtgn
+export-acmi --predictions`` uses, :mod:`mrtgn.eval.replay`); without one the text is exactly the
+plain export.
 """
 
 from __future__ import annotations

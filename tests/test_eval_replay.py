@@ -84,6 +84,19 @@ def test_resolve_predictions_from_run_eval_folder_or_file(toy, tmp_path):
         rp.resolve_predictions(toy["run"], "all-full")
 
 
+def test_replays_need_no_model(toy, tmp_path):
+    """Rendering from predictions.parquet imports neither torch nor the model code."""
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom mrtgn.eval.replay_plot import plot_predictions\n"
+            f"plot_predictions('toy_000', {str(toy['run'])!r}, {str(toy['graphs'])!r}, {str(tmp_path / 'p.png')!r}, dpi=30)\n"
+            "assert 'torch' not in sys.modules and 'mrtgn.model' not in sys.modules, sorted(sys.modules)\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "p.png").stat().st_size > 1000
+
+
 def test_snapshots_show_the_planted_mistakes(toy, tmp_path):
     png = tmp_path / "snap.png"
     res = replay_plot.plot_predictions("toy_000", toy["run"], toy["graphs"], png, snapshots=4, dpi=40)
