@@ -38,6 +38,7 @@ from matplotlib import animation  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
+from PIL import Image  # noqa: E402  (matplotlib's own dependency)
 
 from mrtgn.errors import MrtgnError  # noqa: E402
 from mrtgn.eval.replay import (  # noqa: E402
@@ -71,6 +72,7 @@ class ReplayPlot:
     kind: str  # "animation" or "snapshots"
     frames: tuple[FrameData, ...]
     predictions: Path
+    size_px: tuple[int, int]  # width, height of the picture (of each frame)
 
 
 class _Style:
@@ -148,9 +150,11 @@ def plot_predictions(
             fig.savefig(tmp, format="png", dpi=dpi, metadata={"Software": None})
         plt.close(fig)
         progress.advance(1)
-        return ReplayPlot(out, "snapshots", frames, replay.source)
-    _animate(replay, frames, events, targets, style, out, suffix, dpi, playback_fps, progress)
-    return ReplayPlot(out, "animation", frames, replay.source)
+        with Image.open(out) as im:
+            size = im.size
+        return ReplayPlot(out, "snapshots", frames, replay.source, size)
+    size = _animate(replay, frames, events, targets, style, out, suffix, dpi, playback_fps, progress)
+    return ReplayPlot(out, "animation", frames, replay.source, size)
 
 
 # --- the figure parts ------------------------------------------------------------------------------
@@ -392,7 +396,8 @@ def _legend(ax, replay: Replay, style: _Style, fontsize: float, has_targets: boo
         handles.append(Line2D([], [], ls="", marker=TARGET_MARKER, mfc="black", mec="black", ms=7))
         labels.append("target")
     first = ax.legend(handles, labels, loc="upper left", fontsize=fontsize - 1, frameon=False, ncol=ncol,
-                      title="shape: true team, fill: predicted team", title_fontsize=fontsize - 1,
+                      title="shape: true team, fill: predicted team" if replay.has_team_head
+                      else "shape and fill: true team (the model has no team head)", title_fontsize=fontsize - 1,
                       alignment="left", borderaxespad=0.0)
     ax.add_artist(first)
     intents = [Patch(fc=INTENT_COLOURS[n], ec="none") for n in INTENT_NAMES]
@@ -457,7 +462,7 @@ def _header(replay: Replay) -> str:
     return f"{tr.scenario_id}: predictions of {where}"
 
 
-def _animate(replay, frames, events, targets, style, out, suffix, dpi, playback_fps, progress) -> None:
+def _animate(replay, frames, events, targets, style, out, suffix, dpi, playback_fps, progress) -> tuple[int, int]:
     fs = 9.0
     tl_h = _grid_heights(replay)
     fig = plt.figure(figsize=(12.0, 6.6 + 1.6 + tl_h))
@@ -502,17 +507,19 @@ def _animate(replay, frames, events, targets, style, out, suffix, dpi, playback_
                 canvas.restore_region(background)
                 for a in sorted([*top.artists, *moving], key=lambda a: a.get_zorder()):
                     a.axes.draw_artist(a)
-                writer.grab_rgba(np.asarray(canvas.buffer_rgba()))
+                rgba = np.asarray(canvas.buffer_rgba())
+                if rgba.shape[1::-1] != tuple(writer.frame_size):  # the raw ffmpeg stream relies on it
+                    raise RuntimeError(f"frame of {rgba.shape[1::-1]} px, writer expects {writer.frame_size}")
+                writer.grab_rgba(rgba)
                 progress.advance(1)
     plt.close(fig)
+    return int(rgba.shape[1]), int(rgba.shape[0])
 
 
 class _PillowFrames(animation.PillowWriter):
     """matplotlib's Pillow (GIF) writer, fed with already drawn frames."""
 
     def grab_rgba(self, rgba: np.ndarray) -> None:
-        from PIL import Image
-
         self._frames.append(Image.fromarray(np.ascontiguousarray(rgba[..., :3])))
 
 

@@ -145,8 +145,9 @@ def test_animation_writes_the_frames_asked_for_deterministically(toy, tmp_path):
     # 40 samples at 10 Hz: 3.9 s of scenario time -> frames at 0, 0.5, ..., 3.5 s
     with Image.open(gif) as im:
         assert im.n_frames == 8 and im.info["duration"] == 100  # played at 10 frames/s
+        size = im.size
     again = replay_plot.plot_predictions("toy_001", toy["run"], toy["graphs"], tmp_path / "b.gif", fps=2, dpi=30)
-    assert [f.sample for f in again.frames] == list(range(0, 40, 5))
+    assert [f.sample for f in again.frames] == list(range(0, 40, 5)) and again.size_px == size
     assert (tmp_path / "b.gif").read_bytes() == gif.read_bytes()
     fast = replay_plot.plot_predictions("toy_001", toy["run"], toy["graphs"], tmp_path / "c.gif", fps=10, dpi=30,
                                         playback_fps=4)
@@ -221,6 +222,31 @@ def test_mp4_needs_ffmpeg(toy, tmp_path, monkeypatch):
                               "--out", str(tmp_path / "x.mp4")])
     _one_line_error(res, "writing .mp4 needs ffmpeg on PATH")
     assert not (tmp_path / "x.mp4").exists()
+
+
+def test_mp4_goes_through_the_ffmpeg_writer(toy, tmp_path, monkeypatch):
+    """A stand-in ffmpeg that stores how many bytes of raw frames it was fed."""
+    import matplotlib
+
+    fake = tmp_path / "ffmpeg"
+    fake.write_text('#!/bin/sh\nfor a; do last="$a"; done\nwc -c > "$last"\n')
+    fake.chmod(0o755)
+    monkeypatch.setitem(matplotlib.rcParams, "animation.ffmpeg_path", str(fake))
+    out = tmp_path / "a.mp4"
+    res = replay_plot.plot_predictions("toy_000", toy["run"], toy["graphs"], out, fps=2, dpi=30)
+    w, h = res.size_px
+    assert w == 360 and h > 300  # 12 in at 30 dpi
+    assert int(out.read_text().split()[0]) == len(res.frames) * w * h * 4 == 8 * w * h * 4  # raw RGBA frames
+
+
+def test_model_without_team_head_is_coloured_by_true_team(toy):
+    truth = rp.truth_from_graph(load_graphs(toy["graphs"]).by_id("toy_000"))
+    res, _ = scripted(truth, plant=False)
+    res = ScenarioResult(res.scenario_id, res.time, res.agent_ids, res.observed, res.team, res.intent, res.phase,
+                         res.role, res.intent_pred, None, res.intent_prob)
+    replay = rp.build_replay(truth, predictions_table([res], [truth.active]), "p.parquet")
+    assert not replay.has_team_head and replay.team_ok.all()
+    assert np.array_equal(replay.shown_team[truth.active], truth.team[truth.active])
 
 
 # --- ACMI -------------------------------------------------------------------------------------------
