@@ -194,11 +194,6 @@ class Replay:
     def scenario_id(self) -> str:
         return self.truth.scenario_id
 
-    @property
-    def scored(self) -> np.ndarray:
-        """(N,) agents with at least one scored sample (observed, known intent)."""
-        return (self.observed & (self.truth.intent >= 0)).any(axis=0)
-
     def prob_of_pred(self) -> np.ndarray:
         """(T, N) probability of the predicted intent (NaN unobserved)."""
         idx = np.maximum(self.intent_pred, 0)[..., None]
@@ -213,9 +208,9 @@ def _mismatch(path: Path, field_name: str, message: str) -> MrtgnError:
 
 def _match(values: np.ndarray, reference: np.ndarray, tolerance: float) -> np.ndarray:
     """Index of each value in the sorted ``reference``; -1 where it is not there."""
-    idx = np.clip(np.searchsorted(reference, values), 0, max(reference.size - 1, 0))
     if reference.size == 0:
         return np.full(values.shape, -1)
+    idx = np.clip(np.searchsorted(reference, values), 0, reference.size - 1)
     # the nearest of the two neighbours
     left = np.clip(idx - 1, 0, reference.size - 1)
     idx = np.where(np.abs(reference[left] - values) < np.abs(reference[idx] - values), left, idx)
