@@ -70,7 +70,7 @@ def test_cosine_schedule_by_hand():
     cfg = TrainConfig(epochs=4, lr=0.002, lr_schedule="cosine")
     assert [learning_rate(cfg, e) for e in range(4)] == pytest.approx(
         [0.002, 0.001 * (1 + math.cos(math.pi / 4)), 0.001, 0.001 * (1 + math.cos(3 * math.pi / 4))])
-    assert learning_rate(TrainConfig(epochs=4, lr=0.002), 3) == 0.002
+    assert learning_rate(TrainConfig(epochs=4, lr=0.002, lr_schedule="constant"), 3) == 0.002
     with pytest.raises(MrtgnError, match="lr_schedule"):
         TrainConfig(lr_schedule="step")
 
