@@ -100,6 +100,17 @@ def cli_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
     return wrapper
 
 
+ExecutorOption = Annotated[str, typer.Option("--executor", help="Where tasks run: local (this machine) or ray (a Ray cluster; pip install -e '.[ray]').")]
+AddressOption = Annotated[Optional[str], typer.Option("--address", help="Ray cluster HOST:PORT (what `ray start --head` prints); default: the one running on this machine, else a private one.")]
+WorkersOption = Annotated[Optional[int], typer.Option("--workers", help="Local: processes running tasks at once (default 1). Ray: tasks in flight (default: the cluster's CPUs).")]
+
+
+def _executor(kind: str, address: Optional[str], workers: Optional[int]) -> Any:
+    from mrtgn.executor import ExecutorConfig
+
+    return ExecutorConfig(kind, address=address, workers=workers)
+
+
 def _version(value: bool) -> None:
     if value:
         typer.echo(f"mrtgn {__version__}")
@@ -126,13 +137,16 @@ def simulate(
     out: Annotated[Path, typer.Option("--out", help="Output folder: one parquet per scenario, events, manifest.json.")],
     count: Annotated[Optional[int], typer.Option("--count", help="Only the recipe's first N scenarios.")] = None,
     seed: Annotated[Optional[int], typer.Option("--seed", help="Replace the recipe's (or scenario's) seed.")] = None,
-    workers: Annotated[int, typer.Option("--workers", help="Processes flying scenarios in parallel.")] = 1,
+    workers: WorkersOption = None,
+    executor: ExecutorOption = "local",
+    address: AddressOption = None,
 ) -> None:
     """Fly the scenarios of SPEC on JSBSim and record them (resumes an interrupted run)."""
     from mrtgn.sim.batch import simulate as run_simulate
 
     with progress_bar() as bar:
-        summary = run_simulate(spec, out, count=count, seed=seed, workers=workers, progress=bar)
+        summary = run_simulate(spec, out, count=count, seed=seed, executor=_executor(executor, address, workers),
+                               progress=bar)
     typer.echo(
         f"{summary.total} scenarios in {summary.out_dir}: {summary.ran} flown, {summary.skipped} already done, "
         f"{summary.failed} failed"
@@ -172,16 +186,18 @@ def build_graphs_command(
     raw_dir: Annotated[Path, typer.Argument(help="Folder of raw trajectories (mrtgn parquet or published CSVs).")],
     out: Annotated[Path, typer.Option("--out", help="Graph folder to write; run again to update it (unchanged sources are skipped).")],
     source_format: Annotated[str, typer.Option("--format", help="Raw format: mrtgn (simulator parquet) or htid (published CSVs).")] = "mrtgn",
-    workers: Annotated[int, typer.Option("--workers", min=1, help="Processes building scenarios in parallel.")] = 1,
+    workers: WorkersOption = None,
     split_seed: Annotated[int, typer.Option("--split-seed", help="Seed of the 70/15/15 scenario-level split.")] = 0,
+    executor: ExecutorOption = "local",
+    address: AddressOption = None,
 ) -> None:
     """Build fully connected temporal interaction graphs, splits and normalisation statistics."""
     from mrtgn.dataset.build import BuildConfig, build_graphs
     from mrtgn.dataset.splits import SplitConfig
 
-    config = BuildConfig(source_format=source_format, workers=workers, splits=SplitConfig(seed=split_seed))
+    config = BuildConfig(source_format=source_format, splits=SplitConfig(seed=split_seed))
     with progress_bar() as bar:
-        report = build_graphs(raw_dir, out, config, progress=bar)
+        report = build_graphs(raw_dir, out, config, progress=bar, executor=_executor(executor, address, workers))
     typer.echo(f"{report.scenarios} scenario(s), {report.edges} directed edges: {len(report.built)} built, "
                f"{len(report.skipped)} unchanged, {report.seconds:.1f} s -> {out}")
 
@@ -258,7 +274,9 @@ def experiment_command(
     epochs: Annotated[Optional[int], typer.Option("--epochs", help="Replace the spec's train.epochs (e.g. a short CPU run).")] = None,
     device: Annotated[Optional[str], typer.Option("--device", help="Replace the spec's train.device (cpu, cuda).")] = None,
     graphs: Annotated[Optional[Path], typer.Option("--graphs", help="Use this graph folder instead of the spec's data table.")] = None,
-    workers: Annotated[int, typer.Option("--workers", help="Jobs run at once, in separate processes.")] = 1,
+    workers: WorkersOption = None,
+    executor: ExecutorOption = "local",
+    address: AddressOption = None,
 ) -> None:
     """Run a whole study: train every model, ablation and K over the seeds, evaluate each run under
     every protocol, write results.csv and REPORT.md. Finished jobs are never redone."""
@@ -270,10 +288,13 @@ def experiment_command(
                         *([] if epochs is None else ["--epochs", str(epochs)]),
                         *([] if device is None else ["--device", shlex.quote(device)]),
                         *([] if graphs is None else ["--graphs", shlex.quote(str(graphs))]),
-                        *([] if workers == 1 else ["--workers", str(workers)])])
+                        *([] if workers in (None, 1) else ["--workers", str(workers)]),
+                        *([] if executor == "local" else ["--executor", shlex.quote(executor)]),
+                        *([] if address is None else ["--address", shlex.quote(address)])])
     with progress_bar() as bar:
-        result = run_experiment(spec, out, epochs=epochs, device=device, graphs=graphs, workers=workers,
-                                command=command, progress=bar, job_progress=bar.child())
+        result = run_experiment(spec, out, epochs=epochs, device=device, graphs=graphs,
+                                executor=_executor(executor, address, workers), command=command, progress=bar,
+                                job_progress=bar.child())
     typer.echo(f"{len(result.ran)} job(s) run, {len(result.skipped)} already done")
     typer.echo(f"report: {result.report}")
     typer.echo(f"results: {result.results_csv}")

@@ -1,7 +1,9 @@
 """``build_graphs``: raw trajectories -> graph folder (graphs, manifest, splits, normalisation).
 
-Each scenario is read, validated, featurised and written to ``<scenario_id>.npz`` atomically
-(optionally in ``workers`` processes). ``manifest.json`` is rewritten after every scenario with
+Each scenario is read, validated, featurised and written to ``<scenario_id>.npz`` atomically,
+one task per scenario on an executor (:mod:`mrtgn.executor`: this process, ``workers`` local
+processes, or a Ray cluster, to which each task's source files are sent and from which its graph
+file comes back). ``manifest.json`` is rewritten after every scenario with
 the source's content hash, so a killed run resumes where it stopped and a re-run skips every
 scenario whose source files (and the graph format version) are unchanged. A bad source is
 recorded as failed in the manifest, no graph file is written for it, and after the others are
@@ -11,9 +13,7 @@ normalisation are only written when every source built).
 
 from __future__ import annotations
 
-import multiprocessing
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -27,6 +27,7 @@ from mrtgn.dataset.raw import DenseScenario
 from mrtgn.dataset.sources import Source, source_format
 from mrtgn.dataset.splits import SplitConfig, make_splits, write_splits
 from mrtgn.errors import MrtgnError
+from mrtgn.executor import Executor, ExecutorConfig, FolderRef, OutputRef, Resources, folder_path, open_executor
 from mrtgn.io import atomic_write_json, file_hash, spec_hash
 from mrtgn.progress import NullProgress, Progress
 
@@ -36,7 +37,8 @@ class BuildConfig:
     source_format: str = "mrtgn"
     """Key of :data:`mrtgn.dataset.sources.SOURCE_FORMATS`: ``mrtgn`` parquet or ``htid`` CSV."""
     workers: int = 1
-    """Processes building scenarios in parallel (1 = in this process)."""
+    """Processes building scenarios in parallel (1 = in this process), when ``build_graphs`` is
+    given no executor."""
     splits: SplitConfig = field(default_factory=SplitConfig)
     normalization: NormalizationConfig = field(default_factory=NormalizationConfig)
 
@@ -72,15 +74,22 @@ def source_hash(source: Source, fmt: str) -> str:
                       "files": {p.name: file_hash(p) for p in source.files}})
 
 
-def _build_one(source: Source, fmt: str, out_dir: Path, digest: str) -> dict:
-    """Build one scenario; returns its manifest entry (status ``failed`` with the reason on bad input)."""
+def _build_one(source: Source, fmt: str, out_dir: OutputRef | Path, digest: str,
+               raw_dir: FolderRef | None = None) -> dict:
+    """Task: build one scenario into ``out_dir``; returns its manifest entry (status ``failed``
+    with the reason on bad input). ``raw_dir``: where the source's files are (their paths are
+    relative to its folder; default: where ``source`` says)."""
     entry = {"scenario_id": source.scenario_id, "source": source.path.name, "source_hash": digest}
+    if raw_dir is not None:
+        root, local = raw_dir.folder, raw_dir.path()
+        source = Source(source.scenario_id, local / source.path.relative_to(root),
+                        tuple(local / p.relative_to(root) for p in source.files))
     try:
         graph = graph_from_dense(source_format(fmt).read(source), fmt)
     except MrtgnError as err:
         return {**entry, "status": "failed", "reason": str(err)}
     file = f"{source.scenario_id}.npz"
-    save_scenario(graph, out_dir / file)
+    save_scenario(graph, folder_path(out_dir) / file)
     return {**entry, "status": "ok", "file": file, "samples": graph.num_samples,
             "agents": graph.num_agents, "edges": graph.num_edges}
 
@@ -90,8 +99,10 @@ def build_graphs(
     out_dir: str | Path,
     config: BuildConfig = BuildConfig(),
     progress: Progress = NullProgress(),
+    executor: ExecutorConfig | Executor | None = None,
 ) -> BuildReport:
-    """Build (or bring up to date) the graph folder ``out_dir`` from ``raw_dir``."""
+    """Build (or bring up to date) the graph folder ``out_dir`` from ``raw_dir``; ``executor``
+    says where the scenarios are built (default: ``config.workers`` local processes)."""
     start_s = time.perf_counter()
     raw_dir, out_dir = Path(raw_dir), Path(out_dir)
     fmt = source_format(config.source_format)
@@ -100,6 +111,12 @@ def build_graphs(
     sources = fmt.discover(raw_dir)
     if not sources:
         raise MrtgnError(f"no {config.source_format} trajectory files found", path=raw_dir)
+    with open_executor(executor or ExecutorConfig("local", workers=config.workers)) as ex:  # before writing
+        return _build_graphs(raw_dir, out_dir, sources, config, progress, ex, start_s)
+
+
+def _build_graphs(raw_dir: Path, out_dir: Path, sources: list[Source], config: BuildConfig, progress: Progress,
+                  executor: Executor, start_s: float) -> BuildReport:
     out_dir.mkdir(parents=True, exist_ok=True)
 
     old = {e["scenario_id"]: e for e in read_manifest(out_dir)["scenarios"]}
@@ -116,7 +133,10 @@ def build_graphs(
         for name in (SPLITS, NORMALIZATION):
             (out_dir / name).unlink(missing_ok=True)
     progress.start(len(todo), "building graphs")
-    for entry in _run(todo, config, out_dir, digests):
+    target = executor.receive(out_dir)
+    tasks = ((s, config.source_format, target, digests[s.scenario_id],
+              executor.send(raw_dir, [p.relative_to(raw_dir).as_posix() for p in s.files])) for s in todo)
+    for entry in executor.map_unordered(_build_one, tasks, resources=Resources(cpus=1), count=len(todo)):
         entries[entry["scenario_id"]] = entry
         _write_manifest(out_dir, entries)
         progress.advance(1, scenario=entry["scenario_id"], status=entry["status"])
@@ -142,20 +162,6 @@ def build_graphs(
 def _up_to_date(entry: dict | None, digest: str, out_dir: Path) -> bool:
     return (entry is not None and entry.get("status") == "ok" and entry.get("source_hash") == digest
             and (out_dir / entry["file"]).exists())
-
-
-def _run(todo: list[Source], config: BuildConfig, out_dir: Path, digests: dict[str, str]):
-    """Yield manifest entries as scenarios finish (in a process pool when ``workers > 1``)."""
-    if config.workers <= 1 or len(todo) <= 1:
-        for s in todo:
-            yield _build_one(s, config.source_format, out_dir, digests[s.scenario_id])
-        return
-    # spawn: the parent may have imported torch (via the CLI); forking it is not safe.
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=config.workers, mp_context=ctx) as pool:
-        futures = [pool.submit(_build_one, s, config.source_format, out_dir, digests[s.scenario_id]) for s in todo]
-        for fut in as_completed(futures):
-            yield fut.result()
 
 
 def _write_manifest(out_dir: Path, entries: dict[str, dict]) -> None:

@@ -18,20 +18,22 @@ Design:
   rebuilt from the finished jobs' ``metrics.json`` files each time, so rows are never duplicated.
 - Variants that resolve to the same model configuration (the K sweep's ``K = 8`` and the full
   MR-TGN) are trained once and shared between the report's tables.
-- ``workers > 1`` runs independent jobs in parallel processes; only the parent writes the
-  journal, and each job's result does not depend on the schedule.
+- An executor (:mod:`mrtgn.executor`: this process, ``workers`` local processes, or a Ray
+  cluster) runs the trainings and evaluations, one task each with its resource request (a
+  training on ``cuda`` asks for a GPU); the data jobs run in the study's process and spread
+  their scenarios over the same executor. Only the study's process writes the journal and the
+  job folders (a Ray task's files come back to it), and each job's result does not depend on
+  the schedule.
 """
 
 from __future__ import annotations
 
-import concurrent.futures
 import contextlib
 import csv
 import dataclasses
 import functools
 import io
 import json
-import multiprocessing
 import os
 import platform
 import shutil
@@ -47,6 +49,7 @@ from mrtgn.errors import MrtgnError
 from mrtgn.eval import plots
 from mrtgn.eval.evaluate import SPLITS, evaluate_run, validation_curve
 from mrtgn.eval.report import ReportContext, ResultRow, display_name, metric_value, write_report
+from mrtgn.executor import (Executor, ExecutorConfig, FolderRef, OutputRef, Resources, Task, open_executor)
 from mrtgn.io import atomic_write_json, atomic_write_text, file_hash, spec_hash
 from mrtgn.progress import NullProgress, Progress
 
@@ -466,8 +469,8 @@ class Journal:
     """``journal.json``: job id -> {hash, status, outputs, started, finished, wall_s}.
 
     A job is recorded ``started`` (with its resume key, so that a kind that can continue partial
-    output knows the folder holds its own) before it runs, and ``done`` once every output file
-    exists. The file is rewritten atomically after each change: a kill never half-writes it.
+    output knows the folder holds its own) before it runs, ``done`` once every output file
+    exists, or ``failed`` with its ``reason`` when it raised. The file is rewritten atomically after each change: a kill never half-writes it.
     """
 
     def __init__(self, study_dir: Path):
@@ -507,6 +510,13 @@ class Journal:
         entry.update(status="done", outputs=list(outputs), finished=_now(), wall_s=round(wall_s, 3))
         self._save()
 
+    def mark_failed(self, job: Job, reason: str) -> None:
+        """The job raised: ``failed`` with the reason (a re-run retries it; its resume key is
+        kept, so a training continues from its last checkpoint)."""
+        entry = self.entries.setdefault(job.job_id, {"hash": job.hash, "resume_key": job.resume_key})
+        entry.update(status="failed", reason=reason, finished=_now())
+        self._save()
+
 
 def _now() -> str:
     return datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
@@ -519,16 +529,25 @@ def _now() -> str:
 
 @dataclass
 class JobContext:
-    study_dir: Path
+    """What a job's ``run`` sees. ``out``, ``graphs`` and ``inputs`` are local folders: the
+    study's own where the job runs on the driver's disk, copies where an executor ran it on
+    another machine (:mod:`mrtgn.executor`)."""
+
     plan: StudyPlan
     progress: Progress  # the job's own progress (the study's bar reports over jobs)
     resume: bool  # continue the partial output in the job's folder (see JobKind.can_continue)
+    out: Path  # the job's folder
+    graphs: Path | None = None  # the study's graph folder (None for the data jobs)
+    inputs: Path | None = None  # the folder of the job it depends on first (evaluate: the run)
+    executor: "Executor | ExecutorConfig | None" = None  # where a data job runs its own tasks
 
     def folder(self, job: Job) -> Path:
-        return self.study_dir / job.folder
+        return self.out
 
     def graph_dir(self) -> Path:
-        return self.plan.graph_dir if self.plan.graph_dir.is_absolute() else self.study_dir / self.plan.graph_dir
+        if self.graphs is None:
+            raise MrtgnError("this job has no graph folder")
+        return self.graphs
 
 
 @dataclass(frozen=True)
@@ -539,20 +558,26 @@ class JobKind:
     job's folder) that prove it finished. ``can_continue(job, folder)`` says whether partial
     output left in the folder by an interrupted run of the same resume key can be continued
     (else the folder is cleared first); ``resume_params`` drops the parameters that continuing
-    may change (a training may be continued to more epochs).
+    may change (a training may be continued to more epochs). ``on_driver`` kinds (the data
+    jobs) run in the study's process and spread their own tasks over the study's executor; the
+    others are one task each, with ``resources(job)``, reading the files ``reads`` of the folder
+    of the job they depend on first.
     """
 
     run: Callable[[Job, JobContext], Sequence[str]]
     can_continue: Callable[[Job, Path], bool] = lambda job, folder: False
     resume_params: Callable[[Mapping[str, Any]], Mapping[str, Any]] = lambda params: params
+    on_driver: bool = False
+    resources: Callable[[Job], Resources] = lambda job: Resources(cpus=1)
+    reads: tuple[str, ...] = ()
 
 
 def _kind_simulate(job: Job, ctx: JobContext) -> Sequence[str]:
     from mrtgn.sim.batch import simulate
 
     p = job.params
-    simulate(Path(p["recipe"]), ctx.folder(job), count=p["count"], seed=p["seed"],
-             workers=ctx.plan.spec.data.workers, progress=ctx.progress)
+    simulate(Path(p["recipe"]), ctx.folder(job), count=p["count"], seed=p["seed"], executor=ctx.executor,
+             progress=ctx.progress)
     return ("manifest.json",)
 
 
@@ -561,10 +586,10 @@ def _kind_build_graphs(job: Job, ctx: JobContext) -> Sequence[str]:
     from mrtgn.dataset.splits import SplitConfig
 
     p = job.params
-    raw_dir = ctx.study_dir / ctx.plan.job(job.depends[0]).folder
+    assert ctx.inputs is not None  # the simulated raw folder
     splits = SplitConfig() if p["split_seed"] is None else SplitConfig(seed=p["split_seed"])
-    build_graphs(raw_dir, ctx.folder(job), BuildConfig(workers=ctx.plan.spec.data.workers, splits=splits),
-                 progress=ctx.progress)
+    build_graphs(ctx.inputs, ctx.folder(job), BuildConfig(splits=splits), progress=ctx.progress,
+                 executor=ctx.executor)
     return GRAPH_FOLDER_FILES
 
 
@@ -579,12 +604,23 @@ def _kind_train(job: Job, ctx: JobContext) -> Sequence[str]:
     return ("config.toml", "run.json", "metrics.csv", "checkpoints/best.pt", "checkpoints/last.pt")
 
 
+def _train_resources(job: Job) -> Resources:
+    """A training's request: its torch threads as CPUs, and one GPU when it trains on CUDA."""
+    config = job.params["train_config"]
+    on_gpu = str(config["device"]).split(":")[0] == "cuda"
+    return Resources(cpus=max(1, int(config["num_threads"])), gpus=1.0 if on_gpu else 0.0)
+
+
 def _kind_evaluate(job: Job, ctx: JobContext) -> Sequence[str]:
     p = job.params
-    run_dir = ctx.study_dir / ctx.plan.job(job.depends[0]).folder
-    evaluate_run(run_dir, ctx.graph_dir(), split=p["split"], observe=p["observe"], out_dir=ctx.folder(job),
+    assert ctx.inputs is not None  # the run folder
+    evaluate_run(ctx.inputs, ctx.graph_dir(), split=p["split"], observe=p["observe"], out_dir=ctx.folder(job),
                  progress=ctx.progress)
     return ("metrics.json",)
+
+
+RUN_FILES = ("config.toml", "run.json", "normalization.json", "checkpoints/best.pt")
+"""What an evaluation reads of its run folder (``load_run`` with the best checkpoint)."""
 
 
 def _always(job: Job, folder: Path) -> bool:
@@ -608,10 +644,11 @@ def _train_resume_params(params: Mapping[str, Any]) -> Mapping[str, Any]:
 
 
 JOB_KINDS: dict[str, JobKind] = {
-    "simulate": JobKind(_kind_simulate, can_continue=_always),
-    "build-graphs": JobKind(_kind_build_graphs, can_continue=_always),
-    "train": JobKind(_kind_train, can_continue=_train_can_continue, resume_params=_train_resume_params),
-    "evaluate": JobKind(_kind_evaluate),
+    "simulate": JobKind(_kind_simulate, can_continue=_always, on_driver=True),
+    "build-graphs": JobKind(_kind_build_graphs, can_continue=_always, on_driver=True),
+    "train": JobKind(_kind_train, can_continue=_train_can_continue, resume_params=_train_resume_params,
+                     resources=_train_resources),
+    "evaluate": JobKind(_kind_evaluate, reads=RUN_FILES),
 }
 """Job kinds by name; an evaluation always restarts from an empty folder (it is short)."""
 
@@ -679,31 +716,43 @@ def _clear(folder: Path, study_dir: Path) -> None:
 
 
 def run_study(spec: ExperimentSpec, study_dir: str | Path, *, workers: int = 1, command: str = "",
-              progress: Progress = NullProgress(), job_progress: Progress = NullProgress()) -> StudyResult:
+              progress: Progress = NullProgress(), job_progress: Progress = NullProgress(),
+              executor: ExecutorConfig | Executor | None = None) -> StudyResult:
     """Run (or resume) every job of ``spec`` into ``study_dir``, then write results and report.
 
     ``progress`` gets one step per job; ``job_progress`` is handed to each job's library call
-    (with ``workers == 1``). Jobs already finished with the same parameters (journal + outputs)
-    are skipped. ``workers > 1`` runs that many jobs at once in separate processes, each as soon
-    as the jobs it depends on are done; every job's result is the same as in a sequential run
-    (jobs are independent and seeded; set ``[train] num_threads`` so they share the cores).
+    when jobs run in this process (one local worker) and to the data jobs. Jobs already finished
+    with the same parameters (journal + outputs) are skipped. ``executor`` (default: ``workers``
+    local processes) runs the trainings and evaluations, each as soon as the jobs it depends on
+    are done, as many at once as it has slots; every job's result is the same as in a sequential
+    run (jobs are independent and seeded; set ``[train] num_threads`` so they share the cores).
+    A job that raises is recorded ``failed`` with its reason in the journal; the jobs already
+    running are finished and recorded, then the error is raised. A re-run retries it.
     """
-    if workers < 1:
-        raise MrtgnError(f"must be >= 1, got {workers}", field="workers")
+    if executor is None:
+        if workers < 1:
+            raise MrtgnError(f"must be >= 1, got {workers}", field="workers")
+        executor = ExecutorConfig("local", workers=workers)
     plan = plan_study(spec)  # validates the data before anything is written
     study_dir = Path(study_dir).resolve()
-    study_dir.mkdir(parents=True, exist_ok=True)
-    with study_lock(study_dir):
-        _write_study_files(plan, study_dir)
-        journal = Journal(study_dir)
-        progress.start(len(plan.jobs), f"study {spec.name}")
-        skipped = [job.job_id for job in plan.jobs if journal.is_done(job)]
-        if skipped:
-            progress.advance(len(skipped), status=f"{len(skipped)} done earlier")
-        pending = [job for job in plan.jobs if job.job_id not in skipped]
-        runner = _run_sequential if workers == 1 else functools.partial(_run_parallel, workers=workers)
-        ran = runner(plan, study_dir, journal, pending, progress, job_progress)
-        report, results_csv = write_study_report(plan, study_dir, command=command)
+    with open_executor(executor) as ex:  # an unreachable cluster fails here, before any write
+        study_dir.mkdir(parents=True, exist_ok=True)
+        with study_lock(study_dir):
+            return _run_study(plan, study_dir, ex, command, progress, job_progress)
+
+
+def _run_study(plan: StudyPlan, study_dir: Path, executor: Executor, command: str, progress: Progress,
+               job_progress: Progress) -> StudyResult:
+    spec = plan.spec
+    _write_study_files(plan, study_dir)
+    journal = Journal(study_dir)
+    progress.start(len(plan.jobs), f"study {spec.name}")
+    skipped = [job.job_id for job in plan.jobs if journal.is_done(job)]
+    if skipped:
+        progress.advance(len(skipped), status=f"{len(skipped)} done earlier")
+    pending = [job for job in plan.jobs if job.job_id not in skipped]
+    ran = _run_jobs(plan, study_dir, journal, pending, progress, job_progress, executor)
+    report, results_csv = write_study_report(plan, study_dir, command=command)
     return StudyResult(study_dir, report, results_csv, tuple(ran), tuple(skipped))
 
 
@@ -729,82 +778,118 @@ def _finish(job: Job, outputs: Sequence[str], wall_s: float, study_dir: Path, jo
     progress.advance(1, job=job.job_id, status="done")
 
 
-def _run_sequential(plan: StudyPlan, study_dir: Path, journal: Journal, pending: Sequence[Job],
-                    progress: Progress, job_progress: Progress) -> list[str]:
-    ran = []
-    for job in pending:
-        resume = _prepare(job, study_dir, journal, progress)
-        t0 = time.perf_counter()
-        outputs = JOB_KINDS[job.kind].run(job, JobContext(study_dir, plan, job_progress, resume))
-        _finish(job, outputs, time.perf_counter() - t0, study_dir, journal, progress)
-        ran.append(job.job_id)
-    return ran
+def _run_job_task(job: Job, plan: StudyPlan, resume: bool, out: OutputRef, graphs: FolderRef,
+                  inputs: FolderRef | None, threads: int | None, progress: Progress) -> tuple[list[str], float]:
+    """One training or evaluation, as an executor task (in this process, a local worker or on
+    a Ray node)."""
+    if threads:
+        import torch
 
-
-def _init_worker(threads: int) -> None:
-    """Share the cores between the workers: torch's default (one thread per core in every
-    process) oversubscribes them and makes each job many times slower."""
-    import torch
-
-    torch.set_num_threads(threads)
-
-
-def _run_in_worker(job: Job, study_dir: Path, plan: StudyPlan, resume: bool) -> tuple[list[str], float]:
-    """One job in a worker process (no progress: bars live in the parent)."""
+        torch.set_num_threads(threads)
     t0 = time.perf_counter()
-    outputs = JOB_KINDS[job.kind].run(job, JobContext(study_dir, plan, NullProgress(), resume))
+    ctx = JobContext(plan, progress, resume, out=out.path(), graphs=graphs.path(),
+                     inputs=inputs.path() if inputs is not None else None)
+    outputs = JOB_KINDS[job.kind].run(job, ctx)
     return list(outputs), time.perf_counter() - t0
 
 
-def _run_parallel(plan: StudyPlan, study_dir: Path, journal: Journal, pending: Sequence[Job],
-                  progress: Progress, job_progress: Progress, *, workers: int) -> list[str]:
-    """Up to ``workers`` jobs at once, in plan order as their dependencies finish. Only this
-    process writes the journal. A failing job stops new submissions; the jobs already running
-    are finished and recorded, then the error is raised."""
+def _run_jobs(plan: StudyPlan, study_dir: Path, journal: Journal, pending: Sequence[Job], progress: Progress,
+              job_progress: Progress, executor: Executor) -> list[str]:
+    """Every pending job, in plan order as its dependencies finish, up to ``executor.slots`` at
+    once. Data jobs run here (their scenarios are the executor's tasks); the others are one
+    task each. Only this process writes the journal. A failing job is recorded failed and stops
+    new submissions; the jobs already running are finished and recorded, then the error is
+    raised."""
     done = {job.job_id for job in plan.jobs if journal.is_done(job)}
     waiting = list(pending)
-    running: dict[concurrent.futures.Future, Job] = {}
+    running: dict[Task, Job] = {}
     ran: list[str] = []
     error: BaseException | None = None
-    # spawn: a fresh interpreter per worker (forking a process that loaded torch is unsafe)
-    context = multiprocessing.get_context("spawn")
-    threads = max(1, (os.cpu_count() or 1) // workers)
-    with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_init_worker,
-                                                initargs=(threads,)) as pool:
+    graphs: FolderRef | None = None  # the graph folder, sent once its data jobs are done
+
+    def record(job: Job, outcome: Callable[[], tuple[Sequence[str], float]]) -> None:
+        nonlocal error
+        try:
+            outputs, wall_s = outcome()
+            _finish(job, outputs, wall_s, study_dir, journal, progress)
+        except Exception as err:  # noqa: BLE001 - re-raised once the running jobs end
+            journal.mark_failed(job, _reason(err))
+            progress.log(f"failed {job.job_id}: {_reason(err)}")
+            error = error or err
+            return
+        done.add(job.job_id)
+        ran.append(job.job_id)
+
+    try:
         while (waiting and error is None) or running:
-            while error is None and len(running) < workers:
+            while error is None and len(running) < executor.slots:
                 ready = next((j for j in waiting if all(d in done for d in j.depends)), None)
                 if ready is None:
                     break
                 waiting.remove(ready)
                 resume = _prepare(ready, study_dir, journal, progress)
-                running[pool.submit(_run_in_worker, ready, study_dir, plan, resume)] = ready
-            if not running:
-                raise MrtgnError(f"jobs wait on unfinished dependencies: {', '.join(j.job_id for j in waiting)}")
-            finished, _ = concurrent.futures.wait(running, return_when=concurrent.futures.FIRST_COMPLETED)
-            for future in finished:
-                job = running.pop(future)
-                try:
-                    outputs, wall_s = future.result()
-                    _finish(job, outputs, wall_s, study_dir, journal, progress)
-                except BaseException as err:  # noqa: BLE001 - re-raised once the running jobs end
-                    error = error or err
+                kind = JOB_KINDS[ready.kind]
+                if kind.on_driver:
+                    record(ready, functools.partial(_run_on_driver, ready, plan, study_dir, resume, job_progress,
+                                                    executor))
                     continue
-                done.add(job.job_id)
-                ran.append(job.job_id)
+                if graphs is None:
+                    graphs = executor.send(_graph_dir(plan, study_dir), cache=True)
+                running[_submit(ready, kind, plan, study_dir, resume, graphs, executor, job_progress)] = ready
+            if not running:
+                if waiting and error is None:
+                    raise MrtgnError(f"jobs wait on unfinished dependencies: {', '.join(j.job_id for j in waiting)}")
+                break
+            for task in executor.wait(list(running)):
+                record(running.pop(task), task.result)
+    finally:
+        if running:
+            executor.cancel(list(running))
     if error is not None:
         raise error
     return ran
 
 
+def _reason(err: BaseException) -> str:
+    return str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+
+
+def _graph_dir(plan: StudyPlan, study_dir: Path) -> Path:
+    return plan.graph_dir if plan.graph_dir.is_absolute() else study_dir / plan.graph_dir
+
+
+def _run_on_driver(job: Job, plan: StudyPlan, study_dir: Path, resume: bool, progress: Progress,
+                   executor: Executor) -> tuple[Sequence[str], float]:
+    """A data job in this process; its scenarios run on the study's executor (locally: the
+    spec's ``[data] workers`` processes)."""
+    t0 = time.perf_counter()
+    inputs = study_dir / plan.job(job.depends[0]).folder if job.depends else None
+    ctx = JobContext(plan, progress, resume, out=study_dir / job.folder, inputs=inputs,
+                     executor=executor.sized(plan.spec.data.workers))
+    outputs = JOB_KINDS[job.kind].run(job, ctx)
+    return outputs, time.perf_counter() - t0
+
+
+def _submit(job: Job, kind: JobKind, plan: StudyPlan, study_dir: Path, resume: bool, graphs: FolderRef,
+            executor: Executor, job_progress: Progress) -> Task:
+    resources = kind.resources(job)
+    out = executor.receive(study_dir / job.folder, keep=resume)
+    inputs = executor.send(study_dir / plan.job(job.depends[0]).folder, kind.reads) if kind.reads else None
+    progress = job_progress if executor.in_process else NullProgress()  # bars live in this process
+    return executor.submit(_run_job_task, job, plan, resume, out, graphs, inputs, executor.threads(resources),
+                           progress, resources=resources)
+
+
 def run_experiment(spec_path: str | Path, out_dir: str | Path, *, epochs: int | None = None,
                    device: str | None = None, graphs: str | Path | None = None, workers: int = 1,
-                   command: str = "", progress: Progress = NullProgress(),
+                   executor: ExecutorConfig | None = None, command: str = "", progress: Progress = NullProgress(),
                    job_progress: Progress = NullProgress()) -> StudyResult:
     """``mrtgn experiment SPEC --out DIR``: load the spec, apply the command-line overrides
-    (``[train]`` ``epochs`` and ``device``; ``graphs`` replaces ``[data]``), run or resume."""
+    (``[train]`` ``epochs`` and ``device``; ``graphs`` replaces ``[data]``), run or resume on
+    ``executor`` (default: ``workers`` local processes)."""
     spec = load_spec(spec_path).with_train_overrides(epochs=epochs, device=device).with_graphs(graphs)
-    return run_study(spec, out_dir, workers=workers, command=command, progress=progress, job_progress=job_progress)
+    return run_study(spec, out_dir, workers=workers, executor=executor, command=command, progress=progress,
+                     job_progress=job_progress)
 
 
 def _write_study_files(plan: StudyPlan, study_dir: Path) -> None:

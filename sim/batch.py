@@ -1,11 +1,14 @@
-"""``mrtgn simulate``: a batch of scenarios flown in a process pool, with a resumable manifest.
+"""``mrtgn simulate``: a batch of scenarios flown by an executor (this process, a local process
+pool or a Ray cluster: :mod:`mrtgn.executor`), with a resumable manifest.
 
 Design:
 - Everything is validated first (:func:`mrtgn.sim.recipe.load_spec` expands a recipe into
   explicit scenarios and validates each); only then is the output folder touched.
 - Each scenario is a pure function of its explicit spec (seed included), so results are the
-  same whatever ``workers`` is; the pool only changes *when* a scenario finishes, and the
-  manifest is written in scenario order.
+  same whatever the executor and ``workers`` are; they only change *when* a scenario finishes,
+  and the manifest is written in scenario order. A task writes its scenario's two parquet files
+  into its output folder (on Ray a scratch folder whose files the driver writes here); only this
+  process writes the manifest and removes stale files.
 - ``DIR/scenarios/<id>.toml`` holds each explicit scenario (re-runnable alone).
 - Resume: a scenario is skipped when the manifest has it with the same spec hash (ok or
   failed) and, for ok, its trajectory file exists; a trajectory file whose embedded spec hash
@@ -16,13 +19,12 @@ Design:
 from __future__ import annotations
 
 import json
-import multiprocessing
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 from mrtgn.errors import MrtgnError
+from mrtgn.executor import Executor, ExecutorConfig, OutputRef, Resources, folder_path, open_executor
 from mrtgn.io import atomic_write_json, atomic_write_text, spec_hash
 from mrtgn.progress import NullProgress, Progress
 from mrtgn.sim.recorder import events_path, read_metadata, trajectory_path
@@ -54,23 +56,34 @@ def simulate(
     count: int | None = None,
     seed: int | None = None,
     workers: int = 1,
+    executor: ExecutorConfig | Executor | None = None,
     progress: Progress = NullProgress(),
 ) -> SimulateSummary:
-    """Fly every scenario of ``spec_path`` (a recipe or an explicit scenario) into ``out_dir``."""
+    """Fly every scenario of ``spec_path`` (a recipe or an explicit scenario) into ``out_dir``.
+
+    ``executor`` says where (:mod:`mrtgn.executor`); without it, ``workers`` local processes."""
     from mrtgn.sim.recipe import load_spec
 
-    if workers < 1:
-        raise MrtgnError(f"must be >= 1, got {workers}", field="--workers")
+    if executor is None:
+        if workers < 1:
+            raise MrtgnError(f"must be >= 1, got {workers}", field="--workers")
+        executor = ExecutorConfig("local", workers=workers)
     scenarios = load_spec(spec_path, count=count, seed=seed)
-    return simulate_scenarios(scenarios, out_dir, workers=workers, progress=progress)
+    return simulate_scenarios(scenarios, out_dir, executor=executor, progress=progress)
 
 
 def simulate_scenarios(
-    scenarios: list[Scenario], out_dir: str | Path, *, workers: int = 1, progress: Progress = NullProgress()
+    scenarios: list[Scenario], out_dir: str | Path, *, workers: int = 1,
+    executor: ExecutorConfig | Executor | None = None, progress: Progress = NullProgress(),
 ) -> SimulateSummary:
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise MrtgnError("output path exists and is not a folder", path=out)
+    with open_executor(executor or ExecutorConfig("local", workers=workers)) as ex:  # before writing anything
+        return _simulate(scenarios, out, ex, progress)
+
+
+def _simulate(scenarios: list[Scenario], out: Path, executor: Executor, progress: Progress) -> SimulateSummary:
     manifest_file = out / MANIFEST_NAME
     entries = _read_manifest(manifest_file)
     hashes = {s.id: scenario_hash(s) for s in scenarios}
@@ -96,7 +109,13 @@ def simulate_scenarios(
     if skipped:
         progress.advance(skipped, skipped=skipped)
     rows = 0
-    for entry in _run_all(todo, out, hashes, workers):
+    target = executor.receive(out)
+    tasks = ((s.to_dict(), target, hashes[s.id]) for s in todo)
+    for entry in executor.map_unordered(run_one, tasks, resources=Resources(cpus=1), count=len(todo)):
+        if entry["status"] != "ok":
+            # never leave a trajectory of an older spec under the name of a failed one
+            for stale in (trajectory_path(out, entry["scenario_id"]), events_path(out, entry["scenario_id"])):
+                stale.unlink(missing_ok=True)
         entries[entry["scenario_id"]] = entry
         _write_manifest(manifest_file, entries)
         rows += entry["rows"]
@@ -105,26 +124,9 @@ def simulate_scenarios(
     return SimulateSummary(out_dir=out, total=len(scenarios), ran=len(todo), skipped=skipped, failed=failed, rows=rows)
 
 
-def _run_all(todo: list[Scenario], out: Path, hashes: dict[str, str], workers: int) -> Iterable[dict[str, Any]]:
-    if workers == 1 or len(todo) <= 1:
-        for s in todo:
-            yield run_one(s.to_dict(), str(out), hashes[s.id])
-        return
-    # spawn: the parent may hold threads (the progress bar); forking those is unsafe.
-    ctx = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx)
-    try:
-        futures = [pool.submit(run_one, s.to_dict(), str(out), hashes[s.id]) for s in todo]
-        for fut in as_completed(futures):
-            yield fut.result()
-    finally:
-        # on an interrupt, do not start the queued scenarios; running ones finish their atomic
-        # writes (their files are adopted by the next run)
-        pool.shutdown(wait=True, cancel_futures=True)
-
-
-def run_one(scenario_doc: dict[str, Any], out_dir: str, hash_: str) -> dict[str, Any]:
-    """Worker entry point: fly one scenario, write its files, return its manifest entry."""
+def run_one(scenario_doc: dict[str, Any], out_dir: OutputRef | str, hash_: str) -> dict[str, Any]:
+    """Task: fly one scenario, write its files into ``out_dir`` (an executor's output folder or
+    a plain path), return its manifest entry (the driver writes the manifest)."""
     from mrtgn.sim.recorder import write_tables
     from mrtgn.sim.world import run_scenario
 
@@ -136,7 +138,8 @@ def run_one(scenario_doc: dict[str, Any], out_dir: str, hash_: str) -> dict[str,
         "attempts": outcome.attempts,
     }
     if outcome.status == "ok":
-        write_tables(out_dir, scenario.id, outcome.trajectory, outcome.events)
+        folder = folder_path(out_dir)
+        write_tables(folder, scenario.id, outcome.trajectory, outcome.events)
         entry.update(
             status="ok",
             reason="",
@@ -144,12 +147,9 @@ def run_one(scenario_doc: dict[str, Any], out_dir: str, hash_: str) -> dict[str,
             agents=outcome.num_agents,
             samples=scenario.num_samples,
             events=outcome.events.num_rows,
-            file=trajectory_path(out_dir, scenario.id).name,
+            file=trajectory_path(folder, scenario.id).name,
         )
     else:
-        # never leave a trajectory of an older spec under the name of a failed one
-        for stale in (trajectory_path(out_dir, scenario.id), events_path(out_dir, scenario.id)):
-            stale.unlink(missing_ok=True)
         entry.update(status="failed", reason=outcome.reason, rows=0, agents=outcome.num_agents,
                      samples=0, events=0, file=None)
     return entry
