@@ -414,6 +414,7 @@ class _RayFolder(FolderRef):
 
     def bind(self, scratch: Path) -> None:
         if self.key is None:
+            scratch.mkdir(parents=True, exist_ok=True)
             _unpack(_ray_get(self.ref), scratch)
             self.local = scratch
 
@@ -527,7 +528,7 @@ def _ray_task(fn: Callable[..., Any], args: tuple[Any, ...]) -> _Returned:
     try:
         refs = [a for a in args if isinstance(a, (_RayFolder, _RayOutput))]
         for i, ref in enumerate(refs):
-            ref.bind(scratch / f"arg{i}")
+            ref.bind(scratch / f"arg{i}" / (ref.folder.name or "root"))  # the driver's folder name: it shows in reports
         value: Any = None
         error: Exception | None = None
         try:
@@ -596,8 +597,8 @@ class RayExecutor(Executor):
     def __init__(self, config: ExecutorConfig):
         ray = import_ray()
         self._owns = False
+        check_reachable(config.address)  # even when this process is already connected: a bad address is an error
         if not ray.is_initialized():
-            check_reachable(config.address)
             try:
                 ray.init(address=config.address, include_dashboard=False, log_to_driver=False,
                          logging_level=logging.WARNING, configure_logging=True)
