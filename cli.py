@@ -217,6 +217,7 @@ def train_command(
     epochs: Annotated[Optional[int], typer.Option("--epochs", help="Override \\[train] epochs (paper: 100).")] = None,
     seed: Annotated[Optional[int], typer.Option("--seed", help="Override \\[train] seed.")] = None,
     resume: Annotated[bool, typer.Option("--resume", help="Continue a killed run from checkpoints/last.pt.")] = False,
+    device: Annotated[Optional[str], typer.Option("--device", help="Override \\[train] device: cpu (bit-reproducible) or cuda.")] = None,
     k: Annotated[Optional[int], typer.Option("--k", help="Number of global role prototypes K (paper: 8).")] = None,
     no_role_memory: Annotated[bool, typer.Option("--no-role-memory", help="Ablation: MR-TGN without global role memory.")] = False,
     no_node_memory: Annotated[bool, typer.Option("--no-node-memory", help="Ablation: without TGN node memory.")] = False,
@@ -228,7 +229,7 @@ def train_command(
 
     flags = {"no_role_memory": no_role_memory, "no_node_memory": no_node_memory,
              "no_attention": no_attention, "no_team_head": no_team_head}
-    options = TrainOptions(graph_dir, model, out, config_file=config, epochs=epochs, seed=seed, resume=resume,
+    options = TrainOptions(graph_dir, model, out, config_file=config, epochs=epochs, seed=seed, resume=resume, device=device,
                            num_prototypes=k, ablations=frozenset(name for name, on in flags.items() if on))
     with progress_bar() as bar:
         result = train_from_options(options, progress=bar)
@@ -250,6 +251,7 @@ def evaluate_command(
     observe: Annotated[str, typer.Option("--observe", help="Observation protocol: full or from-phase-2.")] = "full",
     out: Annotated[Optional[Path], typer.Option("--out", help="Output folder (default RUN_DIR/eval/<split>-<observe>[-<decoder>]/).")] = None,
     team_decoder: Annotated[Optional[str], typer.Option("--team-decoder", help="Replace the runs' team decoder: components or average-linkage.")] = None,
+    device: Annotated[str, typer.Option("--device", help="Where the models predict: cpu (the reference) or cuda.")] = "cpu",
 ) -> None:
     """Score runs: TA/IP accuracy overall and by phase, ECS / TTSS@3, roles; writes metrics.json,
     predictions.parquet, plots and summary.md (plus one comparison table for several runs)."""
@@ -257,7 +259,7 @@ def evaluate_command(
 
     with progress_bar() as bar:
         result = evaluate_runs(run_dirs, data, split=split, observe=observe, out_dir=out, progress=bar,
-                               team_decoder=team_decoder)
+                               team_decoder=team_decoder, device=device)
     typer.echo(result.table, nl=False)
     for folder in result.out_dirs:
         typer.echo(f"results: {folder}")

@@ -84,7 +84,7 @@ def default_out_dir(run_dir: str | Path, target: EvalTarget) -> Path:
 # --- loading -------------------------------------------------------------------------------------
 
 
-def _load_run(run_dir: Path) -> "Run":
+def _load_run(run_dir: Path, device: str = "cpu") -> "Run":
     from mrtgn.model.run import load_run
 
     if not run_dir.is_dir():
@@ -93,7 +93,7 @@ def _load_run(run_dir: Path) -> "Run":
     if not best.is_file():
         raise MrtgnError("no checkpoint (checkpoints/best.pt missing): train the run first", path=run_dir,
                          field="checkpoints/best.pt")
-    return load_run(run_dir)
+    return load_run(run_dir, device=device)
 
 
 def _scenarios(graph_dir: Path, target: EvalTarget) -> list["ScenarioGraph"]:
@@ -320,8 +320,12 @@ def evaluate_run(
     out_dir: str | Path | None = None,
     progress: Progress = NullProgress(),
     team_decoder: str | None = None,
+    device: str = "cpu",
 ) -> dict:
     """Evaluate one run on ``split`` under protocol ``observe``; return the ``metrics.json`` dict.
+
+    ``device``: where the model predicts (``cuda`` for a GPU; the CPU's predictions are the
+    reference, and a prediction cached on one device is not reused on another).
 
     Top-level keys: ``ta_accuracy`` (pooled pairwise same-team accuracy; null without a team
     head), ``ip_accuracy``, ``ip_macro_f1``, ``confusion`` (5 x 5, rows true, columns predicted,
@@ -335,7 +339,7 @@ def evaluate_run(
     target = EvalTarget(split=split, observe=observe, team_decoder=team_decoder)
     run_dir, graph_dir = Path(run_dir), Path(graph_dir)
     out = Path(out_dir) if out_dir is not None else default_out_dir(run_dir, target)
-    run = _load_run(run_dir)
+    run = _load_run(run_dir, device)
     decoder = _use_team_decoder(run, target.team_decoder)
     scenarios = _scenarios(graph_dir, target)
     for sc in scenarios:
@@ -351,6 +355,8 @@ def evaluate_run(
     for sc in scenarios:
         src = file_hash(sc.path) if sc.path is not None else sc.scenario_id
         key = f"v{CACHE_VERSION}:{version}:{ckpt_hash}:{src}:{target.observe}:{decoder}"
+        if run.device.type != "cpu":  # CPU keys unchanged: caches of earlier evaluations stay valid
+            key += f":{run.device.type}"
         preds.append(_predict_cached(run, sc, target.observe, out / "cache", key))
         progress.advance(1)
     team_head = has_team_head(preds)
@@ -443,6 +449,7 @@ def compare_runs(
     out_dir: str | Path | None = None,
     progress: Progress = NullProgress(),
     team_decoder: str | None = None,
+    device: str = "cpu",
 ) -> dict:
     """Evaluate several runs (each as :func:`evaluate_run`) and compare them.
 
@@ -475,7 +482,7 @@ def compare_runs(
     results = {}
     for lab, d in zip(labels, dirs):
         results[lab] = evaluate_run(d, graph_dir, split=split, observe=observe, out_dir=run_out[lab], progress=progress,
-                                    team_decoder=team_decoder)
+                                    team_decoder=team_decoder, device=device)
     table = comparison_markdown(results)
     rows = comparison_rows(results)
     k = EARLY_K
@@ -546,6 +553,7 @@ def evaluate_runs(
     out_dir: str | Path | None = None,
     progress: Progress = NullProgress(),
     team_decoder: str | None = None,
+    device: str = "cpu",
 ) -> EvaluateResult:
     """``mrtgn evaluate``: one run -> :func:`evaluate_run` into ``out_dir`` (or its default
     folder); several -> :func:`compare_runs`. Returns the table to print and the folders."""
@@ -554,8 +562,8 @@ def evaluate_runs(
         target = EvalTarget(split=split, observe=observe, team_decoder=team_decoder)
         out = Path(out_dir) if out_dir is not None else default_out_dir(dirs[0], target)
         m = evaluate_run(dirs[0], graph_dir, split=split, observe=observe, out_dir=out, progress=progress,
-                         team_decoder=team_decoder)
+                         team_decoder=team_decoder, device=device)
         return EvaluateResult(headline_markdown(dirs[0].name, m), (str(out),), None)
     res = compare_runs(dirs, graph_dir, split=split, observe=observe, out_dir=out_dir, progress=progress,
-                       team_decoder=team_decoder)
+                       team_decoder=team_decoder, device=device)
     return EvaluateResult(res["table"], tuple(res["run_out_dirs"].values()), res["out_dir"])

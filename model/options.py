@@ -2,7 +2,7 @@
 
 Precedence (lowest first): the dataclass defaults (the paper's table); the run's own
 ``config.toml`` when resuming without ``--config``; the ``--config`` file; ``--epochs``,
-``--seed``, ``--k`` and the ablation switches. The resolved configs are what the run folder
+``--seed``, ``--device``, ``--k`` and the ablation switches. The resolved configs are what the run folder
 records.
 """
 
@@ -38,6 +38,8 @@ class TrainOptions:
     epochs: int | None = None
     seed: int | None = None
     resume: bool = False
+    device: str | None = None
+    """``--device``: the torch device to train on (``[train] device``)."""
     num_prototypes: int | None = None
     """``--k``: K, the number of global role prototypes."""
     ablations: frozenset[str] = frozenset()
@@ -57,7 +59,8 @@ def resolve_options(options: TrainOptions) -> RunConfig:
     model_changes: dict[str, object] = {ABLATIONS[name]: False for name in sorted(options.ablations)}
     if options.num_prototypes is not None:
         model_changes["num_prototypes"] = options.num_prototypes
-    train_changes = {k: v for k, v in (("epochs", options.epochs), ("seed", options.seed)) if v is not None}
+    train_changes = {k: v for k, v in (("epochs", options.epochs), ("seed", options.seed), ("device", options.device))
+                     if v is not None}
     return RunConfig(base.model.replace(**model_changes), base.train.replace(**train_changes))
 
 

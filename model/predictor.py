@@ -179,12 +179,15 @@ class DenseEngine(Engine):
 class Predictor:
     """Stateful, sample-by-sample inference with a trained model (see the module docstring).
 
+    ``device``: where the model runs (default: where its weights are); outputs are numpy on
+    the CPU either way.
+
     ``engine``: ``"auto"`` (the dense engine where the model has a streaming step, else the
     window engine), ``"dense"`` or ``"window"``. The model's weights must not change while a
     predictor uses it (call :meth:`reset` after changing them).
     """
 
-    def __init__(self, model: nn.Module, normalization: Normalization, device: torch.device | str = "cpu",
+    def __init__(self, model: nn.Module, normalization: Normalization, device: torch.device | str | None = None,
                  max_absence_samples: int | None = None, engine: str = "auto"):
         if max_absence_samples is not None and max_absence_samples < 0:
             raise MrtgnError(f"must be >= 0 or None, got {max_absence_samples}", field="max_absence_samples")
@@ -196,7 +199,8 @@ class Predictor:
         self.engine_name = ("dense" if dense else "window") if engine == "auto" else engine
         self.model = model.eval()
         self.normalization = normalization
-        self.device = torch.device(device)
+        # where the model's weights are, unless told (the inputs are moved there each step)
+        self.device = torch.device(device) if device is not None else next(model.parameters()).device
         self.max_absence_samples = max_absence_samples
         self.reset()
 

@@ -23,6 +23,7 @@ from mrtgn.dataset.loader import WindowLoader
 from mrtgn.dataset.normalization import Normalization, read_normalization
 from mrtgn.errors import MrtgnError
 from mrtgn.model.checkpoint import load_checkpoint
+from mrtgn.model.device import resolve_device
 from mrtgn.model.predictor import Predictor
 from mrtgn.model.registry import MODELS, build_model
 from mrtgn.model.runfolder import RunConfig, RunPaths, load_run_config, read_run_json
@@ -57,6 +58,8 @@ class Run:
     """run.json."""
     epoch: int
     """Completed training epochs of the loaded checkpoint."""
+    device: torch.device = torch.device("cpu")
+    """Where the model lives and predicts (``load_run(device=...)``)."""
 
     @torch.no_grad()
     def predict_scenario(self, scenario: ScenarioGraph, observe: str = "full") -> ScenarioPredictions:
@@ -66,17 +69,17 @@ class Run:
                               batch_size=1, observe=observe, shuffle=False)
         t_count, n = scenario.num_samples, scenario.num_agents
         parts: dict[str, list[np.ndarray]] = {"team": [], "intent": [], "prob": [], "role": [], "obs": []}
-        for batch, out in carried_windows(self.model, loader):
-            if not np.array_equal(batch.agent_ids[0, :n].numpy(), scenario.agent_ids):
+        for batch, out in carried_windows(self.model, loader, self.device):
+            if not np.array_equal(_numpy(batch.agent_ids[0, :n]), scenario.agent_ids):
                 raise RuntimeError("loader reordered the scenario's agents")
             team_pred, intent_pred, intent_prob = self.model.decode(out, batch.observed)
             keep = batch.valid_time[0]  # (L,) drop time padding past the scenario's end
-            parts["team"].append(team_pred[0, keep, :n].numpy())
-            parts["intent"].append(intent_pred[0, keep, :n].numpy())
-            parts["prob"].append(intent_prob[0, keep, :n].numpy())
-            parts["obs"].append(batch.observed[0, keep, :n].numpy())
+            parts["team"].append(_numpy(team_pred[0, keep, :n]))
+            parts["intent"].append(_numpy(intent_pred[0, keep, :n]))
+            parts["prob"].append(_numpy(intent_prob[0, keep, :n]))
+            parts["obs"].append(_numpy(batch.observed[0, keep, :n]))
             if out.role_probs is not None:
-                parts["role"].append(out.role_probs[0, keep, :n].numpy())
+                parts["role"].append(_numpy(out.role_probs[0, keep, :n]))
         observed = np.concatenate(parts["obs"])
         if observed.shape != (t_count, n):
             raise RuntimeError(f"prediction covers {observed.shape}, scenario is {(t_count, n)}")
@@ -90,17 +93,24 @@ class Run:
         )
 
     def predictor(self, max_absence_samples: int | None = None, engine: str = "auto") -> Predictor:
-        """A streaming :class:`~mrtgn.model.predictor.Predictor` over this run's model (see there
-        for ``max_absence_samples``, whose default keeps every agent's memory like batch, and
-        ``engine``)."""
-        return Predictor(self.model, self.normalization, max_absence_samples=max_absence_samples, engine=engine)
+        """A streaming :class:`~mrtgn.model.predictor.Predictor` over this run's model, on the
+        run's device (see there for ``max_absence_samples``, whose default keeps every agent's
+        memory like batch, and ``engine``)."""
+        return Predictor(self.model, self.normalization, device=self.device,
+                         max_absence_samples=max_absence_samples, engine=engine)
 
 
-def load_run(run_dir: str | Path, checkpoint: str = "best") -> Run:
-    """Load the run folder ``run_dir`` with its ``best`` (default) or ``last`` checkpoint."""
+def _numpy(t: torch.Tensor) -> np.ndarray:
+    return t.cpu().numpy()  # a no-op on CPU tensors
+
+
+def load_run(run_dir: str | Path, checkpoint: str = "best", device: str | torch.device = "cpu") -> Run:
+    """Load the run folder ``run_dir`` with its ``best`` (default) or ``last`` checkpoint onto
+    ``device`` (a run trained on a GPU loads on a CPU-only machine)."""
     paths = RunPaths(Path(run_dir))
     if checkpoint not in ("best", "last"):
         raise MrtgnError(f"unknown checkpoint {checkpoint!r} (best or last)", field="checkpoint")
+    target = resolve_device(device)
     info = read_run_json(paths)
     model_name = info["model"]
     if model_name not in MODELS:
@@ -120,5 +130,5 @@ def load_run(run_dir: str | Path, checkpoint: str = "best") -> Run:
         first = str(err).strip().splitlines()[0]
         raise MrtgnError(f"checkpoint does not fit model {model_name!r} ({first})",
                          path=paths.best if checkpoint == "best" else paths.last) from None
-    model.eval()
-    return Run(paths.root, model_name, model, config, normalization, info, ckpt.epoch)
+    model.to(target).eval()
+    return Run(paths.root, model_name, model, config, normalization, info, ckpt.epoch, target)

@@ -27,6 +27,7 @@ from mrtgn.dataset.loader import WindowLoader
 from mrtgn.errors import MrtgnError
 from mrtgn.model.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
 from mrtgn.model.config import ModelConfig
+from mrtgn.model.device import resolve_device
 from mrtgn.model.registry import build_model
 from mrtgn.model.runfolder import RunPaths, append_log, prepare_run_folder, record_config, write_metrics_csv
 from mrtgn.model.seeding import restore_rng_state, rng_state, seed_everything
@@ -80,8 +81,8 @@ def train(
 def _train(graph_dir: str | Path, out_dir: str | Path, model_name: str, model_config: ModelConfig,
            train_config: TrainConfig, resume: bool, progress: Progress) -> TrainResult:
     paths = RunPaths(Path(out_dir))
+    device = resolve_device(train_config.device, field="train.device")  # before anything is read or written
     data = load_training_data(graph_dir, train_config.observe)
-    device = torch.device(train_config.device)
     seed_everything(train_config.seed)
     model = build_model(model_name, model_config).to(device)
     model_config = model.config  # resolved: the registry forces switches a baseline lacks
