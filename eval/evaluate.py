@@ -93,7 +93,7 @@ def _load_run(run_dir: Path, device: str = "cpu") -> "Run":
     if not best.is_file():
         raise MrtgnError("no checkpoint (checkpoints/best.pt missing): train the run first", path=run_dir,
                          field="checkpoints/best.pt")
-    return load_run(run_dir, device=device)
+    return load_run(run_dir) if device == "cpu" else load_run(run_dir, device=device)
 
 
 def _scenarios(graph_dir: Path, target: EvalTarget) -> list["ScenarioGraph"]:
@@ -355,8 +355,8 @@ def evaluate_run(
     for sc in scenarios:
         src = file_hash(sc.path) if sc.path is not None else sc.scenario_id
         key = f"v{CACHE_VERSION}:{version}:{ckpt_hash}:{src}:{target.observe}:{decoder}"
-        if run.device.type != "cpu":  # CPU keys unchanged: caches of earlier evaluations stay valid
-            key += f":{run.device.type}"
+        if device != "cpu":  # CPU keys unchanged: caches of earlier evaluations stay valid
+            key += f":{device}"
         preds.append(_predict_cached(run, sc, target.observe, out / "cache", key))
         progress.advance(1)
     team_head = has_team_head(preds)
