@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import filecmp
 import os
+import resource
 import shutil
 import tempfile
 import time
@@ -37,13 +38,19 @@ def payload_task(i: int) -> bytes:
     return bytes(PAYLOAD)
 
 
-def simulate_wall(out: Path, count: int, executor: ExecutorConfig) -> float:
+def children_cpu_s() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def simulate_wall(out: Path, count: int, executor: ExecutorConfig) -> tuple[float, float]:
+    """Wall seconds, and CPU seconds of this process's reaped children (the pool's workers)."""
     shutil.rmtree(out, ignore_errors=True)
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), children_cpu_s()
     summary = simulate(REPO / "scenarios" / "default.toml", out, count=count, executor=executor)
     wall = time.perf_counter() - t0
     assert summary.ran == count and summary.failed == 0, summary
-    return wall
+    return wall, children_cpu_s() - cpu0
 
 
 def same_folders(a: Path, b: Path) -> bool:
@@ -80,9 +87,12 @@ def main() -> None:
     root = Path(tempfile.mkdtemp(prefix="bench-ray-"))
     try:
         walls: dict[str, list[float]] = {"pool": [], "ray": []}
+        pool_cpu = []
         for _ in range(args.repeats):
-            walls["pool"].append(simulate_wall(root / "pool", args.count, pool))
-            walls["ray"].append(simulate_wall(root / "ray", args.count, on_ray))
+            wall, cpu = simulate_wall(root / "pool", args.count, pool)
+            walls["pool"].append(wall)
+            pool_cpu.append(cpu)
+            walls["ray"].append(simulate_wall(root / "ray", args.count, on_ray)[0])
         equal = same_folders(root / "pool", root / "ray")
         best = {k: min(v) for k, v in walls.items()}
         ratio = best["ray"] / best["pool"]
@@ -91,6 +101,9 @@ def main() -> None:
         print(f"  Ray         {best['ray']:7.1f} s   ({', '.join(f'{w:.1f}' for w in walls['ray'])})")
         print(f"  Ray / pool  {ratio:7.3f}     goal <= {RATIO_GOAL:.2f}: {'met' if ratio <= RATIO_GOAL else 'missed'}; "
               f"outputs byte-identical: {equal}")
+        raw_mb = sum(p.stat().st_size for p in (root / "pool").glob("*.parquet")) / 1e6 / args.count
+        print(f"  per scenario: {min(pool_cpu) / args.count:.2f} CPU s in the pool's workers (start-up and "
+              f"imports included), {raw_mb:.2f} MB of parquet (what a Ray task sends back)")
         pool_ms = overhead_ms(pool, args.tasks)
         ray_ms = overhead_ms(on_ray, args.tasks)
         print(f"per-task overhead ({args.tasks} no-op tasks returning {PAYLOAD // 1024} KiB, {args.workers} workers):")
