@@ -9,8 +9,9 @@ from __future__ import annotations
 import subprocess
 import sys
 
-BENCHMARKS = ("bench.bench_flight", "bench.bench_simulate", "bench.bench_graphs", "bench.bench_train")
-"""Run with their defaults; `bench.bench_models GRAPH_DIR` needs a graph folder and is run by hand."""
+BENCHMARKS = ("bench.bench_flight", "bench.bench_simulate", "bench.bench_graphs", "bench.bench_train", "bench.bench_ray")
+"""Run with their defaults; `bench.bench_models GRAPH_DIR` needs a graph folder and `bench.gpu_check` a GPU:
+both are run by hand."""
 
 
 def main() -> int:
