@@ -62,6 +62,9 @@ TEXT_SUFFIXES = (".json", ".toml", ".md", ".log", ".csv", ".txt")
 RAY_MAX_RETRIES = 3
 """Ray re-runs a task whose worker process died this many times before giving up on it."""
 
+CACHE_DIR = "mrtgn-ray-cache"
+"""Shared inputs (``send(cache=True)``) live in ``$TMPDIR/mrtgn-ray-cache/<content hash>/<name>/`` on each node."""
+
 CONNECT_TIMEOUT_S = 3.0
 """How long ``--address`` may take to accept a TCP connection before it counts as unreachable."""
 
@@ -80,8 +83,9 @@ class ExecutorConfig:
 
     ``workers``: local, the processes (``None`` = 1, in this process); Ray, the most tasks in
     flight at once (``None`` = the cluster's CPU count; Ray queues by each task's resources).
-    ``address``: Ray only; ``None`` connects to the cluster that ``ray start`` runs on this
-    machine, or starts a private one for this command when there is none.
+    ``address``: Ray only, ``HOST:PORT`` of a cluster's head (:func:`resolve_address`: ``None``
+    starts a private Ray on this machine for the command unless ``$RAY_ADDRESS`` names one;
+    ``auto`` is the cluster ``ray start`` runs on this machine).
     """
 
     kind: str = "local"
@@ -364,9 +368,27 @@ def import_ray() -> Any:
     return ray
 
 
-def check_reachable(address: str | None, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
-    """Fail fast on an address nothing answers at (``ray.init`` alone may wait for a minute)."""
-    if address is None or address in ("auto", "local"):
+def resolve_address(address: str | None) -> str:
+    """What ``--address`` means: none -> ``$RAY_ADDRESS`` if set, else ``local`` (a private Ray
+    started for this command); ``auto`` -> the cluster ``ray start`` runs on this machine (from
+    Ray's ``$TMPDIR/ray/ray_current_cluster``); anything else as given."""
+    if address is None:
+        return os.environ.get("RAY_ADDRESS") or "local"
+    if address == "auto":
+        # where `ray start` records it (Ray's own rule for its temp dir)
+        base = os.environ.get("RAY_TMPDIR") or os.environ.get("TMPDIR") or "/tmp"
+        current = Path(base) / "ray" / "ray_current_cluster"
+        try:
+            return current.read_text().strip().splitlines()[0]
+        except (OSError, IndexError):
+            raise MrtgnError("no Ray cluster started on this machine (`ray start --head` starts one)",
+                             field="--address") from None
+    return address
+
+
+def check_reachable(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
+    """Fail fast on an address nothing answers at (``ray.init`` may otherwise retry for ever)."""
+    if address == "local":
         return
     target = address.split("://", 1)[-1].rstrip("/")
     host, sep, port = target.rpartition(":")
@@ -399,11 +421,12 @@ class _RayFolder(FolderRef):
             return self.local
         if self.key is None:
             raise RuntimeError("input folder used outside of its task")
-        # shared input: unpack once per node, atomically (concurrent tasks may race; one wins)
-        target = Path(tempfile.gettempdir()) / "mrtgn-ray-cache" / self.key
+        # shared input: unpacked once per node, atomically (concurrent tasks may race; one wins),
+        # under the driver folder's own name (it shows in logs and reports)
+        target = Path(tempfile.gettempdir()) / CACHE_DIR / self.key / _name(self.folder)
         if not target.is_dir():
             target.parent.mkdir(parents=True, exist_ok=True)
-            tmp = Path(tempfile.mkdtemp(prefix=f".{self.key}.", dir=target.parent))
+            tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
             _unpack(_ray_get(self.ref), tmp)
             try:
                 os.rename(tmp, target)
@@ -437,6 +460,11 @@ class _RayOutput(OutputRef):
             _unpack(_ray_get(self.seed), scratch)
             self.seeded = {rel: _stamp(scratch / rel) for rel in _files(scratch)}
         self.local = scratch
+
+
+def _name(folder: Path) -> str:
+    """The name a task's copy of ``folder`` gets: the driver folder's own (it shows in reports)."""
+    return folder.name or "root"
 
 
 def _stamp(path: Path) -> tuple[int, int]:
@@ -528,7 +556,7 @@ def _ray_task(fn: Callable[..., Any], args: tuple[Any, ...]) -> _Returned:
     try:
         refs = [a for a in args if isinstance(a, (_RayFolder, _RayOutput))]
         for i, ref in enumerate(refs):
-            ref.bind(scratch / f"arg{i}" / (ref.folder.name or "root"))  # the driver's folder name: it shows in reports
+            ref.bind(scratch / f"arg{i}" / _name(ref.folder))
         value: Any = None
         error: Exception | None = None
         try:
@@ -597,14 +625,14 @@ class RayExecutor(Executor):
     def __init__(self, config: ExecutorConfig):
         ray = import_ray()
         self._owns = False
-        check_reachable(config.address)  # even when this process is already connected: a bad address is an error
+        address = resolve_address(config.address)
+        check_reachable(address)  # even when this process is already connected: a bad address is an error
         if not ray.is_initialized():
             try:
-                ray.init(address=config.address, include_dashboard=False, log_to_driver=False,
+                ray.init(address=address, include_dashboard=False, log_to_driver=False,
                          logging_level=logging.WARNING, configure_logging=True)
             except (ConnectionError, RuntimeError, ValueError, TimeoutError) as err:
-                where = config.address or "this machine"
-                raise MrtgnError(f"cannot connect to a Ray cluster at {where} ({_first_line(err)})",
+                raise MrtgnError(f"cannot connect to a Ray cluster at {address} ({_first_line(err)})",
                                  field="--address") from None
             self._owns = True
         cpus = int(ray.cluster_resources().get("CPU", 1))

@@ -80,7 +80,7 @@ def main() -> None:
 
     print(f"machine: {os.cpu_count()} core(s), load average {os.getloadavg()[0]:.1f} at start; ray {ray.__version__}")
     t0 = time.perf_counter()
-    ray.init(num_cpus=args.workers, include_dashboard=False, log_to_driver=False)
+    ray.init(address="local", num_cpus=args.workers, include_dashboard=False, log_to_driver=False)
     print(f"local Ray with {args.workers} CPU(s) started in {time.perf_counter() - t0:.1f} s (not timed below)")
     pool = ExecutorConfig("local", workers=args.workers)
     on_ray = ExecutorConfig("ray", workers=args.workers)

@@ -41,7 +41,8 @@ RAY = ExecutorConfig("ray")
 def local_ray():
     cache = Path(tempfile.gettempdir()) / "mrtgn-ray-cache"
     before = set(cache.iterdir()) if cache.is_dir() else set()
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    # address="local": a new Ray for this module, whatever cluster this machine may run or have left behind
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield
     ray.shutdown()
     for stale in (set(cache.iterdir()) if cache.is_dir() else set()) - before:  # graph folders unpacked here
@@ -231,3 +232,20 @@ def test_unreachable_address_exits_2_fast_and_writes_nothing(toy, tmp_path):
         assert "\n" not in line and address in line and "--address" in line, (name, line)
         assert "no Ray cluster answers" in line and seconds < 5, (name, seconds)
         assert not (tmp_path / name).exists()
+
+
+def test_what_an_address_means(tmp_path, monkeypatch):
+    from mrtgn.executor import check_reachable, resolve_address
+
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    assert resolve_address(None) == "local"  # a private Ray for the command
+    monkeypatch.setenv("RAY_ADDRESS", "10.1.2.3:6379")
+    assert resolve_address(None) == "10.1.2.3:6379" and resolve_address("h:1") == "h:1"
+    monkeypatch.setenv("RAY_TMPDIR", str(tmp_path))
+    with pytest.raises(MrtgnError, match="no Ray cluster started on this machine"):
+        resolve_address("auto")
+    (tmp_path / "ray").mkdir()
+    (tmp_path / "ray" / "ray_current_cluster").write_text("127.0.0.1:1\n")  # left by a dead `ray start`
+    assert resolve_address("auto") == "127.0.0.1:1"
+    with pytest.raises(MrtgnError, match="expected HOST:PORT"):
+        check_reachable("nowhere")
