@@ -14,6 +14,7 @@ from typing import Annotated, Any, Callable, Iterator, Optional
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import (
     BarColumn,
     MofNCompleteColumn,
@@ -94,10 +95,22 @@ def cli_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
         try:
             return fn(*args, **kwargs)
         except MrtgnError as err:
-            console.print(f"[red]error:[/red] {err}", highlight=False, soft_wrap=True)
+            # escaped: a message may hold brackets (`pip install -e '.[ray]'`) that are not markup
+            console.print(f"[red]error:[/red] {escape(str(err))}", highlight=False, soft_wrap=True)
             raise typer.Exit(code=2) from None
 
     return wrapper
+
+
+ExecutorOption = Annotated[str, typer.Option("--executor", help="Where tasks run: local (this machine) or ray (a Ray cluster; pip install -e '.[ray]').")]
+AddressOption = Annotated[Optional[str], typer.Option("--address", help="Ray cluster HOST:PORT (what `ray start --head` prints), or auto (the one `ray start` runs here); default: $RAY_ADDRESS, else a private Ray for this command.")]
+WorkersOption = Annotated[Optional[int], typer.Option("--workers", help="Local: processes running tasks at once (default 1). Ray: tasks in flight (default: the cluster's CPUs).")]
+
+
+def _executor(kind: str, address: Optional[str], workers: Optional[int]) -> Any:
+    from mrtgn.executor import ExecutorConfig
+
+    return ExecutorConfig(kind, address=address, workers=workers)
 
 
 def _version(value: bool) -> None:
@@ -126,13 +139,16 @@ def simulate(
     out: Annotated[Path, typer.Option("--out", help="Output folder: one parquet per scenario, events, manifest.json.")],
     count: Annotated[Optional[int], typer.Option("--count", help="Only the recipe's first N scenarios.")] = None,
     seed: Annotated[Optional[int], typer.Option("--seed", help="Replace the recipe's (or scenario's) seed.")] = None,
-    workers: Annotated[int, typer.Option("--workers", help="Processes flying scenarios in parallel.")] = 1,
+    workers: WorkersOption = None,
+    executor: ExecutorOption = "local",
+    address: AddressOption = None,
 ) -> None:
     """Fly the scenarios of SPEC on JSBSim and record them (resumes an interrupted run)."""
     from mrtgn.sim.batch import simulate as run_simulate
 
     with progress_bar() as bar:
-        summary = run_simulate(spec, out, count=count, seed=seed, workers=workers, progress=bar)
+        summary = run_simulate(spec, out, count=count, seed=seed, executor=_executor(executor, address, workers),
+                               progress=bar)
     typer.echo(
         f"{summary.total} scenarios in {summary.out_dir}: {summary.ran} flown, {summary.skipped} already done, "
         f"{summary.failed} failed"
@@ -191,16 +207,18 @@ def build_graphs_command(
     raw_dir: Annotated[Path, typer.Argument(help="Folder of raw trajectories (mrtgn parquet or published CSVs).")],
     out: Annotated[Path, typer.Option("--out", help="Graph folder to write; run again to update it (unchanged sources are skipped).")],
     source_format: Annotated[str, typer.Option("--format", help="Raw format: mrtgn (simulator parquet) or htid (published CSVs).")] = "mrtgn",
-    workers: Annotated[int, typer.Option("--workers", min=1, help="Processes building scenarios in parallel.")] = 1,
+    workers: WorkersOption = None,
     split_seed: Annotated[int, typer.Option("--split-seed", help="Seed of the 70/15/15 scenario-level split.")] = 0,
+    executor: ExecutorOption = "local",
+    address: AddressOption = None,
 ) -> None:
     """Build fully connected temporal interaction graphs, splits and normalisation statistics."""
     from mrtgn.dataset.build import BuildConfig, build_graphs
     from mrtgn.dataset.splits import SplitConfig
 
-    config = BuildConfig(source_format=source_format, workers=workers, splits=SplitConfig(seed=split_seed))
+    config = BuildConfig(source_format=source_format, splits=SplitConfig(seed=split_seed))
     with progress_bar() as bar:
-        report = build_graphs(raw_dir, out, config, progress=bar)
+        report = build_graphs(raw_dir, out, config, progress=bar, executor=_executor(executor, address, workers))
     typer.echo(f"{report.scenarios} scenario(s), {report.edges} directed edges: {len(report.built)} built, "
                f"{len(report.skipped)} unchanged, {report.seconds:.1f} s -> {out}")
 
@@ -218,6 +236,7 @@ def train_command(
     epochs: Annotated[Optional[int], typer.Option("--epochs", help="Override \\[train] epochs (paper: 100).")] = None,
     seed: Annotated[Optional[int], typer.Option("--seed", help="Override \\[train] seed.")] = None,
     resume: Annotated[bool, typer.Option("--resume", help="Continue a killed run from checkpoints/last.pt.")] = False,
+    device: Annotated[Optional[str], typer.Option("--device", help="Override \\[train] device: cpu (bit-reproducible) or cuda.")] = None,
     k: Annotated[Optional[int], typer.Option("--k", help="Number of global role prototypes K (paper: 8).")] = None,
     no_role_memory: Annotated[bool, typer.Option("--no-role-memory", help="Ablation: MR-TGN without global role memory.")] = False,
     no_node_memory: Annotated[bool, typer.Option("--no-node-memory", help="Ablation: without TGN node memory.")] = False,
@@ -229,7 +248,7 @@ def train_command(
 
     flags = {"no_role_memory": no_role_memory, "no_node_memory": no_node_memory,
              "no_attention": no_attention, "no_team_head": no_team_head}
-    options = TrainOptions(graph_dir, model, out, config_file=config, epochs=epochs, seed=seed, resume=resume,
+    options = TrainOptions(graph_dir, model, out, config_file=config, epochs=epochs, seed=seed, resume=resume, device=device,
                            num_prototypes=k, ablations=frozenset(name for name, on in flags.items() if on))
     with progress_bar() as bar:
         result = train_from_options(options, progress=bar)
@@ -251,6 +270,7 @@ def evaluate_command(
     observe: Annotated[str, typer.Option("--observe", help="Observation protocol: full or from-phase-2.")] = "full",
     out: Annotated[Optional[Path], typer.Option("--out", help="Output folder (default RUN_DIR/eval/<split>-<observe>[-<decoder>]/).")] = None,
     team_decoder: Annotated[Optional[str], typer.Option("--team-decoder", help="Replace the runs' team decoder: components or average-linkage.")] = None,
+    device: Annotated[str, typer.Option("--device", help="Where the models predict: cpu (the reference) or cuda.")] = "cpu",
 ) -> None:
     """Score runs: TA/IP accuracy overall and by phase, ECS / TTSS@3, roles; writes metrics.json,
     predictions.parquet, plots and summary.md (plus one comparison table for several runs)."""
@@ -258,7 +278,7 @@ def evaluate_command(
 
     with progress_bar() as bar:
         result = evaluate_runs(run_dirs, data, split=split, observe=observe, out_dir=out, progress=bar,
-                               team_decoder=team_decoder)
+                               team_decoder=team_decoder, device=device)
     typer.echo(result.table, nl=False)
     for folder in result.out_dirs:
         typer.echo(f"results: {folder}")
@@ -316,7 +336,9 @@ def experiment_command(
     epochs: Annotated[Optional[int], typer.Option("--epochs", help="Replace the spec's train.epochs (e.g. a short CPU run).")] = None,
     device: Annotated[Optional[str], typer.Option("--device", help="Replace the spec's train.device (cpu, cuda).")] = None,
     graphs: Annotated[Optional[Path], typer.Option("--graphs", help="Use this graph folder instead of the spec's data table.")] = None,
-    workers: Annotated[int, typer.Option("--workers", help="Jobs run at once, in separate processes.")] = 1,
+    workers: WorkersOption = None,
+    executor: ExecutorOption = "local",
+    address: AddressOption = None,
 ) -> None:
     """Run a whole study: train every model, ablation and K over the seeds, evaluate each run under
     every protocol, write results.csv and REPORT.md. Finished jobs are never redone."""
@@ -328,10 +350,13 @@ def experiment_command(
                         *([] if epochs is None else ["--epochs", str(epochs)]),
                         *([] if device is None else ["--device", shlex.quote(device)]),
                         *([] if graphs is None else ["--graphs", shlex.quote(str(graphs))]),
-                        *([] if workers == 1 else ["--workers", str(workers)])])
+                        *([] if workers in (None, 1) else ["--workers", str(workers)]),
+                        *([] if executor == "local" else ["--executor", shlex.quote(executor)]),
+                        *([] if address is None else ["--address", shlex.quote(address)])])
     with progress_bar() as bar:
-        result = run_experiment(spec, out, epochs=epochs, device=device, graphs=graphs, workers=workers,
-                                command=command, progress=bar, job_progress=bar.child())
+        result = run_experiment(spec, out, epochs=epochs, device=device, graphs=graphs,
+                                executor=_executor(executor, address, workers), command=command, progress=bar,
+                                job_progress=bar.child())
     typer.echo(f"{len(result.ran)} job(s) run, {len(result.skipped)} already done")
     typer.echo(f"report: {result.report}")
     typer.echo(f"results: {result.results_csv}")
