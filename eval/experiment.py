@@ -571,6 +571,8 @@ class JobKind:
     on_driver: bool = False
     resources: Callable[[Job], Resources] = lambda job: Resources(cpus=1)
     reads: tuple[str, ...] = ()
+    reads_if_present: tuple[str, ...] = ()
+    """Files of that folder sent along when they exist (a run's ``calibration.json``)."""
 
 
 def _kind_simulate(job: Job, ctx: JobContext) -> Sequence[str]:
@@ -602,7 +604,9 @@ def _kind_train(job: Job, ctx: JobContext) -> Sequence[str]:
     train_config = _train_config_class()(**p["train_config"])
     train(ctx.graph_dir(), ctx.folder(job), model_name=p["model"], model_config=model_config,
           train_config=train_config, resume=ctx.resume, progress=ctx.progress)
-    return ("config.toml", "run.json", "metrics.csv", "checkpoints/best.pt", "checkpoints/last.pt")
+    outputs = ("config.toml", "run.json", "metrics.csv", "checkpoints/best.pt", "checkpoints/last.pt")
+    calibrated = ("calibration.json",) if (ctx.folder(job) / "calibration.json").is_file() else ()
+    return outputs + calibrated
 
 
 def _train_resources(job: Job) -> Resources:
@@ -649,7 +653,7 @@ JOB_KINDS: dict[str, JobKind] = {
     "build-graphs": JobKind(_kind_build_graphs, can_continue=_always, on_driver=True),
     "train": JobKind(_kind_train, can_continue=_train_can_continue, resume_params=_train_resume_params,
                      resources=_train_resources),
-    "evaluate": JobKind(_kind_evaluate, reads=RUN_FILES),
+    "evaluate": JobKind(_kind_evaluate, reads=RUN_FILES, reads_if_present=("calibration.json",)),
 }
 """Job kinds by name; an evaluation always restarts from an empty folder (it is short)."""
 
@@ -875,7 +879,11 @@ def _submit(job: Job, kind: JobKind, plan: StudyPlan, study_dir: Path, resume: b
             executor: Executor, job_progress: Progress) -> Task:
     resources = kind.resources(job)
     out = executor.receive(study_dir / job.folder, keep=resume)
-    inputs = executor.send(study_dir / plan.job(job.depends[0]).folder, kind.reads) if kind.reads else None
+    inputs = None
+    if kind.reads:
+        source = study_dir / plan.job(job.depends[0]).folder
+        reads = [*kind.reads, *(name for name in kind.reads_if_present if (source / name).is_file())]
+        inputs = executor.send(source, reads)
     progress = job_progress if executor.in_process else NullProgress()  # bars live in this process
     return executor.submit(_run_job_task, job, plan, resume, out, graphs, inputs, executor.threads(resources),
                            progress, resources=resources)

@@ -115,12 +115,12 @@ def test_a_stale_calibration_is_refused(run_dir, tmp_path):
 
 
 def test_runs_written_before_the_new_fields_load_as_they_were(run_dir, tmp_path):
-    _, out = run_dir
-    import shutil
-
+    root, _ = run_dir
     old = tmp_path / "old"
-    shutil.copytree(out, old)
-    (old / "calibration.json").unlink()
+    # what every run was before these fields: the paper's features, constant rate, no calibration
+    train(root / "graphs", old, model_name="mr-tgn", model_config=SMALL.replace(input_features="paper"),
+          train_config=FAST.replace(lr_schedule="constant", calibrate_team_decoder=False))
+    assert not (old / "calibration.json").exists()
     # strip the fields that did not exist yet from config.toml and both checkpoints
     new_model = {"input_features"}
     new_train = {"lr_schedule", "weight_decay", "tbptt_window", "augment_rotate", "augment_translate_m", "input_noise",
@@ -136,5 +136,10 @@ def test_runs_written_before_the_new_fields_load_as_they_were(run_dir, tmp_path)
         torch.save(payload, path)
     cfg = load_run_config(old / "config.toml", stored=True)
     assert cfg.model.input_features == "paper" and cfg.train.calibrate_team_decoder is False
+    assert cfg.train.lr_schedule == "constant"
     run = load_run(old)
     assert run.model.config.team_threshold == SMALL.team_threshold and run.team_thresholds == {}
+    # and it resumes: the stored config, read with the old values, equals what it was trained with
+    train(root / "graphs", old, model_name="mr-tgn", model_config=SMALL.replace(input_features="paper"),
+          train_config=FAST.replace(lr_schedule="constant", calibrate_team_decoder=False, epochs=3), resume=True)
+    assert load_checkpoint(old / "checkpoints" / "last.pt").epoch == 3

@@ -6,6 +6,7 @@ by ``bench/gpu_check.py`` on a machine that has one.)"""
 from __future__ import annotations
 
 import io
+import json
 import shutil
 import zipfile
 from pathlib import Path
@@ -61,6 +62,14 @@ def test_a_checkpoint_saved_on_a_gpu_loads_and_predicts_on_cpu(run, tmp_path):
     shutil.copytree(run_dir, gpu_run)
     for name in ("best.pt", "last.pt"):
         as_if_saved_on_gpu(gpu_run / "checkpoints" / name)
+    # a run trained on a GPU calibrates its team decoder against the file saved there
+    cal_path = gpu_run / "calibration.json"
+    if cal_path.is_file():
+        from mrtgn.io import file_hash
+
+        cal = json.loads(cal_path.read_text())
+        cal["checkpoint_hash"] = file_hash(gpu_run / "checkpoints" / "best.pt")
+        cal_path.write_text(json.dumps(cal))
     with pytest.raises(RuntimeError, match="CUDA"):  # the file really claims a GPU
         torch.load(gpu_run / "checkpoints" / "best.pt", weights_only=True)
 
