@@ -25,7 +25,7 @@ from torch import Tensor
 from mrtgn.dataset.graphs import ScenarioGraph
 from mrtgn.dataset.loader import WindowLoader
 from mrtgn.dataset.normalization import Normalization
-from mrtgn.model.decode import PARTITIONERS, same_team_matrix
+from mrtgn.model.decode import PARTITIONERS, average_linkage_cuts, same_team_matrix
 from mrtgn.model.parts import team_pool
 from mrtgn.model.windows import carried_windows
 
@@ -95,8 +95,9 @@ def calibrate_team_decoder(model: torch.nn.Module, scenarios: Iterable[ScenarioG
         observed = batch.observed & batch.valid_time[..., None]
         prob = torch.sigmoid(out.team_logits)
         for decoder in decoders:
-            for t in thresholds:
-                team_pred = PARTITIONERS[decoder](prob, observed, t)
+            cuts = (average_linkage_cuts(prob, observed, thresholds) if decoder == "average-linkage"
+                    else [PARTITIONERS[decoder](prob, observed, t) for t in thresholds])
+            for t, team_pred in zip(thresholds, cuts):
                 logits = model.intent_head(team_pool(out.embeddings, same_team_matrix(team_pred), observed))
                 intent_pred = torch.where(observed, logits.argmax(-1), torch.full_like(team_pred, -1))
                 counts[(decoder, t)].add(team_pred, batch.team, intent_pred, batch.intent, observed)

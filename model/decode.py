@@ -68,26 +68,34 @@ def partition_components_dense(prob: Tensor, threshold: float) -> Tensor:
 
 def partition_average_linkage(prob: Tensor, observed: Tensor, threshold: float) -> Tensor:
     """Average-linkage clustering of each sample's observed agents on 1 - P, cut at 1 - threshold."""
+    return average_linkage_cuts(prob, observed, (threshold,))[0]
+
+
+def average_linkage_cuts(prob: Tensor, observed: Tensor, thresholds: tuple[float, ...]) -> list[Tensor]:
+    """:func:`partition_average_linkage` at several thresholds, the tree built once per sample
+    (the calibration sweep: building the tree is the cost, cutting it is cheap)."""
     shape = observed.shape
     p = _symmetric(prob).detach().cpu().numpy().reshape(-1, shape[-1], shape[-1])
     obs = observed.detach().cpu().numpy().reshape(-1, shape[-1]).astype(bool)
-    rep = np.zeros(obs.shape, dtype=np.int64)
+    reps = [np.zeros(obs.shape, dtype=np.int64) for _ in thresholds]
     for row in range(obs.shape[0]):
         idx = np.flatnonzero(obs[row])
         if idx.size == 0:
             continue
         if idx.size == 1:
-            rep[row, idx] = idx
+            for rep in reps:
+                rep[row, idx] = idx
             continue
         dist = 1.0 - p[row][np.ix_(idx, idx)]
         np.fill_diagonal(dist, 0.0)
         z = linkage(squareform(np.clip(dist, 0.0, None), checks=False), method="average")
-        cluster = fcluster(z, t=1.0 - threshold, criterion="distance")
-        for c in np.unique(cluster):
-            members = idx[cluster == c]
-            rep[row, members] = members.min()
-    rep_t = torch.from_numpy(rep).to(observed.device).view(shape)
-    return _relabel_by_representative(rep_t, observed.bool())
+        for rep, threshold in zip(reps, thresholds):
+            cluster = fcluster(z, t=1.0 - threshold, criterion="distance")
+            for c in np.unique(cluster):
+                members = idx[cluster == c]
+                rep[row, members] = members.min()
+    return [_relabel_by_representative(torch.from_numpy(rep).to(observed.device).view(shape), observed.bool())
+            for rep in reps]
 
 
 PARTITIONERS: dict[str, Callable[[Tensor, Tensor, float], Tensor]] = {

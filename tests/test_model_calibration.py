@@ -143,3 +143,15 @@ def test_runs_written_before_the_new_fields_load_as_they_were(run_dir, tmp_path)
     train(root / "graphs", old, model_name="mr-tgn", model_config=SMALL.replace(input_features="paper"),
           train_config=FAST.replace(lr_schedule="constant", calibrate_team_decoder=False, epochs=3), resume=True)
     assert load_checkpoint(old / "checkpoints" / "last.pt").epoch == 3
+
+
+def test_average_linkage_cuts_equal_one_partition_per_threshold():
+    from mrtgn.model.decode import average_linkage_cuts, partition_average_linkage
+
+    gen = torch.Generator().manual_seed(3)
+    prob = torch.rand(2, 5, 7, 7, generator=gen)
+    observed = torch.rand(2, 5, 7, generator=gen) > 0.3
+    cuts = average_linkage_cuts(prob, observed, THRESHOLDS)
+    for t, cut in zip(THRESHOLDS, cuts):
+        assert torch.equal(cut, partition_average_linkage(prob, observed, t))
+    assert len({tuple(c.flatten().tolist()) for c in cuts}) > 1  # the thresholds do cut differently
