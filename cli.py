@@ -122,7 +122,7 @@ def main(
 @app.command()
 @cli_errors
 def simulate(
-    spec: Annotated[Path, typer.Argument(help="A dataset recipe ([recipe]) or an explicit scenario ([scenario]) TOML.")],
+    spec: Annotated[Path, typer.Argument(help="A dataset recipe (\\[recipe]) or an explicit scenario (\\[scenario]) TOML.")],
     out: Annotated[Path, typer.Option("--out", help="Output folder: one parquet per scenario, events, manifest.json.")],
     count: Annotated[Optional[int], typer.Option("--count", help="Only the recipe's first N scenarios.")] = None,
     seed: Annotated[Optional[int], typer.Option("--seed", help="Replace the recipe's (or scenario's) seed.")] = None,
