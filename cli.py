@@ -124,7 +124,7 @@ def main(
 def simulate(
     spec: Annotated[Path, typer.Argument(help="A dataset recipe (\\[recipe]) or an explicit scenario (\\[scenario]) TOML.")],
     out: Annotated[Path, typer.Option("--out", help="Output folder: one parquet per scenario, events, manifest.json.")],
-    count: Annotated[Optional[int], typer.Option("--count", help="Only the recipe's first N scenarios.")] = None,
+    count: Annotated[Optional[int], typer.Option("--count", help="Draw the recipe's first N scenarios, any N (past the recipe's count: more from the same distribution; scenario i is the same for every N). Default: the recipe's count.")] = None,
     seed: Annotated[Optional[int], typer.Option("--seed", help="Replace the recipe's (or scenario's) seed.")] = None,
     workers: Annotated[int, typer.Option("--workers", help="Processes flying scenarios in parallel.")] = 1,
 ) -> None:
@@ -133,10 +133,7 @@ def simulate(
 
     with progress_bar() as bar:
         summary = run_simulate(spec, out, count=count, seed=seed, workers=workers, progress=bar)
-    typer.echo(
-        f"{summary.total} scenarios in {summary.out_dir}: {summary.ran} flown, {summary.skipped} already done, "
-        f"{summary.failed} failed"
-    )
+    typer.echo(summary.line())
 
 
 @app.command("plot-scenario")

@@ -15,6 +15,7 @@ Design:
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import multiprocessing
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -36,10 +37,21 @@ SCENARIO_DIR = "scenarios"
 class SimulateSummary:
     out_dir: Path
     total: int
+    """Scenarios asked for (all of them are in the manifest afterwards)."""
     ran: int
     skipped: int
     failed: int
     rows: int
+    recipe_count: int | None = None
+    """The recipe's own ``count`` (None for an explicit scenario or a list of scenarios)."""
+
+    def line(self) -> str:
+        """One line for the end of ``mrtgn simulate``: asked for, flown, already done, failed."""
+        asked = f"{self.total} scenario{'' if self.total == 1 else 's'} asked for"
+        if self.recipe_count is not None and self.recipe_count != self.total:
+            asked += f" (the recipe's own count is {self.recipe_count})"
+        return (f"{asked}: {self.ran} flown, {self.skipped} already done, {self.failed} failed "
+                f"-> {self.out_dir}")
 
 
 def scenario_hash(scenario: Scenario) -> str:
@@ -57,12 +69,13 @@ def simulate(
     progress: Progress = NullProgress(),
 ) -> SimulateSummary:
     """Fly every scenario of ``spec_path`` (a recipe or an explicit scenario) into ``out_dir``."""
-    from mrtgn.sim.recipe import load_spec
+    from mrtgn.sim.recipe import expand_spec
 
     if workers < 1:
         raise MrtgnError(f"must be >= 1, got {workers}", field="--workers")
-    scenarios = load_spec(spec_path, count=count, seed=seed)
-    return simulate_scenarios(scenarios, out_dir, workers=workers, progress=progress)
+    spec = expand_spec(spec_path, count=count, seed=seed)
+    summary = simulate_scenarios(spec.scenarios, out_dir, workers=workers, progress=progress)
+    return dataclasses.replace(summary, recipe_count=spec.recipe_count)
 
 
 def simulate_scenarios(

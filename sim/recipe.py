@@ -3,8 +3,10 @@
 A recipe (``[recipe]`` table, see ``scenarios/README.md``) says how many scenarios, which mix
 of missions per scenario, how many aircraft, and the ranges the initial geometry is drawn from.
 Scenario ``i`` is drawn from its own generator ``SeedSequence([recipe seed, i])``, so the first N
-scenarios are the same whatever ``count`` is, and any one can be re-run alone from its explicit
-TOML.
+scenarios are the same whatever ``count`` is (``--count`` may go past the recipe's own count: more
+scenarios from the same distribution), and any one can be re-run alone from its explicit TOML.
+Ids are ``<name>_<i>`` with ``i`` zero-padded to 3 digits, or to as many as the largest index of
+the batch needs (:func:`scenario_id`), so they sort in index order for any count.
 
 Phase timing is designed, not hoped for. Phase transitions are range events (see
 :mod:`mrtgn.sim.missions`); the recipe draws, per team, a cruise speed ``v`` and *planned*
@@ -225,11 +227,21 @@ def is_recipe(doc: Mapping[str, Any]) -> bool:
     return "recipe" in doc
 
 
-def load_spec(path: str | Path, *, count: int | None = None, seed: int | None = None) -> list[Scenario]:
+@dataclass(frozen=True)
+class SpecScenarios:
+    """What a SPEC file expands to: its explicit scenarios, and the recipe's own ``count``
+    (None for an explicit scenario file)."""
+
+    scenarios: list[Scenario]
+    recipe_count: int | None
+
+
+def expand_spec(path: str | Path, *, count: int | None = None, seed: int | None = None) -> SpecScenarios:
     """Explicit scenarios of a SPEC file (recipe or explicit scenario), all validated.
 
-    ``count`` keeps the first N scenarios of a recipe; ``seed`` replaces the recipe's (or the
-    explicit scenario's) seed.
+    ``count`` draws the first N scenarios of a recipe, for any N: fewer than the recipe's own
+    ``count`` or more (scenario ``i`` does not depend on N). ``seed`` replaces the recipe's (or
+    the explicit scenario's) seed. An explicit scenario file is one scenario (``count`` 1 or None).
     """
     if count is not None and count < 1:
         raise MrtgnError(f"must be >= 1, got {count}", field="--count")
@@ -240,19 +252,40 @@ def load_spec(path: str | Path, *, count: int | None = None, seed: int | None = 
         recipe = recipe_from_dict(doc, path)
         if seed is not None:
             recipe = replace(recipe, seed=seed)
-        n = recipe.count if count is None else min(count, recipe.count)
-        return [generate_scenario(recipe, i, path) for i in range(n)]
+        n = recipe.count if count is None else count
+        return SpecScenarios([generate_scenario(recipe, i, path, total=n) for i in range(n)], recipe.count)
     if "scenario" in doc:
+        if count is not None and count != 1:
+            raise MrtgnError(f"an explicit scenario file holds one scenario, got {count} (--count draws from "
+                             "a [recipe])", path=path, field="--count")
         scenario = scenario_from_dict(doc, path)
-        return [replace(scenario, seed=seed) if seed is not None else scenario]
+        return SpecScenarios([replace(scenario, seed=seed) if seed is not None else scenario], None)
     raise MrtgnError("neither a recipe ([recipe]) nor an explicit scenario ([scenario])", path=path)
+
+
+def load_spec(path: str | Path, *, count: int | None = None, seed: int | None = None) -> list[Scenario]:
+    """The scenarios of :func:`expand_spec`."""
+    return expand_spec(path, count=count, seed=seed).scenarios
+
+
+def scenario_id(name: str, index: int, total: int) -> str:
+    """Id of scenario ``index`` of a batch of ``total`` drawn from recipe ``name``.
+
+    The index is zero-padded to 3 digits (``default_000``: the ids every batch of up to 1000
+    scenarios has always had, so such folders resume), or to as many digits as ``total - 1`` has,
+    so the ids of one batch have one width and plain string order is index order. Past 1000 scenarios every id of
+    the batch is one digit wider (``default_0000``), so such a batch is a new set of files.
+    """
+    width = max(3, len(str(max(total, 1) - 1)))
+    return f"{name}_{index:0{width}d}"
 
 
 # --- generation ------------------------------------------------------------------------------
 
 
-def generate_scenario(recipe: Recipe, index: int, path: str | Path = "<recipe>") -> Scenario:
-    """Scenario ``index`` of ``recipe`` (independent of every other index)."""
+def generate_scenario(recipe: Recipe, index: int, path: str | Path = "<recipe>", *, total: int | None = None) -> Scenario:
+    """Scenario ``index`` of ``recipe`` (independent of every other index); ``total``, the size of
+    the batch it belongs to (default: the recipe's count), only sets the width of its id."""
     rng = np.random.default_rng(np.random.SeedSequence([recipe.seed, index]))
     missions = _draw_mix(recipe, rng)
     n_mission_aircraft = sum(size for _, size in missions)
@@ -265,7 +298,7 @@ def generate_scenario(recipe: Recipe, index: int, path: str | Path = "<recipe>")
     for _ in range(n_total - n_mission_aircraft):
         builder.nm_team()
     scenario = Scenario(
-        id=f"{recipe.name}_{index:03d}",
+        id=scenario_id(recipe.name, index, recipe.count if total is None else total),
         seed=int(rng.integers(0, 2**31 - 1)),
         duration_s=recipe.duration_s,
         origin=recipe.origin,

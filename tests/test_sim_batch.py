@@ -204,6 +204,34 @@ def test_resume_after_sigkill_of_the_cli(recipe, tmp_path):
     assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]
 
 
+def test_count_past_the_recipe_extends_an_existing_folder(recipe, tmp_path):
+    """The tiny recipe has count 3. A folder of its 3 (as written before --count could pass the
+    recipe) resumes under --count 4: the 3 are kept byte for byte, 1 more is flown, and all 4
+    are the tables a --count 4 run from scratch writes."""
+    out = tmp_path / "out"
+    first = batch.simulate(recipe, out)
+    assert (first.total, first.ran, first.recipe_count) == (3, 3, 3)
+    before = {p.name: p.read_bytes() for p in out.glob("*.parquet")}
+    assert sorted(before) == sorted(f"tiny_00{i}{ext}" for i in range(3) for ext in (".parquet", ".events.parquet"))
+    more = batch.simulate(recipe, out, count=4)
+    assert (more.total, more.ran, more.skipped, more.failed) == (4, 1, 3, 0)
+    assert more.line() == f"4 scenarios asked for (the recipe's own count is 3): 1 flown, 3 already done, 0 failed -> {out}"
+    assert {name: (out / name).read_bytes() for name in before} == before
+    ids = [e["scenario_id"] for e in manifest(out)]
+    assert ids == [f"tiny_00{i}" for i in range(4)]
+    fresh = tmp_path / "fresh"
+    batch.simulate(recipe, fresh, count=4, workers=2)
+    assert manifest(fresh) == manifest(out)
+    for sid in ids:
+        a, b = tables(out, sid), tables(fresh, sid)
+        assert a[0].equals(b[0]) and a[1].equals(b[1]) and a[0].schema.metadata == b[0].schema.metadata
+    # fewer than the recipe: the first N, nothing flown again
+    fewer = batch.simulate(recipe, out, count=2)
+    assert (fewer.total, fewer.ran, fewer.skipped) == (2, 0, 2)
+    assert fewer.line().startswith("2 scenarios asked for (the recipe's own count is 3): 0 flown, 2 already done")
+    assert batch.simulate(recipe, out).line().startswith("3 scenarios asked for: 0 flown, 3 already done")
+
+
 def test_recording_rate_is_configurable():
     """record_hz = 5 with control at 10 Hz: every second control tick, time step 0.2 s."""
     from mrtgn.sim.scenario import scenario_from_dict

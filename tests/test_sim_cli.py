@@ -68,11 +68,20 @@ def test_simulate_recipe_count_and_seed(tmp_path):
     spec.write_text(text)
     res = runner.invoke(app, ["simulate", str(spec), "--out", str(tmp_path / "o"), "--count", "2", "--seed", "4"])
     assert res.exit_code == 0, res.output
-    assert "2 scenarios" in res.output and "2 flown" in res.output
+    assert "2 scenarios asked for (the recipe's own count is 74): 2 flown, 0 already done, 0 failed" in res.output
     ids = [e["scenario_id"] for e in json.loads((tmp_path / "o" / "manifest.json").read_text())["scenarios"]]
     assert ids == ["default_000", "default_001"]
     res = runner.invoke(app, ["simulate", str(spec), "--out", str(tmp_path / "o"), "--count", "2", "--seed", "4"])
     assert res.exit_code == 0 and "0 flown, 2 already done" in res.output
+
+
+def test_count_on_an_explicit_scenario_is_one_line_exit_2(tmp_path):
+    spec = write(tmp_path, scenario_doc())
+    out = tmp_path / "out"
+    res = runner.invoke(app, ["simulate", str(spec), "--out", str(out), "--count", "3"])
+    assert res.exit_code == 2 and len(res.output.rstrip("\n").split("\n")) == 1, res.output
+    assert str(spec) in res.output and "--count: an explicit scenario file holds one scenario" in res.output
+    assert not out.exists()
 
 
 def test_plot_scenario_writes_a_png(simulated, tmp_path):

@@ -10,7 +10,7 @@ import pytest
 
 from mrtgn.errors import MrtgnError
 from mrtgn.labels import MISSION_ROLES
-from mrtgn.sim.recipe import generate_scenario, load_recipe, load_spec
+from mrtgn.sim.recipe import expand_spec, generate_scenario, load_recipe, load_spec, scenario_id
 from mrtgn.sim.scenario import (
     MISSION_PARAMS,
     Range,
@@ -177,6 +177,40 @@ def test_recipe_is_deterministic_prefix_stable_and_seed_overridable():
     assert first3 == load_spec(DEFAULT, count=3)
     other = load_spec(DEFAULT, count=3, seed=7)
     assert [s.id for s in other] == [s.id for s in first3] and other != first3
+
+
+def test_count_past_the_recipe_draws_more_of_the_same_distribution():
+    """--count 296 = the 74 default scenarios, then 222 more: scenario i never depends on N."""
+    default = load_spec(DEFAULT)
+    four_x = expand_spec(DEFAULT, count=296)
+    assert four_x.recipe_count == 74 and len(four_x.scenarios) == 296
+    assert four_x.scenarios[:74] == default  # ids, seeds, geometry: everything
+    assert load_spec(DEFAULT, count=80)[:80] == four_x.scenarios[:80]
+    ids = [s.id for s in four_x.scenarios]
+    assert ids[73:76] == ["default_073", "default_074", "default_075"] and ids[-1] == "default_295"
+    assert sorted(ids) == ids and len(set(ids)) == 296
+    assert len({s.seed for s in four_x.scenarios}) == 296  # new draws, not copies of the first 74
+    # the extra scenarios come from the same recipe: same ranges, same mix bounds
+    for s in four_x.scenarios[74:]:
+        assert s.num_samples == 500 and 8 <= len(s.aircraft) <= 24
+        assert 1 <= sum(t.mission != "NM" for t in s.teams) <= 4
+
+
+def test_scenario_ids_sort_in_index_order_for_any_count():
+    assert [scenario_id("default", i, 74) for i in (0, 9, 73)] == ["default_000", "default_009", "default_073"]
+    assert scenario_id("r", 999, 1000) == "r_999"  # up to 1000 scenarios: today's 3-digit ids
+    assert scenario_id("r", 0, 1001) == "r_0000" and scenario_id("r", 1000, 1001) == "r_1000"
+    assert scenario_id("r", 0, 1) == "r_000" and scenario_id("r", 12344, 12345) == "r_12344"
+    for total in (1, 2, 10, 11, 999, 1000, 1001, 10001):
+        ids = [scenario_id("r", i, total) for i in range(total)]
+        assert sorted(ids) == ids and len(set(ids)) == total, total
+
+
+def test_count_on_an_explicit_scenario_is_refused():
+    assert len(load_spec(ALL_MISSIONS, count=1)) == 1
+    with pytest.raises(MrtgnError, match="--count: an explicit scenario file holds one scenario, got 3") as err:
+        load_spec(ALL_MISSIONS, count=3)
+    assert str(ALL_MISSIONS) in str(err.value)
 
 
 def test_strike_geometry_is_planned_from_speed_and_phase_durations():
