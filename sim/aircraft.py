@@ -6,10 +6,11 @@ initialised at the geodetic point of its local initial state, engines running, f
 :class:`FlightDiverged` the moment the flight leaves the physically meaningful region (NaN,
 extreme rates or speeds, ground contact, below the minimum height above terrain).
 
-Speed: every property read and write goes through cached ``FGPropertyNode`` objects (0.07 us a
-read against 0.28 us for ``get_property_value``), the autopilot runs once per control step
-(see :mod:`mrtgn.sim.autopilot` for why), and the physics loop in between is a bare
-``fdm.run()`` loop.
+Speed: every property read and write goes through the bound methods of cached
+``FGPropertyNode`` objects (0.07 us a read against 0.28 us for ``get_property_value``), the
+autopilot runs once per control step (see :mod:`mrtgn.sim.autopilot` for why), the physics loop
+in between is a bare ``fdm.run()`` loop, and the state is a NamedTuple (one is built per aircraft
+per control step; a frozen dataclass costs three times as much to build).
 """
 
 from __future__ import annotations
@@ -17,14 +18,18 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import jsbsim
 
 from mrtgn.sim.airframes import AirframeSpec, airframe_spec
 from mrtgn.sim.autopilot import Autopilot, AutopilotCommand
-from mrtgn.sim.frames import EnuProjector, GeoOrigin, wrap_pi
+from mrtgn.sim.frames import EnuProjector, GeoOrigin
 
 FT_M = 0.3048
+_PI = math.pi
+_TWO_PI = 2.0 * math.pi
+_remainder = math.remainder
 # Thresholds past which a state is not flight any more (the f16 rolls at ~5 rad/s at most).
 MAX_SPEED_MPS = 1000.0
 MAX_BODY_RATE_RAD_S = 20.0
@@ -82,14 +87,14 @@ class InitialState:
     speed_mps: float
 
 
-@dataclass(frozen=True)
-class AircraftState:
+class AircraftState(NamedTuple):
     """A sample of one aircraft in the local frame (ENU, z = altitude MSL).
 
     ``vx, vy, vz`` are the velocity over the ground in the local east/north/up axes at the
     aircraft; ``yaw`` is the true heading clockwise from north in (-pi, pi]; ``speed_mps`` is the
     true airspeed (equal to the ground speed without wind); ``turn_rate_rad_s`` the heading rate
-    (used by formation guidance to follow a turning leader).
+    (used by formation guidance to follow a turning leader). A NamedTuple (``_replace`` for a
+    modified copy) because one is built per aircraft per control step.
     """
 
     time_s: float
@@ -207,32 +212,33 @@ class Aircraft:
             ) from None
         self.fdm = fdm
         self._run = fdm.run
-        self._n = _Nodes(fdm)
+        self._n = n = _Nodes(fdm)
+        # bound methods, looked up once: the per-step reads and writes of fly()
+        self._reads = tuple(getattr(n, key).get_double_value for key in self._STATE_READS)
+        self._rates = (n.p_rad_s.get_double_value, n.q_rad_s.get_double_value, n.r_rad_s.get_double_value)
+        self._wow = n.wow.get_double_value
+        self._writes = tuple(getattr(n, key).set_double_value for key in _Nodes.WRITE)
+        self._to_en = self.projector.to_en
+        self._dt_s = 1.0 / self.control_hz
+        self._steps = range(self.steps_per_control)
         self.autopilot = Autopilot(self.spec)
-        self.autopilot.reset(trim_throttle_norm=self._n.throttle.get_double_value())
+        self.autopilot.reset(trim_throttle_norm=n.throttle.get_double_value())
         self._state = self._read_state()
         self._check(self._state)
 
+    _STATE_READS = ("time_s", "lat_deg", "lon_deg", "alt_m", "v_east_fps", "v_north_fps", "v_down_fps",
+                    "phi_rad", "theta_rad", "psi_rad", "vt_fps", "agl_ft", "psidot_rad_s")
+
     # ------------------------------------------------------------------ state
     def _read_state(self) -> AircraftState:
-        n = self._n
-        x_m, y_m, z_m = self.projector.to_enu(
-            n.lat_deg.get_double_value(), n.lon_deg.get_double_value(), n.alt_m.get_double_value()
-        )
+        time_s, lat_deg, lon_deg, alt_m, v_east, v_north, v_down, phi, theta, psi, vt, agl, psidot = self._reads
+        x_m, y_m = self._to_en(lat_deg(), lon_deg())  # z is the altitude MSL itself (frames.py)
+        yaw = _remainder(psi(), _TWO_PI)  # wrap_pi, inlined: (-pi, pi]
         return AircraftState(
-            time_s=n.time_s.get_double_value(),
-            x_m=x_m,
-            y_m=y_m,
-            z_m=z_m,
-            vx_mps=n.v_east_fps.get_double_value() * FT_M,
-            vy_mps=n.v_north_fps.get_double_value() * FT_M,
-            vz_mps=-n.v_down_fps.get_double_value() * FT_M,
-            roll_rad=n.phi_rad.get_double_value(),
-            pitch_rad=n.theta_rad.get_double_value(),
-            yaw_rad=wrap_pi(n.psi_rad.get_double_value()),
-            speed_mps=n.vt_fps.get_double_value() * FT_M,
-            alt_agl_m=n.agl_ft.get_double_value() * FT_M,
-            turn_rate_rad_s=n.psidot_rad_s.get_double_value(),
+            time_s(), x_m, y_m, alt_m(),
+            v_east() * FT_M, v_north() * FT_M, -v_down() * FT_M,
+            phi(), theta(), _PI if yaw <= -_PI else yaw,
+            vt() * FT_M, agl() * FT_M, psidot(),
         )
 
     def state(self) -> AircraftState:
@@ -241,10 +247,10 @@ class Aircraft:
 
     def _check(self, s: AircraftState) -> None:
         """Raise :class:`FlightDiverged` if ``s`` is not flight any more."""
-        n = self._n
-        p = n.p_rad_s.get_double_value()
-        q = n.q_rad_s.get_double_value()
-        r = n.r_rad_s.get_double_value()
+        get_p, get_q, get_r = self._rates
+        p = get_p()
+        q = get_q()
+        r = get_r()
         # one test for every NaN/inf: any non-finite term makes the sum non-finite
         total = (
             s.x_m + s.y_m + s.z_m + s.vx_mps + s.vy_mps + s.vz_mps + s.roll_rad + s.pitch_rad
@@ -264,7 +270,7 @@ class Aircraft:
                 f"{self._stall_speed_mps:.0f} m/s (stall)"
             )
         # weight on wheels is only possible within gear height of the ground
-        on_ground = s.alt_agl_m < GEAR_CHECK_AGL_M and n.wow.get_double_value() > 0.5
+        on_ground = s.alt_agl_m < GEAR_CHECK_AGL_M and self._wow() > 0.5
         if s.alt_agl_m <= 0.0 or on_ground:
             raise FlightDiverged(f"ground contact at t={s.time_s:.2f} s")
         if s.alt_agl_m < self.min_agl_m:
@@ -280,24 +286,27 @@ class Aircraft:
         Each control period: autopilot update from the current state, write the FCS inputs,
         ``steps_per_control`` physics steps, read and check the new state.
         """
-        periods = duration_s * self.control_hz
-        n_periods = int(round(periods))
-        if n_periods < 1 or abs(periods - n_periods) > 1e-6:
-            raise ValueError(
-                f"duration {duration_s:g} s is not a whole number of control periods "
-                f"(1/{self.control_hz:g} s)"
-            )
-        n = self._n
+        dt_s = self._dt_s
+        if duration_s == dt_s:  # the world loop's call: one period
+            n_periods = 1
+        else:
+            periods = duration_s * self.control_hz
+            n_periods = int(round(periods))
+            if n_periods < 1 or abs(periods - n_periods) > 1e-6:
+                raise ValueError(
+                    f"duration {duration_s:g} s is not a whole number of control periods "
+                    f"(1/{self.control_hz:g} s)"
+                )
+        set_aileron, set_elevator, set_rudder, set_throttle = self._writes
         run = self._run
-        dt_s = 1.0 / self.control_hz
-        steps = range(self.steps_per_control)
+        steps = self._steps
         state = self._state
         for _ in range(n_periods):
-            fcs = self.autopilot.update(state, command, dt_s)
-            n.aileron.set_double_value(fcs.aileron_norm)
-            n.elevator.set_double_value(fcs.elevator_norm)
-            n.rudder.set_double_value(fcs.rudder_norm)
-            n.throttle.set_double_value(fcs.throttle_norm)
+            aileron, elevator, rudder, throttle = self.autopilot.update(state, command, dt_s)
+            set_aileron(aileron)
+            set_elevator(elevator)
+            set_rudder(rudder)
+            set_throttle(throttle)
             for _ in steps:
                 run()
             state = self._read_state()

@@ -36,21 +36,21 @@ other, while at 10 Hz the whole control stack costs ~45 % of the physics time
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import NamedTuple
 
 from mrtgn.sim.airframes import AirframeSpec
 
 G_MPS2 = 9.80665
 TWO_PI = 2.0 * math.pi
+_remainder, _atan, _asin, _sin, _cos = math.remainder, math.atan, math.asin, math.sin, math.cos
 
 
-@dataclass(frozen=True)
-class AutopilotCommand:
+class AutopilotCommand(NamedTuple):
     """What guidance asks for: a true heading (rad, clockwise from north), an altitude (m MSL),
     a true airspeed (m/s), optionally a tighter bank limit than the airframe's, and optionally a
     turn-rate feed-forward (rad/s, positive = turning right/clockwise) for laws whose heading
     keeps moving (an orbit): without it the heading loop must lag by ``psi_dot / k_psi`` to turn.
+    A NamedTuple, like :class:`FcsCommand`: one is built per aircraft per control step.
     """
 
     heading_rad: float
@@ -70,19 +70,32 @@ class FcsCommand(NamedTuple):
     throttle_norm: float
 
 
-def _clip(value: float, low: float, high: float) -> float:
-    return low if value < low else high if value > high else value
-
-
 class Autopilot:
     """The heading/altitude/speed cascade for one aircraft (state: three integrators and the
-    previous roll sample)."""
+    previous roll sample).
+
+    :meth:`update` runs once per aircraft per control step, so it reads the gains from one tuple
+    of locals and writes each clip out as a conditional expression; every arithmetic expression
+    is the one the docstring's laws name, in the same order (the recorded tables are unchanged to
+    the last bit by this layout).
+    """
 
     def __init__(self, spec: AirframeSpec):
         self.spec = spec
         self.gains = spec.gains
         # a level turn at the load-factor limit banks at most acos(1 / n_max)
         self._load_bank_limit_rad = math.acos(1.0 / spec.max_load_factor_g)
+        self._bank_limit_rad = min(spec.max_bank_rad, self._load_bank_limit_rad)
+        g = self.gains
+        self._constants = (
+            g.heading_to_turn_rate_per_s, g.max_turn_rate_rad_s, g.roll_lead_s, g.bank_integral_window_rad,
+            g.bank_to_roll_rate_per_s, g.bank_integral_per_s, g.max_roll_rate_rad_s, g.roll_rate_to_aileron_norm,
+            spec.min_alt_m, spec.max_alt_m, spec.min_speed_mps, spec.max_speed_mps,
+            g.alt_to_climb_rate_per_s, g.max_descent_rate_mps, g.max_climb_rate_mps, g.max_flight_path_rad,
+            g.gamma_to_pitch_rate_per_s, g.gamma_integral_per_s, spec.max_load_factor_g,
+            g.pitch_rate_to_elevator_norm, g.speed_to_throttle_per_mps, g.speed_integral_per_mps_s,
+            g.throttle_min_norm, g.throttle_max_norm, g.turn_yaw_rate_to_rudder_norm,
+        )
         self.reset()
 
     def reset(self, trim_throttle_norm: float = 0.5) -> None:
@@ -94,92 +107,99 @@ class Autopilot:
         self._speed_integral_mps_s = 0.0
 
     def bank_limit_rad(self, command: AutopilotCommand) -> float:
-        limit = min(self.spec.max_bank_rad, self._load_bank_limit_rad)
+        limit = self._bank_limit_rad  # min(airframe bank limit, load-factor bank limit)
         if command.max_bank_rad is not None:
             limit = min(limit, command.max_bank_rad)
         return limit
 
     def update(self, state, command: AutopilotCommand, dt_s: float) -> FcsCommand:
         """One control step: ``state`` is an :class:`~mrtgn.sim.aircraft.AircraftState`."""
-        g = self.gains
-        speed = max(state.speed_mps, 1.0)
+        (k_turn, max_turn, roll_lead, window, k_bank, k_bank_i, max_roll_rate, k_aileron,
+         min_alt, max_alt, min_speed, max_speed, k_climb, max_descent, max_climb, max_gamma,
+         k_gamma, k_gamma_i, max_load, k_elevator, k_throttle, k_throttle_i, min_throttle, max_throttle,
+         k_rudder) = self._constants
+        speed = state.speed_mps
+        if speed < 1.0:  # max(speed, 1.0), NaN kept
+            speed = 1.0
         roll = state.roll_rad
 
         # lateral: heading -> turn rate -> bank -> roll rate -> aileron
-        heading_error = math.remainder(command.heading_rad - state.yaw_rad, TWO_PI)  # [-pi, pi]
-        turn_rate = _clip(
-            command.turn_rate_rad_s + g.heading_to_turn_rate_per_s * heading_error,
-            -g.max_turn_rate_rad_s,
-            g.max_turn_rate_rad_s,
-        )
-        bank_limit = self.bank_limit_rad(command)
-        bank_cmd = _clip(math.atan(speed * turn_rate / G_MPS2), -bank_limit, bank_limit)
+        heading_error = _remainder(command.heading_rad - state.yaw_rad, TWO_PI)  # [-pi, pi]
+        turn_rate = command.turn_rate_rad_s + k_turn * heading_error
+        turn_rate = -max_turn if turn_rate < -max_turn else max_turn if turn_rate > max_turn else turn_rate
+        bank_limit = self._bank_limit_rad
+        max_bank = command.max_bank_rad
+        if max_bank is not None and max_bank < bank_limit:  # min(limit, command limit)
+            bank_limit = max_bank
+        bank_cmd = _atan(speed * turn_rate / G_MPS2)
+        bank_cmd = -bank_limit if bank_cmd < -bank_limit else bank_limit if bank_cmd > bank_limit else bank_cmd
         # lead: compare the bank command with the bank ``roll_lead_s`` ahead (roll rate from the
         # last control step), so the roll-in stops before the lagging roll response overshoots
-        if self._previous_roll_rad is None:
+        previous_roll = self._previous_roll_rad
+        if previous_roll is None:
             roll_rate_est = 0.0
         else:
-            roll_rate_est = math.remainder(roll - self._previous_roll_rad, TWO_PI) / dt_s
+            roll_rate_est = _remainder(roll - previous_roll, TWO_PI) / dt_s
         self._previous_roll_rad = roll
-        bank_error = bank_cmd - (roll + g.roll_lead_s * roll_rate_est)
-        if abs(bank_error) < g.bank_integral_window_rad:
+        bank_error = bank_cmd - (roll + roll_lead * roll_rate_est)
+        if abs(bank_error) < window:
             self._bank_integral_rad_s += bank_error * dt_s
         else:
             # a roll-in or reversal: the aileron bias that held the old bank (the f16 over-banks
             # in a turn) is the wrong one for the new bank, so start the integral afresh
             self._bank_integral_rad_s = 0.0
-        roll_rate = _clip(
-            g.bank_to_roll_rate_per_s * bank_error
-            + g.bank_integral_per_s * self._bank_integral_rad_s,
-            -g.max_roll_rate_rad_s,
-            g.max_roll_rate_rad_s,
-        )
-        aileron = _clip(g.roll_rate_to_aileron_norm * roll_rate, -1.0, 1.0)
+        roll_rate = k_bank * bank_error + k_bank_i * self._bank_integral_rad_s
+        roll_rate = (-max_roll_rate if roll_rate < -max_roll_rate
+                     else max_roll_rate if roll_rate > max_roll_rate else roll_rate)
+        aileron = k_aileron * roll_rate
+        aileron = -1.0 if aileron < -1.0 else 1.0 if aileron > 1.0 else aileron
 
         # vertical: altitude -> climb rate -> flight path -> load factor -> pitch rate -> elevator
         # envelope protection: targets outside the airframe's envelope are flown at its edge
-        spec = self.spec
-        alt_target = _clip(command.alt_m, spec.min_alt_m, spec.max_alt_m)
-        speed_target = _clip(command.speed_mps, spec.min_speed_mps, spec.max_speed_mps)
-        climb_rate = _clip(
-            g.alt_to_climb_rate_per_s * (alt_target - state.z_m),
-            -g.max_descent_rate_mps,
-            g.max_climb_rate_mps,
-        )
-        gamma_cmd = _clip(
-            math.asin(_clip(climb_rate / speed, -1.0, 1.0)),
-            -g.max_flight_path_rad,
-            g.max_flight_path_rad,
-        )
-        gamma = math.asin(_clip(state.vz_mps / speed, -1.0, 1.0))
+        alt_target = command.alt_m
+        alt_target = min_alt if alt_target < min_alt else max_alt if alt_target > max_alt else alt_target
+        speed_target = command.speed_mps
+        speed_target = (min_speed if speed_target < min_speed
+                        else max_speed if speed_target > max_speed else speed_target)
+        climb_rate = k_climb * (alt_target - state.z_m)
+        climb_rate = (-max_descent if climb_rate < -max_descent
+                      else max_climb if climb_rate > max_climb else climb_rate)
+        sine = climb_rate / speed
+        gamma_cmd = _asin(-1.0 if sine < -1.0 else 1.0 if sine > 1.0 else sine)
+        gamma_cmd = -max_gamma if gamma_cmd < -max_gamma else max_gamma if gamma_cmd > max_gamma else gamma_cmd
+        sine = state.vz_mps / speed
+        gamma = _asin(-1.0 if sine < -1.0 else 1.0 if sine > 1.0 else sine)
         gamma_error = gamma_cmd - gamma
-        gamma_rate = g.gamma_to_pitch_rate_per_s * gamma_error + g.gamma_integral_per_s * (
-            self._gamma_integral_rad_s
-        )
-        cos_gamma = math.cos(gamma)
-        cos_roll = max(math.cos(roll), 0.2)  # past ~78 deg bank the 1/cos term is meaningless
+        gamma_rate = k_gamma * gamma_error + k_gamma_i * (self._gamma_integral_rad_s)
+        cos_gamma = _cos(gamma)
+        cos_roll = _cos(roll)
+        if cos_roll < 0.2:  # past ~78 deg bank the 1/cos term is meaningless; max(cos, 0.2)
+            cos_roll = 0.2
         load = (cos_gamma + speed * gamma_rate / G_MPS2) / cos_roll
-        load_limited = _clip(load, -1.0, self.spec.max_load_factor_g)
+        load_limited = -1.0 if load < -1.0 else max_load if load > max_load else load
         if load_limited == load:  # anti-windup: integrate only while the load is unsaturated
             self._gamma_integral_rad_s += gamma_error * dt_s
         pitch_rate = G_MPS2 / speed * (load_limited - cos_gamma * cos_roll)
-        elevator = _clip(-g.pitch_rate_to_elevator_norm * pitch_rate, -1.0, 1.0)
+        elevator = -k_elevator * pitch_rate
+        elevator = -1.0 if elevator < -1.0 else 1.0 if elevator > 1.0 else elevator
 
         # speed: PI around the trimmed throttle
         speed_error = speed_target - state.speed_mps
         throttle_raw = (
             self._trim_throttle_norm
-            + g.speed_to_throttle_per_mps * speed_error
-            + g.speed_integral_per_mps_s * self._speed_integral_mps_s
+            + k_throttle * speed_error
+            + k_throttle_i * self._speed_integral_mps_s
         )
-        throttle = _clip(throttle_raw, g.throttle_min_norm, g.throttle_max_norm)
+        throttle = (min_throttle if throttle_raw < min_throttle
+                    else max_throttle if throttle_raw > max_throttle else throttle_raw)
         if throttle == throttle_raw:
             self._speed_integral_mps_s += speed_error * dt_s
 
         # turn coordination: feed the steady-turn yaw rate r = g sin(phi) / V forward, so the
         # FCS yaw damper does not fight the turn (computed from the bank, not the measured r, so
         # the damper still damps the dutch roll)
-        turn_yaw_rate = G_MPS2 * math.sin(roll) / speed
-        rudder = _clip(-g.turn_yaw_rate_to_rudder_norm * turn_yaw_rate, -1.0, 1.0)
+        turn_yaw_rate = G_MPS2 * _sin(roll) / speed
+        rudder = -k_rudder * turn_yaw_rate
+        rudder = -1.0 if rudder < -1.0 else 1.0 if rudder > 1.0 else rudder
 
         return FcsCommand(aileron, elevator, rudder, throttle)

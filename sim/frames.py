@@ -90,14 +90,31 @@ class EnuProjector:
         lon = math.radians(origin.lon_deg)
         self._sl, self._cl = math.sin(lat), math.cos(lat)
         self._so, self._co = math.sin(lon), math.cos(lon)
+        # the products to_en multiplies by, as its expressions group them: -so * dx is (-so) * dx,
+        # -sl * co * dx is ((-sl) * co) * dx, and sl * so * dy is (sl * so) * dy
+        self._neg_so = -self._so
+        self._neg_sl_co = -self._sl * self._co
+        self._sl_so = self._sl * self._so
 
     def to_enu(self, lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float, float]:
         """Geodetic -> (x east, y north) of the surface point below, z = altitude MSL (m)."""
-        x, y, z = ecef_from_geodetic(lat_deg, lon_deg, 0.0)
-        dx, dy, dz = x - self._x0, y - self._y0, z - self._z0
-        east = -self._so * dx + self._co * dy
-        north = -self._sl * self._co * dx - self._sl * self._so * dy + self._cl * dz
+        east, north = self.to_en(lat_deg, lon_deg)
         return east, north, alt_m
+
+    def to_en(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
+        """(x east, y north) of the surface point below a geodetic point: :meth:`to_enu` without
+        the altitude, which passes through. Called per aircraft per control step, so the ECEF
+        conversion of the surface point (:func:`ecef_from_geodetic` at height 0) is written out
+        here, the same operations in the same order, with the origin's products precomputed."""
+        lat = math.radians(lat_deg)
+        lon = math.radians(lon_deg)
+        sin_lat = math.sin(lat)
+        n = WGS84_A_M / math.sqrt(1.0 - WGS84_E2 * sin_lat * sin_lat)
+        r_xy = (n + 0.0) * math.cos(lat)
+        dx = r_xy * math.cos(lon) - self._x0
+        dy = r_xy * math.sin(lon) - self._y0
+        dz = (n * (1.0 - WGS84_E2) + 0.0) * sin_lat - self._z0
+        return self._neg_so * dx + self._co * dy, self._neg_sl_co * dx - self._sl_so * dy + self._cl * dz
 
     def to_geodetic(self, x_m: float, y_m: float, z_m: float) -> tuple[float, float, float]:
         """Inverse of :meth:`to_enu`: the surface point with those east/north offsets, at z.

@@ -6,8 +6,8 @@ runs in a few seconds. Tolerances are stated next to each assertion.
 
 from __future__ import annotations
 
-import dataclasses
 import math
+import random
 
 import pytest
 
@@ -18,7 +18,9 @@ from mrtgn.sim.autopilot import Autopilot, AutopilotCommand, FcsCommand
 from mrtgn.sim.frames import (
     WGS84_A_M,
     WGS84_E2,
+    EnuProjector,
     GeoOrigin,
+    ecef_from_geodetic,
     enu_from_geodetic,
     geodetic_from_enu,
     wrap_pi,
@@ -48,6 +50,23 @@ def test_enu_round_trip():
         back = geodetic_from_enu(ORIGIN, x, y, z)
         assert back == pytest.approx((lat, lon, alt), abs=1e-9)
     assert enu_from_geodetic(ORIGIN, 30.0, 10.0, 1234.0) == pytest.approx((0.0, 0.0, 1234.0))
+
+
+def test_per_step_surface_conversion_is_the_ecef_route_to_the_last_bit():
+    """EnuProjector.to_en (written out for the per-step state read) equals the ECEF route it
+    replaced, exactly: ECEF of the surface point, offset from the origin, rotated into ENU."""
+    projector = EnuProjector(ORIGIN)
+    x0, y0, z0 = ecef_from_geodetic(ORIGIN.lat_deg, ORIGIN.lon_deg, 0.0)
+    lat0, lon0 = math.radians(ORIGIN.lat_deg), math.radians(ORIGIN.lon_deg)
+    sl, cl, so, co = math.sin(lat0), math.cos(lat0), math.sin(lon0), math.cos(lon0)
+    rng = random.Random(3)
+    for _ in range(2000):
+        lat, lon = ORIGIN.lat_deg + rng.uniform(-0.5, 0.5), ORIGIN.lon_deg + rng.uniform(-0.5, 0.5)
+        x, y, z = ecef_from_geodetic(lat, lon, 0.0)
+        dx, dy, dz = x - x0, y - y0, z - z0
+        expected = (-so * dx + co * dy, -sl * co * dx - sl * so * dy + cl * dz)
+        assert projector.to_en(lat, lon) == expected
+        assert projector.to_enu(lat, lon, 1234.5) == (*expected, 1234.5)
 
 
 def test_enu_uses_geodetic_latitude_and_wgs84_radii():
@@ -300,13 +319,13 @@ def test_extreme_states_are_classified():
     aircraft = make_f16()
     s = aircraft.state()
     with pytest.raises(FlightDiverged, match=r"extreme state .*stall"):
-        aircraft._check(dataclasses.replace(s, speed_mps=60.0))
+        aircraft._check(s._replace(speed_mps=60.0))
     with pytest.raises(FlightDiverged, match=r"extreme state .*speed 1500 m/s"):
-        aircraft._check(dataclasses.replace(s, speed_mps=1500.0))
+        aircraft._check(s._replace(speed_mps=1500.0))
     with pytest.raises(FlightDiverged, match="NaN"):
-        aircraft._check(dataclasses.replace(s, vz_mps=math.inf))
+        aircraft._check(s._replace(vz_mps=math.inf))
     with pytest.raises(FlightDiverged, match="ground contact"):
-        aircraft._check(dataclasses.replace(s, alt_agl_m=-1.0))
+        aircraft._check(s._replace(alt_agl_m=-1.0))
     aircraft._check(s)  # the trimmed state itself is fine
 
 
