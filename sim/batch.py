@@ -11,6 +11,10 @@ Design:
   failed) and, for ok, its trajectory file exists; a trajectory file whose embedded spec hash
   matches but which the manifest misses (killed between the two writes) is adopted. Every file
   is written atomically, the manifest after every finished scenario.
+- Scheduling: scenarios go to a pool longest first (:func:`flight_cost`: physics steps plus a
+  fixed cost per aircraft for loading and trimming its model), so the last ones to finish are
+  short and no worker idles long at the end; the pool's workers start before the parent writes
+  the explicit scenario files, so their start-up overlaps that.
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ import multiprocessing
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Callable, Iterable
 
 from mrtgn.errors import MrtgnError
 from mrtgn.io import atomic_write_json, atomic_write_text, spec_hash
@@ -54,9 +58,18 @@ class SimulateSummary:
                 f"-> {self.out_dir}")
 
 
+CONSTRUCTION_STEPS = 1000
+"""What building one aircraft (model load + trim, ~10 ms) costs, in physics steps (~10 us each)."""
+
+
 def scenario_hash(scenario: Scenario) -> str:
     """Spec hash of an explicit scenario: what a resumed run compares."""
     return spec_hash(scenario.to_dict())
+
+
+def flight_cost(scenario: Scenario) -> int:
+    """Estimated work of flying ``scenario``, in physics steps: the order of the pool's queue."""
+    return scenario.aircraft_steps() + CONSTRUCTION_STEPS * len(scenario.aircraft)
 
 
 def simulate(
@@ -89,12 +102,6 @@ def simulate_scenarios(
     hashes = {s.id: scenario_hash(s) for s in scenarios}
 
     out.mkdir(parents=True, exist_ok=True)
-    for s in scenarios:
-        text = scenario_to_toml(s)
-        toml_path = out / SCENARIO_DIR / f"{s.id}.toml"
-        if not toml_path.exists() or toml_path.read_text() != text:
-            atomic_write_text(toml_path, text)
-
     todo: list[Scenario] = []
     for s in scenarios:
         recovered = _finished_entry(out, s, hashes[s.id], entries.get(s.id))
@@ -105,11 +112,18 @@ def simulate_scenarios(
     skipped = len(scenarios) - len(todo)
     _write_manifest(manifest_file, entries)
 
+    def write_scenario_files() -> None:
+        for s in scenarios:
+            text = scenario_to_toml(s)
+            toml_path = out / SCENARIO_DIR / f"{s.id}.toml"
+            if not toml_path.exists() or toml_path.read_text() != text:
+                atomic_write_text(toml_path, text)
+
     progress.start(len(scenarios), "simulate")
     if skipped:
         progress.advance(skipped, skipped=skipped)
     rows = 0
-    for entry in _run_all(todo, out, hashes, workers):
+    for entry in _run_all(todo, out, hashes, workers, write_scenario_files):
         entries[entry["scenario_id"]] = entry
         _write_manifest(manifest_file, entries)
         rows += entry["rows"]
@@ -118,16 +132,21 @@ def simulate_scenarios(
     return SimulateSummary(out_dir=out, total=len(scenarios), ran=len(todo), skipped=skipped, failed=failed, rows=rows)
 
 
-def _run_all(todo: list[Scenario], out: Path, hashes: dict[str, str], workers: int) -> Iterable[dict[str, Any]]:
+def _run_all(todo: list[Scenario], out: Path, hashes: dict[str, str], workers: int,
+             meanwhile: Callable[[], None]) -> Iterable[dict[str, Any]]:
+    """Manifest entries of ``todo`` as they finish; ``meanwhile`` runs once the work is queued."""
     if workers == 1 or len(todo) <= 1:
-        for s in todo:
+        meanwhile()
+        for s in todo:  # in id order
             yield run_one(s.to_dict(), str(out), hashes[s.id])
         return
     # spawn: the parent may hold threads (the progress bar); forking those is unsafe.
     ctx = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx)
     try:
-        futures = [pool.submit(run_one, s.to_dict(), str(out), hashes[s.id]) for s in todo]
+        longest_first = sorted(todo, key=flight_cost, reverse=True)  # stable: ties in id order
+        futures = [pool.submit(run_one, s.to_dict(), str(out), hashes[s.id]) for s in longest_first]
+        meanwhile()  # while the workers start up
         for fut in as_completed(futures):
             yield fut.result()
     finally:

@@ -3,8 +3,9 @@
 Layout and dtypes follow ``docs/architecture.md`` section 1: ``<scenario_id>.parquet`` (one row
 per active aircraft per recorded sample, sorted by (time, agent_id)) with key-value metadata key
 ``mrtgn`` (JSON: resolved scenario, seed, rates, package versions) and
-``<scenario_id>.events.parquet``. Rows are collected as tuples (one list append per aircraft per
-sample, the cheapest thing Python offers) and turned into columns once at the end.
+``<scenario_id>.events.parquet``. A recorded row is kept as one small tuple (time, agent id, the
+aircraft's state, its labels, its phase): one list append per aircraft per sample, the cheapest
+thing Python offers; the columns are built once at the end.
 """
 
 from __future__ import annotations
@@ -83,21 +84,19 @@ class Recorder:
 
     def __init__(self, scenario_id: str):
         self.scenario_id = scenario_id
-        self._rows: list[tuple] = []
+        self._rows: list[tuple[float, int, Any, tuple[int, str, str, str], int]] = []
         self._events: list[tuple] = []
 
     def sample(self, time_s: float, agent_id: int, state: Any, team_id: int, intent: str, role: str,
                phase: int, airframe: str) -> None:
         """One row: ``state`` is an AircraftState in the scenario's ENU frame."""
-        self._rows.append(
-            (
-                self.scenario_id, time_s, agent_id,
-                state.x_m, state.y_m, state.z_m,
-                state.vx_mps, state.vy_mps, state.vz_mps,
-                state.roll_rad, state.pitch_rad, wrap_pi(state.yaw_rad),
-                team_id, intent, role, phase, airframe,
-            )
-        )
+        self._rows.append((time_s, agent_id, state, (team_id, intent, role, airframe), phase))
+
+    def sample_labelled(self, time_s: float, agent_id: int, state: Any, labels: tuple[int, str, str, str],
+                        phase: int) -> None:
+        """:meth:`sample` with the labels that never change for an aircraft in one tuple:
+        (team_id, intent, role, airframe)."""
+        self._rows.append((time_s, agent_id, state, labels, phase))
 
     def event(self, time_s: float, agent_id: int, kind: str, target: str = "", detail: str = "") -> None:
         if kind not in EVENT_KINDS:
@@ -113,7 +112,22 @@ class Recorder:
         return list(self._events)
 
     def trajectory_table(self, metadata: dict[str, Any]) -> pa.Table:
-        table = _table(self._rows, TRAJECTORY_SCHEMA)
+        rows = self._rows
+        states = [r[2] for r in rows]
+        labels = [r[3] for r in rows]
+        columns = [
+            [self.scenario_id] * len(rows),
+            [r[0] for r in rows],
+            [r[1] for r in rows],
+            [s.x_m for s in states], [s.y_m for s in states], [s.z_m for s in states],
+            [s.vx_mps for s in states], [s.vy_mps for s in states], [s.vz_mps for s in states],
+            [s.roll_rad for s in states], [s.pitch_rad for s in states], [wrap_pi(s.yaw_rad) for s in states],
+            [lab[0] for lab in labels], [lab[1] for lab in labels], [lab[2] for lab in labels],
+            [r[4] for r in rows],
+            [lab[3] for lab in labels],
+        ]
+        table = pa.Table.from_arrays([pa.array(col, type=f.type) for col, f in zip(columns, TRAJECTORY_SCHEMA)],
+                                     schema=TRAJECTORY_SCHEMA)
         return table.replace_schema_metadata({METADATA_KEY: json.dumps(metadata, sort_keys=True).encode()})
 
     def events_table(self) -> pa.Table:

@@ -254,6 +254,24 @@ class Scenario:
     def target(self, target_id: str) -> TargetSpec:
         return next(t for t in self.targets if t.id == target_id)
 
+    @property
+    def num_ticks(self) -> int:
+        """Control ticks of the run (``duration_s * control_hz``)."""
+        return int(round(self.duration_s * self.rates.control_hz))
+
+    def active_ticks(self) -> dict[int, tuple[int, int]]:
+        """Aircraft id -> (spawn tick, exit tick): present on the control ticks spawn <= k < exit
+        (the world loop's own arithmetic; exit = :attr:`num_ticks` for an aircraft that stays)."""
+        hz = self.rates.control_hz
+        return {a.id: (int(round(a.spawn_s * hz)), self.num_ticks if a.exit_s is None else int(round(a.exit_s * hz)))
+                for _, a in self.aircraft}
+
+    def aircraft_steps(self) -> int:
+        """Physics steps of every aircraft over its active ticks (``physics_hz / control_hz`` a tick)."""
+        per_tick = int(round(self.rates.physics_hz / self.rates.control_hz))
+        n = self.num_ticks
+        return per_tick * sum(max(0, min(stop, n) - start) for start, stop in self.active_ticks().values())
+
     def to_dict(self) -> dict[str, Any]:
         """Plain dict in the file layout (``scenario_from_dict(to_dict(s)) == s``)."""
         head = {

@@ -98,7 +98,7 @@ class World:
         rates = scenario.rates
         self.dt_s = 1.0 / rates.control_hz
         self.record_every = int(round(rates.control_hz / rates.record_hz))
-        self.n_ticks = int(round(scenario.duration_s * rates.control_hz))
+        self.n_ticks = scenario.num_ticks
         self.origin = GeoOrigin(scenario.origin.lat_deg, scenario.origin.lon_deg, scenario.origin.alt_m)
         self.floor_m = scenario.terrain_elevation_m + scenario.min_agl_m + GUARD_MARGIN_M
         self.targets = {t.id: TargetTrack(t) for t in scenario.targets}
@@ -107,8 +107,9 @@ class World:
         self.team_of: dict[int, TeamSpec] = {}
         self.spec_of: dict[int, AircraftSpec] = {}
         self.mission_of: dict[int, Mission] = {}
-        self.spawn_tick: dict[int, int] = {}
-        self.exit_tick: dict[int, int] = {}
+        ticks = scenario.active_ticks()
+        self.spawn_tick: dict[int, int] = {i: start for i, (start, _) in ticks.items()}
+        self.exit_tick: dict[int, int] = {i: stop for i, (_, stop) in ticks.items()}
         for team in scenario.teams:
             target = self.targets.get(team.target) if team.target is not None else None
             mission = MISSIONS[team.mission](team, target, attempt_rng(scenario, attempt, team.id))
@@ -119,10 +120,6 @@ class World:
                     self._jittered(ac, attempt_rng(scenario, attempt, team.id, ac.id)) if self.jitter else ac
                 )
                 self.mission_of[ac.id] = mission
-                self.spawn_tick[ac.id] = int(round(ac.spawn_s * rates.control_hz))
-                self.exit_tick[ac.id] = (
-                    self.n_ticks if ac.exit_s is None else int(round(ac.exit_s * rates.control_hz))
-                )
         self.active: dict[int, Aircraft] = {}
 
     def _jittered(self, ac: AircraftSpec, rng: np.random.Generator) -> AircraftSpec:
@@ -151,34 +148,52 @@ class World:
 
     def run(self) -> Recorder:
         rec = self.recorder
-        order = sorted(self.spec_of)
-        missions = list(self.missions.values())
+        n_ticks = self.n_ticks
+        control_hz = self.scenario.rates.control_hz
+        record_every = self.record_every
         floor_m = self.floor_m
         dt_s = self.dt_s
-        for k in range(self.n_ticks):
-            time_s = k / self.scenario.rates.control_hz
-            for agent_id in order:
-                if self.spawn_tick[agent_id] == k:
-                    self.active[agent_id] = self._spawn(agent_id)
+        active = self.active
+        # spawns and exits by tick, each tick's in agent-id order (the order of their events)
+        changes: dict[int, list[tuple[int, bool]]] = {}
+        for agent_id in sorted(self.spec_of):
+            spawn, exit_ = self.spawn_tick[agent_id], self.exit_tick[agent_id]
+            changes.setdefault(spawn, []).append((agent_id, True))
+            if exit_ != spawn:
+                changes.setdefault(exit_, []).append((agent_id, False))
+        # each mission's members in the order they sit in ``active`` (spawn tick, then id), so a
+        # mission sees its members in the order it would filter them out of all states
+        members_of = [
+            (mission, sorted((a.id for a in mission.team.aircraft), key=lambda i: (self.spawn_tick[i], i)))
+            for mission in self.missions.values()
+        ]
+        # what each recorded row repeats: team id, intent, role, airframe
+        labels = {i: (self.team_of[i].id, self.team_of[i].mission, self.spec_of[i].role, self.spec_of[i].airframe)
+                  for i in self.spec_of}
+        goal_of = {i: self.mission_of[i].goal for i in self.spec_of}
+        mission_of = self.mission_of
+        sample = rec.sample_labelled
+        for k in range(n_ticks):
+            time_s = k / control_hz
+            for agent_id, spawn in changes.get(k, ()):
+                if spawn:
+                    active[agent_id] = self._spawn(agent_id)
                     rec.event(time_s, agent_id, "spawn")
-                elif self.exit_tick[agent_id] == k and agent_id in self.active:
-                    del self.active[agent_id]
+                elif agent_id in active:
+                    del active[agent_id]
                     rec.event(time_s, agent_id, "exit")
-            states: dict[int, AircraftState] = {i: a.state() for i, a in self.active.items()}
-            for mission in missions:
-                for ev in mission.update(time_s, states):
+            states: dict[int, AircraftState] = {i: a.state() for i, a in active.items()}
+            for mission, member_ids in members_of:
+                members = {i: states[i] for i in member_ids if i in states}
+                for ev in mission.update(time_s, members):
                     rec.event(ev.time_s, ev.agent_id, ev.kind, ev.target, ev.detail)
-            if k % self.record_every == 0:
+            if k % record_every == 0:
                 for agent_id in sorted(states):
-                    team = self.team_of[agent_id]
-                    rec.sample(time_s, agent_id, states[agent_id], team.id, team.mission,
-                               self.spec_of[agent_id].role, self.mission_of[agent_id].phase,
-                               self.spec_of[agent_id].airframe)
-            for agent_id, aircraft in self.active.items():
-                goal = self.mission_of[agent_id].goal(agent_id, time_s, states)
-                aircraft.fly(guide(goal, states[agent_id], states, min_alt_m=floor_m), dt_s)
+                    sample(time_s, agent_id, states[agent_id], labels[agent_id], mission_of[agent_id].phase)
+            for agent_id, aircraft in active.items():
+                own = states[agent_id]
+                aircraft.fly(guide(goal_of[agent_id](agent_id, time_s, states), own, states, min_alt_m=floor_m), dt_s)
         return rec
-
 
 def fly(scenario: Scenario, attempt: int = 0) -> Recorder:
     """One attempt; raises FlightDiverged."""

@@ -232,6 +232,59 @@ def test_count_past_the_recipe_extends_an_existing_folder(recipe, tmp_path):
     assert batch.simulate(recipe, out).line().startswith("3 scenarios asked for: 0 flown, 3 already done")
 
 
+def test_flight_cost_counts_steps_and_aircraft_by_hand():
+    """3 s at 10 Hz control / 60 Hz physics: 30 ticks of 6 steps. Four aircraft stay (4 x 180),
+    one spawns at 0.5 s and leaves at 2.0 s (ticks 5..19: 15 x 6 = 90)."""
+    from mrtgn.sim.scenario import scenario_from_dict
+
+    base = {"airframe": "f16", "alt_m": 3000.0, "heading_deg": 0.0, "speed_mps": 220.0, "y_m": 0.0}
+    doc = {
+        "scenario": {"id": "cost", "seed": 1, "duration_s": 3.0},
+        "origin": {"lat_deg": 36.0, "lon_deg": -115.0},
+        "teams": [{"id": k + 1, "mission": "NM", "params": {"pattern": "transit"},
+                   "aircraft": [{**base, "id": k + 1, "role": "nm", "x_m": 3000.0 * k,
+                                 **({"spawn_s": 0.5, "exit_s": 2.0} if k == 4 else {})}]} for k in range(5)],
+    }
+    s = scenario_from_dict(doc, "cost.toml")
+    assert s.num_ticks == 30
+    assert s.active_ticks() == {1: (0, 30), 2: (0, 30), 3: (0, 30), 4: (0, 30), 5: (5, 20)}
+    assert s.aircraft_steps() == 4 * 180 + 90
+    assert batch.flight_cost(s) == 4 * 180 + 90 + 5 * batch.CONSTRUCTION_STEPS
+    rows = world.run_scenario(s).trajectory.num_rows
+    assert rows == 4 * 30 + 15  # one row per active aircraft per tick (record_hz = control_hz)
+
+
+def test_pool_takes_the_longest_scenarios_first(recipe, tmp_path, monkeypatch):
+    """The pool's queue is in decreasing flight cost; the manifest stays in id order."""
+    submitted = []
+
+    class InlinePool:  # runs each job at submission, in the order the pool would take them
+        def __init__(self, max_workers, mp_context):
+            pass
+
+        def submit(self, fn, doc, *args):
+            from concurrent.futures import Future
+
+            submitted.append(doc["scenario"]["id"])
+            fut = Future()
+            fut.set_result(fn(doc, *args))
+            return fut
+
+        def shutdown(self, wait, cancel_futures):
+            pass
+
+    monkeypatch.setattr(batch, "ProcessPoolExecutor", InlinePool)
+    out = tmp_path / "out"
+    batch.simulate(recipe, out, workers=2, seed=5)  # seed 5: the costs grow with the id
+    from mrtgn.sim.recipe import load_spec
+
+    costs = {s.id: batch.flight_cost(s) for s in load_spec(recipe, seed=5)}
+    assert costs["tiny_000"] < costs["tiny_001"] < costs["tiny_002"]
+    assert submitted == ["tiny_002", "tiny_001", "tiny_000"]
+    assert [e["scenario_id"] for e in manifest(out)] == ["tiny_000", "tiny_001", "tiny_002"]
+    assert len(list((out / "scenarios").glob("*.toml"))) == 3
+
+
 def test_recording_rate_is_configurable():
     """record_hz = 5 with control at 10 Hz: every second control tick, time step 0.2 s."""
     from mrtgn.sim.scenario import scenario_from_dict
