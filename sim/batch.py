@@ -14,10 +14,14 @@ Design:
   failed) and, for ok, its trajectory file exists; a trajectory file whose embedded spec hash
   matches but which the manifest misses (killed between the two writes) is adopted. Every file
   is written atomically, the manifest after every finished scenario.
+- Scheduling: scenarios go to a pool longest first (:func:`flight_cost`: physics steps plus a
+  fixed cost per aircraft for loading and trimming its model), so the last ones to finish are
+  short and no worker idles long at the end (the executor hands tasks out in that order).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,15 +42,35 @@ SCENARIO_DIR = "scenarios"
 class SimulateSummary:
     out_dir: Path
     total: int
+    """Scenarios asked for (all of them are in the manifest afterwards)."""
     ran: int
     skipped: int
     failed: int
     rows: int
+    recipe_count: int | None = None
+    """The recipe's own ``count`` (None for an explicit scenario or a list of scenarios)."""
+
+    def line(self) -> str:
+        """One line for the end of ``mrtgn simulate``: asked for, flown, already done, failed."""
+        asked = f"{self.total} scenario{'' if self.total == 1 else 's'} asked for"
+        if self.recipe_count is not None and self.recipe_count != self.total:
+            asked += f" (the recipe's own count is {self.recipe_count})"
+        return (f"{asked}: {self.ran} flown, {self.skipped} already done, {self.failed} failed "
+                f"-> {self.out_dir}")
+
+
+CONSTRUCTION_STEPS = 1000
+"""What building one aircraft (model load + trim, ~10 ms) costs, in physics steps (~10 us each)."""
 
 
 def scenario_hash(scenario: Scenario) -> str:
     """Spec hash of an explicit scenario: what a resumed run compares."""
     return spec_hash(scenario.to_dict())
+
+
+def flight_cost(scenario: Scenario) -> int:
+    """Estimated work of flying ``scenario``, in physics steps: the order of the pool's queue."""
+    return scenario.aircraft_steps() + CONSTRUCTION_STEPS * len(scenario.aircraft)
 
 
 def simulate(
@@ -62,14 +86,15 @@ def simulate(
     """Fly every scenario of ``spec_path`` (a recipe or an explicit scenario) into ``out_dir``.
 
     ``executor`` says where (:mod:`mrtgn.executor`); without it, ``workers`` local processes."""
-    from mrtgn.sim.recipe import load_spec
+    from mrtgn.sim.recipe import expand_spec
 
     if executor is None:
         if workers < 1:
             raise MrtgnError(f"must be >= 1, got {workers}", field="--workers")
         executor = ExecutorConfig("local", workers=workers)
-    scenarios = load_spec(spec_path, count=count, seed=seed)
-    return simulate_scenarios(scenarios, out_dir, executor=executor, progress=progress)
+    spec = expand_spec(spec_path, count=count, seed=seed)
+    summary = simulate_scenarios(spec.scenarios, out_dir, executor=executor, progress=progress)
+    return dataclasses.replace(summary, recipe_count=spec.recipe_count)
 
 
 def simulate_scenarios(
@@ -89,12 +114,6 @@ def _simulate(scenarios: list[Scenario], out: Path, executor: Executor, progress
     hashes = {s.id: scenario_hash(s) for s in scenarios}
 
     out.mkdir(parents=True, exist_ok=True)
-    for s in scenarios:
-        text = scenario_to_toml(s)
-        toml_path = out / SCENARIO_DIR / f"{s.id}.toml"
-        if not toml_path.exists() or toml_path.read_text() != text:
-            atomic_write_text(toml_path, text)
-
     todo: list[Scenario] = []
     for s in scenarios:
         recovered = _finished_entry(out, s, hashes[s.id], entries.get(s.id))
@@ -105,12 +124,21 @@ def _simulate(scenarios: list[Scenario], out: Path, executor: Executor, progress
     skipped = len(scenarios) - len(todo)
     _write_manifest(manifest_file, entries)
 
+    def write_scenario_files() -> None:
+        for s in scenarios:
+            text = scenario_to_toml(s)
+            toml_path = out / SCENARIO_DIR / f"{s.id}.toml"
+            if not toml_path.exists() or toml_path.read_text() != text:
+                atomic_write_text(toml_path, text)
+
     progress.start(len(scenarios), "simulate")
     if skipped:
         progress.advance(skipped, skipped=skipped)
     rows = 0
+    write_scenario_files()
     target = executor.receive(out)
-    tasks = ((s.to_dict(), target, hashes[s.id]) for s in todo)
+    longest_first = sorted(todo, key=flight_cost, reverse=True)  # stable: ties in id order
+    tasks = ((s.to_dict(), target, hashes[s.id]) for s in longest_first)
     for entry in executor.map_unordered(run_one, tasks, resources=Resources(cpus=1), count=len(todo)):
         if entry["status"] != "ok":
             # never leave a trajectory of an older spec under the name of a failed one
