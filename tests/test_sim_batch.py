@@ -254,28 +254,20 @@ def test_flight_cost_counts_steps_and_aircraft_by_hand():
     assert rows == 4 * 30 + 15  # one row per active aircraft per tick (record_hz = control_hz)
 
 
-def test_pool_takes_the_longest_scenarios_first(recipe, tmp_path, monkeypatch):
-    """The pool's queue is in decreasing flight cost; the manifest stays in id order."""
+def test_pool_takes_the_longest_scenarios_first(recipe, tmp_path):
+    """The executor is handed the scenarios in decreasing flight cost; the manifest stays in id order."""
+    from mrtgn.executor import LocalExecutor
+
     submitted = []
 
-    class InlinePool:  # runs each job at submission, in the order the pool would take them
-        def __init__(self, max_workers, mp_context):
-            pass
+    class Recording(LocalExecutor):  # runs each task in this process, in the order it is handed them
+        def map_unordered(self, fn, args, **kw):
+            args = list(args)
+            submitted.extend(a[0]["scenario"]["id"] for a in args)
+            return super().map_unordered(fn, args, **kw)
 
-        def submit(self, fn, doc, *args):
-            from concurrent.futures import Future
-
-            submitted.append(doc["scenario"]["id"])
-            fut = Future()
-            fut.set_result(fn(doc, *args))
-            return fut
-
-        def shutdown(self, wait, cancel_futures):
-            pass
-
-    monkeypatch.setattr(batch, "ProcessPoolExecutor", InlinePool)
     out = tmp_path / "out"
-    batch.simulate(recipe, out, workers=2, seed=5)  # seed 5: the costs grow with the id
+    batch.simulate(recipe, out, executor=Recording(), seed=5)  # seed 5: the costs grow with the id
     from mrtgn.sim.recipe import load_spec
 
     costs = {s.id: batch.flight_cost(s) for s in load_spec(recipe, seed=5)}
