@@ -17,6 +17,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.ticker  # noqa: E402
 
 
 def main() -> None:
@@ -27,7 +28,7 @@ def main() -> None:
         splits = json.loads((runs / f"n-{n}" / "run.json").read_text()).get("dataset", {})
         rows.append((n, m["ip_accuracy"], m.get("ip_mission_accuracy"), m["ta_accuracy"], m.get("ta_pair_f1"),
                      m["by_phase"]["3"]["ip_accuracy"]))
-    lines = ["| scenarios (train+val+test) | IP | mission-only IP | TA | same-team pair F1 | phase-3 IP |",
+    lines = ["| first N scenarios (train + val among them) | IP | mission-only IP | TA | same-team pair F1 | phase-3 IP |",
              "|---|---|---|---|---|---|"]
     lines += [f"| {n} | {100 * ip:.1f} % | {100 * mip:.1f} % | {100 * ta:.1f} % | {f1:.3f} | {100 * p3:.1f} % |"
               for n, ip, mip, ta, f1, p3 in rows]
@@ -38,7 +39,8 @@ def main() -> None:
         ax.plot(xs, [100 * r[k] for r in rows], marker="o", label=label)
     ax.set_xscale("log")
     ax.set_xticks(xs, [str(x) for x in xs])
-    ax.set_xlabel("scenarios drawn (train + val share of them; the test set is fixed)")
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+    ax.set_xlabel("first N scenarios of large.toml (train + val among them; one fixed test set)")
     ax.set_ylabel("test accuracy (%)")
     ax.set_title("MR-TGN learning curve, seed 0, 4 epochs")
     ax.grid(alpha=0.3)
