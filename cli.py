@@ -102,7 +102,7 @@ def cli_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
     return wrapper
 
 
-ExecutorOption = Annotated[str, typer.Option("--executor", help="Where tasks run: local (this machine) or ray (a Ray cluster; pip install -e '.[ray]').")]
+ExecutorOption = Annotated[str, typer.Option("--executor", help="Where tasks run: local (this machine) or ray (a Ray cluster; pip install -e '.\\[ray]').")]
 AddressOption = Annotated[Optional[str], typer.Option("--address", help="Ray cluster HOST:PORT (what `ray start --head` prints), or auto (the one `ray start` runs here); default: $RAY_ADDRESS, else a private Ray for this command.")]
 WorkersOption = Annotated[Optional[int], typer.Option("--workers", help="Local: processes running tasks at once (default 1). Ray: tasks in flight (default: the cluster's CPUs).")]
 
