@@ -29,10 +29,12 @@ from mrtgn.model.decode import PARTITIONERS, average_linkage_cuts, same_team_mat
 from mrtgn.model.parts import team_pool
 from mrtgn.model.windows import carried_windows
 
-THRESHOLDS: tuple[float, ...] = tuple(round(0.3 + 0.05 * k, 2) for k in range(14))
-"""Candidate same-team probability thresholds, 0.30 to 0.95 by 0.05 (with the ``distance`` team
-score the probability of a pair never exceeds sigmoid(beta), often ~0.8: the useful thresholds
-sit just below it, so the grid must be fine there)."""
+THRESHOLDS: tuple[float, ...] = tuple(round(0.3 + 0.05 * k, 2) for k in range(14)) + (0.97, 0.98, 0.99)
+"""Candidate same-team probability thresholds, 0.30 to 0.95 by 0.05, then 0.97, 0.98, 0.99. With
+the ``distance`` team score a pair's probability never exceeds sigmoid(beta): on the default
+dataset that is ~0.8 and the best thresholds sit at 0.70-0.80; trained on 518 scenarios the team
+head separates teams more sharply and the best one reached 0.95, the top of the first grid
+(docs/results/learning-curve), hence the finer top end."""
 OBJECTIVE = "pair_f1"
 
 
