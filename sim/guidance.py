@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable, Mapping, Union
+from typing import Any, Callable, Mapping, NamedTuple, Union
 
 from mrtgn.sim.aircraft import AircraftState
 from mrtgn.sim.autopilot import AutopilotCommand
@@ -41,8 +41,7 @@ class GuidanceConfig:
     pursuit_max_lead_s: float = 120.0  # cap on the predicted intercept time
 
 
-@dataclass(frozen=True)
-class FlyTo:
+class FlyTo(NamedTuple):
     """Fly straight at a point (direct-to steering) at an altitude and speed."""
 
     x_m: float
@@ -51,8 +50,7 @@ class FlyTo:
     speed_mps: float
 
 
-@dataclass(frozen=True)
-class HoldHeading:
+class HoldHeading(NamedTuple):
     """Hold a true heading, altitude and speed."""
 
     heading_rad: float
@@ -60,8 +58,7 @@ class HoldHeading:
     speed_mps: float
 
 
-@dataclass(frozen=True)
-class Formation:
+class Formation(NamedTuple):
     """Keep a slot at an offset in the leader's heading frame (forward, right, up; metres).
 
     The slot moves with the leader: ``v_slot = v_L + omega (forward * r - right * h)`` where
@@ -81,8 +78,7 @@ class Formation:
     base_speed_mps: float
 
 
-@dataclass(frozen=True)
-class Pursue:
+class Pursue(NamedTuple):
     """Lead pursuit of a point moving at constant velocity: head for the predicted intercept
     ``p + v t`` where ``|p + v t - own| = speed t``; pure pursuit when no intercept exists."""
 
@@ -94,17 +90,7 @@ class Pursue:
     speed_mps: float
 
 
-@dataclass(frozen=True)
-class Orbit:
-    """Circle a (moving) centre at a radius, clockwise or counter-clockwise seen from above.
-
-    Vector field: at bearing ``theta`` from the centre and distance ``d``, the desired direction
-    relative to the centre is ``theta + s (pi/2 + atan(k (d - R) / R))`` with ``s = +1`` clockwise,
-    ``-1`` counter-clockwise (tangent on the circle, inward outside, outward inside). The centre's
-    velocity is added so the circle is flown relative to the moving point at ground speed
-    ``speed_mps``.
-    """
-
+class _OrbitFields(NamedTuple):
     center_x_m: float
     center_y_m: float
     center_vx_mps: float
@@ -114,16 +100,28 @@ class Orbit:
     speed_mps: float
     clockwise: bool
 
-    def __post_init__(self) -> None:
+
+class Orbit(_OrbitFields):
+    """Circle a (moving) centre at a radius, clockwise or counter-clockwise seen from above.
+
+    Vector field: at bearing ``theta`` from the centre and distance ``d``, the desired direction
+    relative to the centre is ``theta + s (pi/2 + atan(k (d - R) / R))`` with ``s = +1`` clockwise,
+    ``-1`` counter-clockwise (tangent on the circle, inward outside, outward inside). The centre's
+    velocity is added so the circle is flown relative to the moving point at ground speed
+    ``speed_mps``. Fields: ``center_x_m, center_y_m, center_vx_mps, center_vy_mps, radius_m,
+    alt_m, speed_mps, clockwise``.
+    """
+
+    __slots__ = ()
+
+    def __new__(cls, *args: Any, **kwargs: Any) -> "Orbit":
+        self = super().__new__(cls, *args, **kwargs)
         if not self.radius_m > 0.0:
             raise ValueError(f"orbit radius must be positive, got {self.radius_m}")
+        return self
 
 
-@dataclass(frozen=True)
-class Weave:
-    """A decoy / defensive weave: ``heading = base + amplitude sin(2 pi t / period + phase)``,
-    with ``t`` the aircraft's own clock, so the manoeuvre is a pure function of the state."""
-
+class _WeaveFields(NamedTuple):
     heading_rad: float
     amplitude_rad: float
     period_s: float
@@ -131,12 +129,39 @@ class Weave:
     speed_mps: float
     phase_rad: float = 0.0
 
-    def __post_init__(self) -> None:
+
+class Weave(_WeaveFields):
+    """A decoy / defensive weave: ``heading = base + amplitude sin(2 pi t / period + phase)``,
+    with ``t`` the aircraft's own clock, so the manoeuvre is a pure function of the state.
+    Fields: ``heading_rad, amplitude_rad, period_s, alt_m, speed_mps, phase_rad = 0``."""
+
+    __slots__ = ()
+
+    def __new__(cls, *args: Any, **kwargs: Any) -> "Weave":
+        self = super().__new__(cls, *args, **kwargs)
         if not self.period_s > 0.0:
             raise ValueError(f"weave period must be positive, got {self.period_s}")
+        return self
 
 
 Goal = Union[FlyTo, HoldHeading, Formation, Pursue, Orbit, Weave]
+"""Goals are NamedTuples, like :class:`AutopilotCommand`: one is built per aircraft per control
+step, and a frozen dataclass costs three times as much to build. A goal equals only a goal of
+the same type with the same fields (not a plain tuple, nor another type's same numbers)."""
+
+
+def _same_goal(self: tuple, other: object) -> bool:
+    return type(self) is type(other) and tuple.__eq__(self, other)
+
+
+def _other_goal(self: tuple, other: object) -> bool:
+    return not _same_goal(self, other)
+
+
+for _goal_type in (FlyTo, HoldHeading, Formation, Pursue, Orbit, Weave):
+    _goal_type.__eq__ = _same_goal  # type: ignore[method-assign, assignment]
+    _goal_type.__ne__ = _other_goal  # type: ignore[method-assign, assignment]
+    _goal_type.__hash__ = tuple.__hash__  # type: ignore[method-assign, assignment]
 
 DEFAULT_CONFIG = GuidanceConfig()
 

@@ -202,6 +202,18 @@ def test_degenerate_goals_are_refused():
         Weave(0.0, 0.3, 0.0, 3000.0, 250.0)
 
 
+def test_goals_equal_only_goals_of_their_own_type():
+    """Goals are NamedTuples (cheap to build per step), but not interchangeable with tuples."""
+    a = Pursue(1.0, 2.0, 3.0, 4.0, 5.0, 6.0)
+    assert a == Pursue(target_x_m=1.0, target_y_m=2.0, target_vx_mps=3.0, target_vy_mps=4.0, alt_m=5.0,
+                       speed_mps=6.0)
+    assert hash(a) == hash(Pursue(1.0, 2.0, 3.0, 4.0, 5.0, 6.0))
+    assert a != Weave(1.0, 2.0, 3.0, 4.0, 5.0, 6.0) and a != (1.0, 2.0, 3.0, 4.0, 5.0, 6.0)
+    assert FlyTo(1.0, 2.0, 3.0, 4.0) != FlyTo(1.0, 2.0, 3.0, 4.5)
+    assert Weave(0.0, 0.3, 8.0, 3000.0, 250.0).phase_rad == 0.0
+    assert len({FlyTo(0.0, 0.0, 1.0, 2.0), FlyTo(0.0, 0.0, 1.0, 2.0), HoldHeading(0.0, 1.0, 2.0)}) == 2
+
+
 def test_unknown_goal_type_is_a_type_error():
     with pytest.raises(TypeError, match="no guidance law"):
         guide(object(), state(), {}, min_alt_m=0.0)
