@@ -29,6 +29,8 @@ from mrtgn.sim.aircraft import AircraftState
 from mrtgn.sim.autopilot import AutopilotCommand
 from mrtgn.sim.frames import wrap_pi
 
+_sin, _cos, _atan2, _hypot = math.sin, math.cos, math.atan2, math.hypot
+
 
 @dataclass(frozen=True)
 class GuidanceConfig:
@@ -172,8 +174,8 @@ def bearing_rad(from_x_m: float, from_y_m: float, to_x_m: float, to_y_m: float) 
 
 
 def _fly_to(goal: FlyTo, own: AircraftState, others, config: GuidanceConfig) -> AutopilotCommand:
-    heading = bearing_rad(own.x_m, own.y_m, goal.x_m, goal.y_m)
-    return AutopilotCommand(heading_rad=heading, alt_m=goal.alt_m, speed_mps=goal.speed_mps)
+    heading = _atan2(goal.x_m - own.x_m, goal.y_m - own.y_m)  # bearing_rad(own -> goal)
+    return AutopilotCommand(heading, goal.alt_m, goal.speed_mps)
 
 
 def _hold_heading(goal: HoldHeading, own, others, config) -> AutopilotCommand:
@@ -197,29 +199,32 @@ def _formation(
         leader = others[goal.leader_id]
     except KeyError:
         raise LookupError(f"formation leader {goal.leader_id} is not an active aircraft") from None
-    slot_x, slot_y, slot_z = formation_slot(goal, leader)
-    hx, hy = math.sin(leader.yaw_rad), math.cos(leader.yaw_rad)  # leader heading unit vector
+    _, forward, right, up, base_speed = goal
+    # formation_slot written out: its sin / cos of the leader's heading are the heading's unit
+    # vector below (one per control step and follower, so computed once)
+    yaw = leader.yaw_rad
+    hx, hy = _sin(yaw), _cos(yaw)  # leader heading unit vector
+    slot_x = leader.x_m + forward * hx + right * hy
+    slot_y = leader.y_m + forward * hy - right * hx
+    slot_z = leader.z_m + up
     rx, ry = hy, -hx  # its right
     # the slot turns with the leader: v_slot = v_leader + omega (forward * right - right * h)
     omega = leader.turn_rate_rad_s
-    slot_vx = leader.vx_mps + omega * (goal.forward_m * rx - goal.right_m * hx)
-    slot_vy = leader.vy_mps + omega * (goal.forward_m * ry - goal.right_m * hy)
-    slot_heading = math.atan2(slot_vx, slot_vy)
-    aim_x = slot_x + config.formation_lookahead_m * math.sin(slot_heading)
-    aim_y = slot_y + config.formation_lookahead_m * math.cos(slot_heading)
-    along_track_m = (slot_x - own.x_m) * hx + (slot_y - own.y_m) * hy  # > 0: slot is ahead
-    delta = config.formation_speed_gain_per_s * along_track_m - omega * goal.right_m
+    slot_vx = leader.vx_mps + omega * (forward * rx - right * hx)
+    slot_vy = leader.vy_mps + omega * (forward * ry - right * hy)
+    slot_heading = _atan2(slot_vx, slot_vy)
+    lookahead = config.formation_lookahead_m
+    aim_x = slot_x + lookahead * _sin(slot_heading)
+    aim_y = slot_y + lookahead * _cos(slot_heading)
+    own_x, own_y = own.x_m, own.y_m
+    along_track_m = (slot_x - own_x) * hx + (slot_y - own_y) * hy  # > 0: slot is ahead
+    delta = config.formation_speed_gain_per_s * along_track_m - omega * right
     limit = config.formation_max_speed_delta_mps
     delta = max(-limit, min(limit, delta))
     # feed the leader's turn rate forward near the slot; far away the heading error dominates
-    distance_m = math.hypot(slot_x - own.x_m, slot_y - own.y_m)
-    fade = 1.0 / (1.0 + (distance_m / config.formation_lookahead_m) ** 2)
-    return AutopilotCommand(
-        heading_rad=bearing_rad(own.x_m, own.y_m, aim_x, aim_y),
-        alt_m=slot_z,
-        speed_mps=goal.base_speed_mps + delta,
-        turn_rate_rad_s=omega * fade,
-    )
+    distance_m = _hypot(slot_x - own_x, slot_y - own_y)
+    fade = 1.0 / (1.0 + (distance_m / lookahead) ** 2)
+    return AutopilotCommand(_atan2(aim_x - own_x, aim_y - own_y), slot_z, base_speed + delta, None, omega * fade)
 
 
 def intercept_time_s(rx_m: float, ry_m: float, vx_mps: float, vy_mps: float, speed_mps: float):
@@ -246,8 +251,8 @@ def _pursue(goal: Pursue, own: AircraftState, others, config: GuidanceConfig) ->
     if t is None:
         t = 0.0  # no intercept: pure pursuit
     t = min(t, config.pursuit_max_lead_s)
-    heading = math.atan2(rx + goal.target_vx_mps * t, ry + goal.target_vy_mps * t)
-    return AutopilotCommand(heading_rad=heading, alt_m=goal.alt_m, speed_mps=goal.speed_mps)
+    heading = _atan2(rx + goal.target_vx_mps * t, ry + goal.target_vy_mps * t)
+    return AutopilotCommand(heading, goal.alt_m, goal.speed_mps)
 
 
 def orbit_command_terms(goal: Orbit, own: AircraftState, config: GuidanceConfig):
