@@ -23,11 +23,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable, Mapping, Union
+from typing import Any, Callable, Mapping, NamedTuple, Union
 
 from mrtgn.sim.aircraft import AircraftState
 from mrtgn.sim.autopilot import AutopilotCommand
 from mrtgn.sim.frames import wrap_pi
+
+_sin, _cos, _atan2, _hypot = math.sin, math.cos, math.atan2, math.hypot
 
 
 @dataclass(frozen=True)
@@ -41,8 +43,7 @@ class GuidanceConfig:
     pursuit_max_lead_s: float = 120.0  # cap on the predicted intercept time
 
 
-@dataclass(frozen=True)
-class FlyTo:
+class FlyTo(NamedTuple):
     """Fly straight at a point (direct-to steering) at an altitude and speed."""
 
     x_m: float
@@ -51,8 +52,7 @@ class FlyTo:
     speed_mps: float
 
 
-@dataclass(frozen=True)
-class HoldHeading:
+class HoldHeading(NamedTuple):
     """Hold a true heading, altitude and speed."""
 
     heading_rad: float
@@ -60,8 +60,7 @@ class HoldHeading:
     speed_mps: float
 
 
-@dataclass(frozen=True)
-class Formation:
+class Formation(NamedTuple):
     """Keep a slot at an offset in the leader's heading frame (forward, right, up; metres).
 
     The slot moves with the leader: ``v_slot = v_L + omega (forward * r - right * h)`` where
@@ -81,8 +80,7 @@ class Formation:
     base_speed_mps: float
 
 
-@dataclass(frozen=True)
-class Pursue:
+class Pursue(NamedTuple):
     """Lead pursuit of a point moving at constant velocity: head for the predicted intercept
     ``p + v t`` where ``|p + v t - own| = speed t``; pure pursuit when no intercept exists."""
 
@@ -94,17 +92,7 @@ class Pursue:
     speed_mps: float
 
 
-@dataclass(frozen=True)
-class Orbit:
-    """Circle a (moving) centre at a radius, clockwise or counter-clockwise seen from above.
-
-    Vector field: at bearing ``theta`` from the centre and distance ``d``, the desired direction
-    relative to the centre is ``theta + s (pi/2 + atan(k (d - R) / R))`` with ``s = +1`` clockwise,
-    ``-1`` counter-clockwise (tangent on the circle, inward outside, outward inside). The centre's
-    velocity is added so the circle is flown relative to the moving point at ground speed
-    ``speed_mps``.
-    """
-
+class _OrbitFields(NamedTuple):
     center_x_m: float
     center_y_m: float
     center_vx_mps: float
@@ -114,16 +102,28 @@ class Orbit:
     speed_mps: float
     clockwise: bool
 
-    def __post_init__(self) -> None:
+
+class Orbit(_OrbitFields):
+    """Circle a (moving) centre at a radius, clockwise or counter-clockwise seen from above.
+
+    Vector field: at bearing ``theta`` from the centre and distance ``d``, the desired direction
+    relative to the centre is ``theta + s (pi/2 + atan(k (d - R) / R))`` with ``s = +1`` clockwise,
+    ``-1`` counter-clockwise (tangent on the circle, inward outside, outward inside). The centre's
+    velocity is added so the circle is flown relative to the moving point at ground speed
+    ``speed_mps``. Fields: ``center_x_m, center_y_m, center_vx_mps, center_vy_mps, radius_m,
+    alt_m, speed_mps, clockwise``.
+    """
+
+    __slots__ = ()
+
+    def __new__(cls, *args: Any, **kwargs: Any) -> "Orbit":
+        self = super().__new__(cls, *args, **kwargs)
         if not self.radius_m > 0.0:
             raise ValueError(f"orbit radius must be positive, got {self.radius_m}")
+        return self
 
 
-@dataclass(frozen=True)
-class Weave:
-    """A decoy / defensive weave: ``heading = base + amplitude sin(2 pi t / period + phase)``,
-    with ``t`` the aircraft's own clock, so the manoeuvre is a pure function of the state."""
-
+class _WeaveFields(NamedTuple):
     heading_rad: float
     amplitude_rad: float
     period_s: float
@@ -131,12 +131,39 @@ class Weave:
     speed_mps: float
     phase_rad: float = 0.0
 
-    def __post_init__(self) -> None:
+
+class Weave(_WeaveFields):
+    """A decoy / defensive weave: ``heading = base + amplitude sin(2 pi t / period + phase)``,
+    with ``t`` the aircraft's own clock, so the manoeuvre is a pure function of the state.
+    Fields: ``heading_rad, amplitude_rad, period_s, alt_m, speed_mps, phase_rad = 0``."""
+
+    __slots__ = ()
+
+    def __new__(cls, *args: Any, **kwargs: Any) -> "Weave":
+        self = super().__new__(cls, *args, **kwargs)
         if not self.period_s > 0.0:
             raise ValueError(f"weave period must be positive, got {self.period_s}")
+        return self
 
 
 Goal = Union[FlyTo, HoldHeading, Formation, Pursue, Orbit, Weave]
+"""Goals are NamedTuples, like :class:`AutopilotCommand`: one is built per aircraft per control
+step, and a frozen dataclass costs three times as much to build. A goal equals only a goal of
+the same type with the same fields (not a plain tuple, nor another type's same numbers)."""
+
+
+def _same_goal(self: tuple, other: object) -> bool:
+    return type(self) is type(other) and tuple.__eq__(self, other)
+
+
+def _other_goal(self: tuple, other: object) -> bool:
+    return not _same_goal(self, other)
+
+
+for _goal_type in (FlyTo, HoldHeading, Formation, Pursue, Orbit, Weave):
+    _goal_type.__eq__ = _same_goal  # type: ignore[method-assign, assignment]
+    _goal_type.__ne__ = _other_goal  # type: ignore[method-assign, assignment]
+    _goal_type.__hash__ = tuple.__hash__  # type: ignore[method-assign, assignment]
 
 DEFAULT_CONFIG = GuidanceConfig()
 
@@ -147,8 +174,8 @@ def bearing_rad(from_x_m: float, from_y_m: float, to_x_m: float, to_y_m: float) 
 
 
 def _fly_to(goal: FlyTo, own: AircraftState, others, config: GuidanceConfig) -> AutopilotCommand:
-    heading = bearing_rad(own.x_m, own.y_m, goal.x_m, goal.y_m)
-    return AutopilotCommand(heading_rad=heading, alt_m=goal.alt_m, speed_mps=goal.speed_mps)
+    heading = _atan2(goal.x_m - own.x_m, goal.y_m - own.y_m)  # bearing_rad(own -> goal)
+    return AutopilotCommand(heading, goal.alt_m, goal.speed_mps)
 
 
 def _hold_heading(goal: HoldHeading, own, others, config) -> AutopilotCommand:
@@ -172,29 +199,32 @@ def _formation(
         leader = others[goal.leader_id]
     except KeyError:
         raise LookupError(f"formation leader {goal.leader_id} is not an active aircraft") from None
-    slot_x, slot_y, slot_z = formation_slot(goal, leader)
-    hx, hy = math.sin(leader.yaw_rad), math.cos(leader.yaw_rad)  # leader heading unit vector
+    _, forward, right, up, base_speed = goal
+    # formation_slot written out: its sin / cos of the leader's heading are the heading's unit
+    # vector below (one per control step and follower, so computed once)
+    yaw = leader.yaw_rad
+    hx, hy = _sin(yaw), _cos(yaw)  # leader heading unit vector
+    slot_x = leader.x_m + forward * hx + right * hy
+    slot_y = leader.y_m + forward * hy - right * hx
+    slot_z = leader.z_m + up
     rx, ry = hy, -hx  # its right
     # the slot turns with the leader: v_slot = v_leader + omega (forward * right - right * h)
     omega = leader.turn_rate_rad_s
-    slot_vx = leader.vx_mps + omega * (goal.forward_m * rx - goal.right_m * hx)
-    slot_vy = leader.vy_mps + omega * (goal.forward_m * ry - goal.right_m * hy)
-    slot_heading = math.atan2(slot_vx, slot_vy)
-    aim_x = slot_x + config.formation_lookahead_m * math.sin(slot_heading)
-    aim_y = slot_y + config.formation_lookahead_m * math.cos(slot_heading)
-    along_track_m = (slot_x - own.x_m) * hx + (slot_y - own.y_m) * hy  # > 0: slot is ahead
-    delta = config.formation_speed_gain_per_s * along_track_m - omega * goal.right_m
+    slot_vx = leader.vx_mps + omega * (forward * rx - right * hx)
+    slot_vy = leader.vy_mps + omega * (forward * ry - right * hy)
+    slot_heading = _atan2(slot_vx, slot_vy)
+    lookahead = config.formation_lookahead_m
+    aim_x = slot_x + lookahead * _sin(slot_heading)
+    aim_y = slot_y + lookahead * _cos(slot_heading)
+    own_x, own_y = own.x_m, own.y_m
+    along_track_m = (slot_x - own_x) * hx + (slot_y - own_y) * hy  # > 0: slot is ahead
+    delta = config.formation_speed_gain_per_s * along_track_m - omega * right
     limit = config.formation_max_speed_delta_mps
     delta = max(-limit, min(limit, delta))
     # feed the leader's turn rate forward near the slot; far away the heading error dominates
-    distance_m = math.hypot(slot_x - own.x_m, slot_y - own.y_m)
-    fade = 1.0 / (1.0 + (distance_m / config.formation_lookahead_m) ** 2)
-    return AutopilotCommand(
-        heading_rad=bearing_rad(own.x_m, own.y_m, aim_x, aim_y),
-        alt_m=slot_z,
-        speed_mps=goal.base_speed_mps + delta,
-        turn_rate_rad_s=omega * fade,
-    )
+    distance_m = _hypot(slot_x - own_x, slot_y - own_y)
+    fade = 1.0 / (1.0 + (distance_m / lookahead) ** 2)
+    return AutopilotCommand(_atan2(aim_x - own_x, aim_y - own_y), slot_z, base_speed + delta, None, omega * fade)
 
 
 def intercept_time_s(rx_m: float, ry_m: float, vx_mps: float, vy_mps: float, speed_mps: float):
@@ -221,8 +251,8 @@ def _pursue(goal: Pursue, own: AircraftState, others, config: GuidanceConfig) ->
     if t is None:
         t = 0.0  # no intercept: pure pursuit
     t = min(t, config.pursuit_max_lead_s)
-    heading = math.atan2(rx + goal.target_vx_mps * t, ry + goal.target_vy_mps * t)
-    return AutopilotCommand(heading_rad=heading, alt_m=goal.alt_m, speed_mps=goal.speed_mps)
+    heading = _atan2(rx + goal.target_vx_mps * t, ry + goal.target_vy_mps * t)
+    return AutopilotCommand(heading, goal.alt_m, goal.speed_mps)
 
 
 def orbit_command_terms(goal: Orbit, own: AircraftState, config: GuidanceConfig):
