@@ -26,7 +26,6 @@ from mrtgn.dataset.graphs import ScenarioGraph
 from mrtgn.dataset.loader import WindowLoader
 from mrtgn.dataset.normalization import Normalization
 from mrtgn.model.decode import PARTITIONERS, average_linkage_cuts, same_team_matrix
-from mrtgn.model.parts import team_pool
 from mrtgn.model.windows import carried_windows
 
 THRESHOLDS: tuple[float, ...] = tuple(round(0.3 + 0.05 * k, 2) for k in range(14)) + (0.97, 0.98, 0.99)
@@ -100,7 +99,7 @@ def calibrate_team_decoder(model: torch.nn.Module, scenarios: Iterable[ScenarioG
             cuts = (average_linkage_cuts(prob, observed, thresholds) if decoder == "average-linkage"
                     else [PARTITIONERS[decoder](prob, observed, t) for t in thresholds])
             for t, team_pred in zip(thresholds, cuts):
-                logits = model.intent_head(team_pool(out.embeddings, same_team_matrix(team_pred), observed))
+                logits = model.team_intent_logits(out.embeddings, same_team_matrix(team_pred), observed)
                 intent_pred = torch.where(observed, logits.argmax(-1), torch.full_like(team_pred, -1))
                 counts[(decoder, t)].add(team_pred, batch.team, intent_pred, batch.intent, observed)
     model.train(was_training)

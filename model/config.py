@@ -23,6 +23,7 @@ TeamDecoderKind = Literal["components", "average-linkage"]
 IntentPoolingKind = Literal["soft", "teacher", "mix"]
 BehaviourDescriptorKind = Literal["mean-diff", "mean-abs-diff", "both"]
 InputFeaturesKind = Literal["paper", "invariant"]
+TeamPoolStatsKind = Literal["mean", "mean-std"]
 
 _CHOICES: dict[str, tuple[str, ...]] = {
     "fuse": ("concat", "sum", "gate"),
@@ -33,6 +34,7 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "intent_pooling": ("soft", "teacher", "mix"),
     "behaviour_descriptor": ("mean-diff", "mean-abs-diff", "both"),
     "input_features": ("paper", "invariant"),
+    "team_pool_stats": ("mean", "mean-std"),
 }
 
 
@@ -116,6 +118,15 @@ class ModelConfig:
     """Team pooling used for the intent head while training: ``soft`` u_i = sum_j P_ij h_j /
     sum_j P_ij with the predicted P; ``teacher`` with the true same-team matrix; ``mix`` the mean
     of the two. In eval mode the forward pass always pools with the predicted P."""
+    team_pool_stats: TeamPoolStatsKind = "mean"
+    """What the intent head reads from a team: ``mean`` u_i = the (weighted) mean of the members'
+    h (the paper's pooling), or ``mean-std`` [mean || std], the per-dimension standard deviation
+    of h over the team beside its mean. A mean hides how *different* the members are, and the
+    missions differ there: in SSS the decoy weaves and the flankers leave the striker, in EPS
+    the escorts fly in step with the penetrator (within-team speed spread, phase 2: 8-10 m/s
+    SSS against 14-21 m/s EPS on the default dataset). Measured on validation (MR-TGN, seed 0,
+    6 epochs; docs/results/levers): best-epoch IP 83.3 % against 87.8 % with ``mean``, so the
+    default stays ``mean``."""
     pool_grad_to_team: bool = True
     """Let the intent loss back-propagate into the team head through the soft pooling weights."""
     temporal_kernel: int = 3

@@ -29,7 +29,7 @@ from mrtgn.model.config import ModelConfig
 from mrtgn.model.decode import DENSE_PARTITIONERS, PARTITIONERS, same_team_matrix
 from mrtgn.model.encoders import Encoder
 from mrtgn.model.losses import label_mask, role_balance_penalty, same_team_targets, total_loss
-from mrtgn.model.parts import IntentHead, MetaRoleModule, TeamHead, team_pool
+from mrtgn.model.parts import IntentHead, MetaRoleModule, TeamHead, pooled_dim, spread_from_moments, team_pool
 from mrtgn.model.state import RecurrentState, StateSpec
 
 
@@ -85,7 +85,8 @@ class TeamIntentModel(nn.Module):
                                         config.behaviour_window, config.behaviour_descriptor,
                                         config.role_similarity, config.role_temperature, config.fuse)
         self.team_head = TeamHead(config.embed_dim, config.team_dim, config.team_score) if config.use_team_head else None
-        self.intent_head = IntentHead(config.embed_dim, num_intents)
+        self.intent_head = IntentHead(pooled_dim(config.embed_dim, config.team_pool_stats) if self.team_head is not None
+                                      else config.embed_dim, num_intents)
 
     def initial_state(self, batch_size: int, num_agents: int, device: torch.device | str = "cpu") -> RecurrentState:
         specs = dict(self.encoder.state_specs())
@@ -112,13 +113,18 @@ class TeamIntentModel(nn.Module):
         if self.roles is not None:
             h, role_probs, state = self.roles.run(z, window.node_features, observed, state)
         team_logits = None
-        u = h
-        if self.team_head is not None:
+        if self.team_head is None:
+            intent_logits = self.intent_head(h)
+        else:
             team_logits = self.team_head(z)                                   # (B, L, N, N)
-            u = team_pool(h, self._pool_weights(team_logits, window, observed), observed)
-        intent_logits = self.intent_head(u)
+            intent_logits = self.team_intent_logits(h, self._pool_weights(team_logits, window, observed), observed)
         out = ModelOutput(team_logits, intent_logits, role_probs, h, observed, self.config.role_balance_weight)
         return out, state
+
+    def team_intent_logits(self, h: Tensor, weights: Tensor, observed: Tensor) -> Tensor:
+        """(..., N, I) intent logits of each agent from its team pool (``team_pool_stats``) of h
+        under the (soft or 0/1) same-team weights (..., N, N)."""
+        return self.intent_head(team_pool(h, weights, observed, self.config.team_pool_stats))
 
     def stream_specs(self) -> dict[str, StateSpec] | None:
         """Per-agent state of :meth:`stream_plan`; None when the encoder has no streaming plan."""
@@ -146,6 +152,7 @@ class TeamIntentModel(nn.Module):
         pair_logits = self.team_head.plan() if self.team_head is not None else None
         intent_logits = self.intent_head.plan()
         partition, threshold = DENSE_PARTITIONERS[self.config.team_decoder], self.config.team_threshold
+        with_spread = self.config.team_pool_stats == "mean-std"
 
         def step(x: Tensor, e: Tensor, rows: dict[str, Tensor], sample: int) -> StreamOutput:
             z = encode(x, e, rows)                                            # (n, D)
@@ -157,6 +164,9 @@ class TeamIntentModel(nn.Module):
             team = partition(torch.sigmoid(pair_logits(z)), threshold)        # (n,)
             counts = torch.bincount(team)                                     # (M,)
             team_h = h.new_zeros((counts.shape[0], h.shape[1])).index_add_(0, team, h) / counts[:, None]
+            if with_spread:                                                   # (M, 2D)
+                team_sq = h.new_zeros(team_h.shape).index_add_(0, team, h * h) / counts[:, None]
+                team_h = torch.cat([team_h, spread_from_moments(team_h, team_sq)], dim=-1)
             team_prob = torch.softmax(intent_logits(team_h), dim=-1)          # (M, I)
             return StreamOutput(team, team_prob.argmax(-1)[team], team_prob[team], role_probs)
 
@@ -181,7 +191,7 @@ class TeamIntentModel(nn.Module):
         else:
             prob = torch.sigmoid(out.team_logits)
             team_pred = PARTITIONERS[self.config.team_decoder](prob, observed, self.config.team_threshold)
-            logits = self.intent_head(team_pool(out.embeddings, same_team_matrix(team_pred), observed))
+            logits = self.team_intent_logits(out.embeddings, same_team_matrix(team_pred), observed)
         intent_prob = torch.softmax(logits, dim=-1)
         intent_pred = torch.where(observed, intent_prob.argmax(-1), torch.full_like(team_pred, -1))
         return team_pred, intent_pred, intent_prob

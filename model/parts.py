@@ -608,15 +608,34 @@ def pair_logits(a: Tensor, beta: Tensor, kind: str) -> Tensor:
     return beta - (sq[..., :, None] + sq[..., None, :] - 2.0 * gram) / a.shape[-1]
 
 
-def team_pool(h: Tensor, weights: Tensor, observed: Tensor) -> Tensor:
+def team_pool(h: Tensor, weights: Tensor, observed: Tensor, stats: str = "mean") -> Tensor:
     """u_i = sum_j P_ij h_j / sum_j P_ij over the observed j, with P_ii = 1.
 
     h (..., N, D), weights (..., N, N) same-team probabilities (soft) or a 0/1 partition (hard:
-    then u_i is the mean of h over i's team), observed (..., N).
+    then u_i is the mean of h over i's team), observed (..., N). ``stats = "mean-std"`` returns
+    (..., N, 2D) [mu_i || sigma_i] with sigma_i = sqrt(sum_j a_ij h_j^2 - mu_i^2 + eps),
+    a_ij = P_ij / sum_j P_ij (0 spread -> sqrt(eps)).
     """
     eye = _eye(h.shape[-2], h.dtype, h.device)
     p = torch.where(observed[..., None, :], weights, 0.0) * (1.0 - eye) + eye
-    return (p @ h) / p.sum(-1, keepdim=True)
+    total = p.sum(-1, keepdim=True)
+    mean = (p @ h) / total
+    if stats == "mean":
+        return mean
+    return torch.cat([mean, spread_from_moments(mean, (p @ (h * h)) / total)], dim=-1)
+
+
+POOL_STD_EPS = 1e-6
+
+
+def spread_from_moments(mean: Tensor, mean_sq: Tensor) -> Tensor:
+    """sqrt(E[h^2] - E[h]^2 + eps), clamped at 0 variance (float error)."""
+    return torch.sqrt((mean_sq - mean * mean).clamp(min=0.0) + POOL_STD_EPS)
+
+
+def pooled_dim(embed_dim: int, stats: str) -> int:
+    """Width of ``team_pool``'s output for ``stats``."""
+    return embed_dim * (2 if stats == "mean-std" else 1)
 
 
 class IntentHead(nn.Module):

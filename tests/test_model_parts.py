@@ -20,6 +20,7 @@ from mrtgn.model.parts import (
     behaviour_descriptor,
     causal_conv_window,
     pair_mask,
+    POOL_STD_EPS,
     team_pool,
 )
 from mrtgn.model.state import RecurrentState, StateSpec
@@ -204,6 +205,22 @@ def test_team_pool_hand_values():
     assert u.flatten().tolist() == [2.0, 2.0, (0.5 + 1.5 + 10.0) / 2.0]
     u = team_pool(h, w, torch.tensor([True, False, True]))      # unobserved mates are ignored
     assert u.flatten()[[0, 2]].tolist() == [1.0, (0.5 + 10.0) / 1.5]
+
+
+def test_team_pool_mean_std_hand_values():
+    # teams {0, 1} and {2}: mean [2, 1] and spread [1, 0] for the pair; a lone agent has no spread
+    h = torch.tensor([[1.0, 1.0], [3.0, 1.0], [10.0, -4.0]])
+    w = torch.tensor([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    u = team_pool(h, w, torch.ones(3, dtype=torch.bool), stats="mean-std")
+    eps = POOL_STD_EPS ** 0.5
+    want = torch.tensor([[2.0, 1.0, (1.0 + POOL_STD_EPS) ** 0.5, eps], [2.0, 1.0, (1.0 + POOL_STD_EPS) ** 0.5, eps],
+                         [10.0, -4.0, eps, eps]])
+    assert torch.allclose(u, want, atol=1e-6)
+    assert torch.equal(u[..., :2], team_pool(h, w, torch.ones(3, dtype=torch.bool)))  # the mean half is "mean"
+    # soft weights: a 3:1 mix of 0 and 4 -> mean 1, variance 3
+    u = team_pool(torch.tensor([[0.0], [4.0]]), torch.tensor([[0.0, 1.0 / 3.0], [0.0, 0.0]]),
+                  torch.ones(2, dtype=torch.bool), stats="mean-std")
+    assert torch.allclose(u[0], torch.tensor([1.0, (3.0 + POOL_STD_EPS) ** 0.5]), atol=1e-6)
 
 
 def test_causal_conv_window_equals_whole_sequence_conv():

@@ -117,6 +117,8 @@ DENSE_VARIANTS = {
     "abs-descriptor": {"behaviour_descriptor": "mean-abs-diff"}, "long-behaviour": {"behaviour_window": 8},
     "bilinear-team": {"team_score": "bilinear"}, "average-linkage": {"team_decoder": "average-linkage"},
     "paper-features": {"input_features": "paper"},
+    "mean-std-pool": {"team_pool_stats": "mean-std"},
+    "mean-std-linkage": {"team_pool_stats": "mean-std", "team_decoder": "average-linkage"},
 }
 
 
