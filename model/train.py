@@ -3,7 +3,7 @@
 Per epoch: a :class:`~mrtgn.dataset.loader.WindowLoader` over the training split groups
 ``batch_size`` scenarios (padded + masked) and walks them window by window (``ModelConfig.window``
 samples, paper 20); model state is reset at each group's first window and carried *detached*
-across the others (TBPTT, :mod:`mrtgn.model.windows`). Adam (paper: lr 0.001), gradient-norm
+across the others (TBPTT, :mod:`mrtgn.model.windows`). Adam (lr 0.003 by default, paper 0.001), gradient-norm
 clipping. After each epoch the validation split is scored (:mod:`mrtgn.model.validation`), the
 ``last`` checkpoint is written (and ``best`` when ``best_metric`` improved), then metrics.csv and
 train.log.

@@ -29,8 +29,12 @@ class TrainConfig:
 
     epochs: int = 100
     """Passes over the training split (paper: 100)."""
-    lr: float = 0.001
-    """Adam learning rate (paper: 0.001)."""
+    lr: float = 0.003
+    """Peak Adam learning rate (paper: 0.001). 0.003 is the default because the models are
+    optimisation-limited at CPU budgets: after 6 epochs at 0.001 MR-TGN still calls two thirds
+    of the *training* split's SSS samples EPS. Measured on validation (MR-TGN, 6 epochs, cosine,
+    3 seeds; docs/results/levers): best-epoch IP 90.1 +- 1.5 % against 86.9 +- 2.1 % at 0.001,
+    higher on every seed, calibrated TA 98.2 % / pair F1 0.93 against 97.4 % / 0.90."""
     lr_schedule: str = "cosine"
     """``cosine`` (default) or ``constant`` (the paper's): with ``cosine`` the rate decays from
     ``lr`` to 0 along a half cosine over the ``epochs`` asked for (set once per epoch), which
