@@ -268,6 +268,9 @@ def evaluate_command(
     out: Annotated[Optional[Path], typer.Option("--out", help="Output folder (default RUN_DIR/eval/<split>-<observe>[-<decoder>]/).")] = None,
     team_decoder: Annotated[Optional[str], typer.Option("--team-decoder", help="Replace the runs' team decoder: components or average-linkage.")] = None,
     device: Annotated[str, typer.Option("--device", help="Where the models predict: cpu (the reference) or cuda.")] = "cpu",
+    threads: Annotated[int, typer.Option(
+        "--threads", help="torch threads while predicting (0: torch's default, one per core); use 1 when "
+                          "running several evaluations at once.")] = 0,
 ) -> None:
     """Score runs: TA/IP accuracy overall and by phase, ECS / TTSS@3, roles; writes metrics.json,
     predictions.parquet, plots and summary.md (plus one comparison table for several runs)."""
@@ -275,7 +278,7 @@ def evaluate_command(
 
     with progress_bar() as bar:
         result = evaluate_runs(run_dirs, data, split=split, observe=observe, out_dir=out, progress=bar,
-                               team_decoder=team_decoder, device=device)
+                               team_decoder=team_decoder, device=device, threads=threads)
     typer.echo(result.table, nl=False)
     for folder in result.out_dirs:
         typer.echo(f"results: {folder}")

@@ -654,9 +654,26 @@ def evaluate_runs(
     progress: Progress = NullProgress(),
     team_decoder: str | None = None,
     device: str = "cpu",
+    threads: int = 0,
 ) -> EvaluateResult:
     """``mrtgn evaluate``: one run -> :func:`evaluate_run` into ``out_dir`` (or its default
-    folder); several -> :func:`compare_runs`. Returns the table to print and the folders."""
+    folder); several -> :func:`compare_runs`. Returns the table to print and the folders.
+
+    ``threads``: torch intra-op threads while predicting (0 keeps torch's default, one per core).
+    Several evaluations side by side on few cores need 1 each: at the default they oversubscribe
+    the cores and each runs many times slower."""
+    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 0:
+        raise MrtgnError(f"must be an integer >= 0, got {threads!r}", field="threads")
+    if threads:
+        import torch
+
+        previous = torch.get_num_threads()
+        torch.set_num_threads(threads)
+        try:
+            return evaluate_runs(run_dirs, graph_dir, split=split, observe=observe, out_dir=out_dir,
+                                 progress=progress, team_decoder=team_decoder, device=device)
+        finally:
+            torch.set_num_threads(previous)
     dirs = [Path(p) for p in run_dirs]
     if len(dirs) == 1:
         target = EvalTarget(split=split, observe=observe, team_decoder=team_decoder)

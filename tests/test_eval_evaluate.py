@@ -267,6 +267,24 @@ def test_unknown_split_and_protocol(graphs, scripted):
     assert not (run / "eval").exists()  # nothing written
 
 
+def test_threads_option_same_scores_and_restored(graphs, scripted, tmp_path):
+    import torch
+
+    run = scripted("ok", "oracle")
+    runner, before = CliRunner(), torch.get_num_threads()
+    res = runner.invoke(app, ["evaluate", str(run), "--data", str(graphs), "--threads", "1", "--out", str(tmp_path / "t1")])
+    assert res.exit_code == 0, res.output
+    assert torch.get_num_threads() == before  # set for the evaluation only
+    res = runner.invoke(app, ["evaluate", str(run), "--data", str(graphs), "--out", str(tmp_path / "t0")])
+    assert res.exit_code == 0, res.output
+    one, default = (json.loads((tmp_path / d / "metrics.json").read_text()) for d in ("t1", "t0"))
+    assert (one["ip_accuracy"], one["ta_accuracy"], one["confusion"]) == \
+        (default["ip_accuracy"], default["ta_accuracy"], default["confusion"])
+    out = _one_line_exit_2(runner.invoke(app, ["evaluate", str(run), "--data", str(graphs), "--threads", "-1",
+                                               "--out", str(tmp_path / "bad")]))
+    assert "threads" in out and not (tmp_path / "bad").exists()
+
+
 def test_run_without_checkpoint(graphs, tmp_path):
     (tmp_path / "empty").mkdir()
     out = _one_line_exit_2(CliRunner().invoke(app, ["evaluate", str(tmp_path / "empty"), "--data", str(graphs)]))
