@@ -26,6 +26,7 @@ from mrtgn.dataset.graphs import ScenarioGraph
 from mrtgn.dataset.loader import WindowLoader
 from mrtgn.dataset.normalization import Normalization
 from mrtgn.model.decode import PARTITIONERS, average_linkage_cuts, same_team_matrix
+from mrtgn.model.validation import pair_tally
 from mrtgn.model.windows import carried_windows
 
 THRESHOLDS: tuple[float, ...] = tuple(round(0.3 + 0.05 * k, 2) for k in range(14)) + (0.97, 0.98, 0.99)
@@ -50,16 +51,12 @@ class _Counts:
     ip_total: int = 0
 
     def add(self, team_pred: Tensor, team: Tensor, intent_pred: Tensor, intent: Tensor, observed: Tensor) -> None:
-        n = observed.shape[-1]
-        upper = torch.ones(n, n, dtype=torch.bool, device=observed.device).triu(1)
-        pairs = observed[..., :, None] & observed[..., None, :] & upper & (team[..., :, None] >= 0) & (team[..., None, :] >= 0)
-        same_pred = (team_pred[..., :, None] == team_pred[..., None, :]) & pairs
-        same_true = (team[..., :, None] == team[..., None, :]) & pairs
-        self.pairs += int(pairs.sum())
-        self.agree += int(((same_pred == same_true) & pairs).sum())
-        self.tp += int((same_pred & same_true).sum())
-        self.pred_same += int(same_pred.sum())
-        self.true_same += int(same_true.sum())
+        tally = pair_tally(team_pred, team, observed)
+        self.pairs += tally.pairs
+        self.agree += tally.agree
+        self.tp += tally.tp
+        self.pred_same += tally.pred_same
+        self.true_same += tally.true_same
         scored = observed & (intent >= 0)
         self.ip_correct += int(((intent_pred == intent) & scored).sum())
         self.ip_total += int(scored.sum())

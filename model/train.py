@@ -208,7 +208,7 @@ def with_input_noise(batch, std: float):
     (torch's global generator: seeded by the run, saved in checkpoints)."""
     obs = batch.observed
     pair = obs[..., :, None] & obs[..., None, :]
-    pair &= ~torch.eye(obs.shape[-1], dtype=torch.bool)
+    pair &= ~torch.eye(obs.shape[-1], dtype=torch.bool, device=obs.device)
     nodes = batch.node_features + std * torch.randn_like(batch.node_features) * obs[..., None]
     edges = batch.edge_features + std * torch.randn_like(batch.edge_features) * pair[..., None]
     return dataclasses.replace(batch, node_features=nodes, edge_features=edges)

@@ -14,7 +14,7 @@
 from __future__ import annotations
 
 import math
-from typing import Iterable
+from typing import Iterable, NamedTuple
 
 import torch
 from torch import Tensor
@@ -34,14 +34,32 @@ def metric_name(split: str, part: str) -> str:
     return f"{split}/{part.replace('/', '_')}"
 
 
-def pairwise_team_counts(team_pred: Tensor, team_true: Tensor, observed: Tensor) -> tuple[int, int]:
-    """(correct, total) unordered same-team pair decisions over ``(..., N)`` label tensors."""
-    same_pred = team_pred[..., :, None] == team_pred[..., None, :]  # (..., N, N)
-    same_true = team_true[..., :, None] == team_true[..., None, :]
+class PairTally(NamedTuple):
+    """Unordered pairs of agents observed at the same sample, with a team label at both ends."""
+
+    pairs: int
+    agree: int       # "same predicted team" == "same true team" (the TA numerator)
+    tp: int          # on one team in truth and in the prediction
+    pred_same: int   # on one predicted team
+    true_same: int   # on one true team
+
+
+def pair_tally(team_pred: Tensor, team_true: Tensor, observed: Tensor) -> PairTally:
+    """Same-team pair decisions over ``(..., N)`` label tensors (TA and pair precision / recall)."""
     n = observed.shape[-1]
     upper = torch.ones(n, n, dtype=torch.bool, device=observed.device).triu(1)
-    pairs = observed[..., :, None] & observed[..., None, :] & upper
-    return int(((same_pred == same_true) & pairs).sum()), int(pairs.sum())
+    labelled = observed & (team_true >= 0)
+    pairs = labelled[..., :, None] & labelled[..., None, :] & upper      # (..., N, N)
+    same_pred = (team_pred[..., :, None] == team_pred[..., None, :]) & pairs
+    same_true = (team_true[..., :, None] == team_true[..., None, :]) & pairs
+    return PairTally(int(pairs.sum()), int(((same_pred == same_true) & pairs).sum()),
+                     int((same_pred & same_true).sum()), int(same_pred.sum()), int(same_true.sum()))
+
+
+def pairwise_team_counts(team_pred: Tensor, team_true: Tensor, observed: Tensor) -> tuple[int, int]:
+    """(correct, total) unordered same-team pair decisions over ``(..., N)`` label tensors."""
+    tally = pair_tally(team_pred, team_true, observed)
+    return tally.agree, tally.pairs
 
 
 @torch.no_grad()
