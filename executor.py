@@ -369,11 +369,12 @@ def import_ray() -> Any:
 
 
 def resolve_address(address: str | None) -> str:
-    """What ``--address`` means: none -> ``$RAY_ADDRESS`` if set, else ``local`` (a private Ray
+    """What ``--address`` means: none -> ``$RAY_ADDRESS`` if set (itself resolved, so ``auto``
+    works there too), else ``local`` (a private Ray
     started for this command); ``auto`` -> the cluster ``ray start`` runs on this machine (from
     Ray's ``$TMPDIR/ray/ray_current_cluster``); anything else as given."""
     if address is None:
-        return os.environ.get("RAY_ADDRESS") or "local"
+        address = os.environ.get("RAY_ADDRESS") or "local"
     if address == "auto":
         # where `ray start` records it (Ray's own rule for its temp dir)
         base = os.environ.get("RAY_TMPDIR") or os.environ.get("TMPDIR") or "/tmp"

@@ -35,6 +35,7 @@ from mrtgn.eval import early, metrics, plots, roles
 from mrtgn.eval.metrics import ScenarioResult
 from mrtgn.io import atomic_path, atomic_write_json, atomic_write_text, file_hash
 from mrtgn.labels import INTENT_NAMES, ROLE_NAMES
+from mrtgn.model.device import torch_threads
 from mrtgn.model.runfolder import code_version
 from mrtgn.progress import NullProgress, Progress
 
@@ -428,7 +429,7 @@ def evaluate_run(
     for sc in scenarios:
         src = file_hash(sc.path) if sc.path is not None else sc.scenario_id
         key = f"v{CACHE_VERSION}:{version}:{ckpt_hash}:{src}:{target.observe}:{decoder}:{run.model.config.team_threshold}"
-        if device != "cpu":  # CPU keys unchanged: caches of earlier evaluations stay valid
+        if device != "cpu":  # the CPU's predictions are the reference: no device suffix for them
             key += f":{device}"
         preds.append(_predict_cached(run, sc, target.observe, out / "cache", key))
         progress.advance(1)
@@ -664,23 +665,14 @@ def evaluate_runs(
     the cores and each runs many times slower."""
     if isinstance(threads, bool) or not isinstance(threads, int) or threads < 0:
         raise MrtgnError(f"must be an integer >= 0, got {threads!r}", field="threads")
-    if threads:
-        import torch
-
-        previous = torch.get_num_threads()
-        torch.set_num_threads(threads)
-        try:
-            return evaluate_runs(run_dirs, graph_dir, split=split, observe=observe, out_dir=out_dir,
-                                 progress=progress, team_decoder=team_decoder, device=device)
-        finally:
-            torch.set_num_threads(previous)
     dirs = [Path(p) for p in run_dirs]
-    if len(dirs) == 1:
-        target = EvalTarget(split=split, observe=observe, team_decoder=team_decoder)
-        out = Path(out_dir) if out_dir is not None else default_out_dir(dirs[0], target)
-        m = evaluate_run(dirs[0], graph_dir, split=split, observe=observe, out_dir=out, progress=progress,
-                         team_decoder=team_decoder, device=device)
-        return EvaluateResult(headline_markdown(dirs[0].name, m), (str(out),), None)
-    res = compare_runs(dirs, graph_dir, split=split, observe=observe, out_dir=out_dir, progress=progress,
-                       team_decoder=team_decoder, device=device)
+    with torch_threads(threads):
+        if len(dirs) == 1:
+            target = EvalTarget(split=split, observe=observe, team_decoder=team_decoder)
+            out = Path(out_dir) if out_dir is not None else default_out_dir(dirs[0], target)
+            m = evaluate_run(dirs[0], graph_dir, split=split, observe=observe, out_dir=out, progress=progress,
+                             team_decoder=team_decoder, device=device)
+            return EvaluateResult(headline_markdown(dirs[0].name, m), (str(out),), None)
+        res = compare_runs(dirs, graph_dir, split=split, observe=observe, out_dir=out_dir, progress=progress,
+                           team_decoder=team_decoder, device=device)
     return EvaluateResult(res["table"], tuple(res["run_out_dirs"].values()), res["out_dir"])

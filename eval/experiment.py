@@ -787,14 +787,13 @@ def _run_job_task(job: Job, plan: StudyPlan, resume: bool, out: OutputRef, graph
                   inputs: FolderRef | None, threads: int | None, progress: Progress) -> tuple[list[str], float]:
     """One training or evaluation, as an executor task (in this process, a local worker or on
     a Ray node)."""
-    if threads:
-        import torch
+    from mrtgn.model.device import torch_threads
 
-        torch.set_num_threads(threads)
     t0 = time.perf_counter()
     ctx = JobContext(plan, progress, resume, out=out.path(), graphs=graphs.path(),
                      inputs=inputs.path() if inputs is not None else None)
-    outputs = JOB_KINDS[job.kind].run(job, ctx)
+    with torch_threads(threads or 0):
+        outputs = JOB_KINDS[job.kind].run(job, ctx)
     return list(outputs), time.perf_counter() - t0
 
 

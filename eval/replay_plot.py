@@ -509,7 +509,8 @@ def _animate(replay, frames, events, targets, style, out, suffix, dpi, playback_
                     a.axes.draw_artist(a)
                 rgba = np.asarray(canvas.buffer_rgba())
                 if rgba.shape[1::-1] != tuple(writer.frame_size):  # the raw ffmpeg stream relies on it
-                    raise RuntimeError(f"frame of {rgba.shape[1::-1]} px, writer expects {writer.frame_size}")
+                    raise MrtgnError(f"frame of {rgba.shape[1::-1]} px, the video writer expects "
+                                     f"{writer.frame_size}", path=out)
                 writer.grab_rgba(rgba)
                 progress.advance(1)
     plt.close(fig)

@@ -8,7 +8,9 @@ any machine (:func:`mrtgn.model.checkpoint.load_checkpoint` maps them to the CPU
 
 from __future__ import annotations
 
+import contextlib
 import os
+from typing import Iterator
 
 import torch
 
@@ -35,3 +37,18 @@ def resolve_device(name: str | torch.device, field: str = "device") -> torch.dev
         # before the first cuBLAS call: deterministic GEMMs (torch.use_deterministic_algorithms)
         os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", CUBLAS_DETERMINISTIC)
     return device
+
+
+@contextlib.contextmanager
+def torch_threads(threads: int) -> Iterator[None]:
+    """torch's intra-op thread count set to ``threads`` inside the block and restored after it
+    (0 leaves torch's setting alone)."""
+    if not threads:
+        yield
+        return
+    previous = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)

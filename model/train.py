@@ -32,7 +32,7 @@ from mrtgn.io import atomic_write_json, file_hash
 from mrtgn.model.calibration import calibrate_team_decoder
 from mrtgn.model.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
 from mrtgn.model.config import ModelConfig
-from mrtgn.model.device import resolve_device
+from mrtgn.model.device import resolve_device, torch_threads
 from mrtgn.model.registry import build_model
 from mrtgn.model.runfolder import RunPaths, append_log, prepare_run_folder, record_config, write_metrics_csv
 from mrtgn.model.seeding import restore_rng_state, rng_state, seed_everything
@@ -74,13 +74,8 @@ def train(
     same model and configuration (``epochs`` may be raised) and continues from
     ``checkpoints/last.pt`` (or from scratch when the run was killed in its first epoch).
     """
-    threads = torch.get_num_threads()
-    if train_config.num_threads:
-        torch.set_num_threads(train_config.num_threads)
-    try:
+    with torch_threads(train_config.num_threads):
         return _train(graph_dir, out_dir, model_name, model_config, train_config, resume, progress)
-    finally:
-        torch.set_num_threads(threads)
 
 
 def _train(graph_dir: str | Path, out_dir: str | Path, model_name: str, model_config: ModelConfig,

@@ -87,15 +87,10 @@ class Recorder:
         self._rows: list[tuple[float, int, Any, tuple[int, str, str, str], int]] = []
         self._events: list[tuple] = []
 
-    def sample(self, time_s: float, agent_id: int, state: Any, team_id: int, intent: str, role: str,
-               phase: int, airframe: str) -> None:
-        """One row: ``state`` is an AircraftState in the scenario's ENU frame."""
-        self._rows.append((time_s, agent_id, state, (team_id, intent, role, airframe), phase))
-
     def sample_labelled(self, time_s: float, agent_id: int, state: Any, labels: tuple[int, str, str, str],
                         phase: int) -> None:
-        """:meth:`sample` with the labels that never change for an aircraft in one tuple:
-        (team_id, intent, role, airframe)."""
+        """One row: ``state`` is an AircraftState in the scenario's ENU frame, ``labels`` the
+        labels that never change for an aircraft, in one tuple: (team_id, intent, role, airframe)."""
         self._rows.append((time_s, agent_id, state, labels, phase))
 
     def event(self, time_s: float, agent_id: int, kind: str, target: str = "", detail: str = "") -> None:

@@ -247,5 +247,7 @@ def test_what_an_address_means(tmp_path, monkeypatch):
     (tmp_path / "ray").mkdir()
     (tmp_path / "ray" / "ray_current_cluster").write_text("127.0.0.1:1\n")  # left by a dead `ray start`
     assert resolve_address("auto") == "127.0.0.1:1"
+    monkeypatch.setenv("RAY_ADDRESS", "auto")  # Ray's own convention: the environment may say auto too
+    assert resolve_address(None) == "127.0.0.1:1"
     with pytest.raises(MrtgnError, match="expected HOST:PORT"):
         check_reachable("nowhere")
