@@ -28,6 +28,7 @@ rows as ``mrtgn evaluate``.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -194,8 +195,10 @@ class Replay:
     def scenario_id(self) -> str:
         return self.truth.scenario_id
 
-    def prob_of_pred(self) -> np.ndarray:
-        """(T, N) probability of the predicted intent (NaN unobserved)."""
+    @functools.cached_property
+    def pred_prob(self) -> np.ndarray:
+        """(T, N) probability of the predicted intent (NaN unobserved); computed once, read per
+        frame."""
         idx = np.maximum(self.intent_pred, 0)[..., None]
         p = np.take_along_axis(self.intent_prob, idx, axis=-1)[..., 0]
         return np.where(self.intent_pred >= 0, p, np.nan)
@@ -432,7 +435,7 @@ class FrameData:
 
 def frame_data(replay: Replay, sample: int, events: Sequence[ReplayEvent] = ()) -> FrameData:
     tr = replay.truth
-    prob = replay.prob_of_pred()
+    prob = replay.pred_prob
     marks = []
     for n in np.flatnonzero(tr.active[sample]):
         obs = bool(replay.observed[sample, n])
@@ -554,7 +557,7 @@ class _AcmiOverlay:
         from mrtgn.sim.acmi import NM_COLOUR, TEAM_COLOURS
 
         self.replay = replay
-        self.prob = replay.prob_of_pred()
+        self.prob = replay.pred_prob
         self.column = {int(a): i for i, a in enumerate(replay.truth.agent_ids)}
         first = df.drop_duplicates("agent_id")
         self.base = {int(r.agent_id): f"{r.airframe} {r.role} #{int(r.agent_id)}" for r in first.itertuples(index=False)}
