@@ -57,13 +57,19 @@ def read_manifest(root: Path) -> dict:
         raise MrtgnError(f"not a readable manifest ({err})", path=path) from None
 
 
-def load_graphs(root: str | Path) -> GraphDataset:
-    """Load every successfully built scenario of a graph folder written by ``build-graphs``."""
+def built_entries(root: str | Path) -> list[dict]:
+    """The manifest entries of a graph folder's successfully built scenarios, by scenario id."""
     root = Path(root)
     if not (root / MANIFEST).exists():
         raise MrtgnError("not a graph folder (no manifest.json): run build-graphs first", path=root)
     manifest = read_manifest(root)
-    entries = sorted((e for e in manifest["scenarios"] if e["status"] == "ok"), key=lambda e: e["scenario_id"])
+    return sorted((e for e in manifest["scenarios"] if e["status"] == "ok"), key=lambda e: e["scenario_id"])
+
+
+def load_graphs(root: str | Path) -> GraphDataset:
+    """Load every successfully built scenario of a graph folder written by ``build-graphs``."""
+    root = Path(root)
+    entries = built_entries(root)
     for name in (SPLITS, NORMALIZATION):
         if not (root / name).exists():
             raise MrtgnError(f"missing {name}: the last build-graphs run did not finish", path=root / name)

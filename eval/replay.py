@@ -608,16 +608,17 @@ def load_replay(scenario_id: str, predictions: str | Path, graph_dir: str | Path
     the predictions checked against it, phase changes and engagements from ``raw_dir``'s events
     table (else phase changes from the phase labels, no engagements) and, from ``raw_dir``'s
     trajectory metadata, the targets as ``{"id", "kind", "x_m", "y_m", "vx_mps", "vy_mps"}``."""
-    from mrtgn.dataset.folder import load_graphs
+    from mrtgn.dataset.folder import built_entries
+    from mrtgn.dataset.graphs import load_scenario
 
-    graphs = load_graphs(graph_dir)
-    try:
-        graph = graphs.by_id(scenario_id)
-    except KeyError:
-        ids = [sc.scenario_id for sc in graphs]
+    entries = built_entries(graph_dir)  # only the one scenario is read
+    entry = next((e for e in entries if e["scenario_id"] == scenario_id), None)
+    if entry is None:
+        ids = [e["scenario_id"] for e in entries]
         shown = ", ".join(ids[:6]) + (f", ... ({len(ids)} in all)" if len(ids) > 6 else "")
         raise MrtgnError(f"no scenario {scenario_id!r} in this graph folder (it has: {shown})", path=graph_dir,
-                         field="SCENARIO_ID") from None
+                         field="SCENARIO_ID")
+    graph = load_scenario(Path(graph_dir) / entry["file"])
     pred_path = resolve_predictions(predictions, eval_name)
     truth = truth_from_graph(graph)
     replay = build_replay(truth, read_predictions(pred_path, scenario_id), pred_path)
