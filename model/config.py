@@ -89,6 +89,10 @@ class ModelConfig:
     edge_encoder: EdgeEncoderKind = "linear"
     """f_e: ``linear`` (g = W_e e + b, folded into W_K and W_V so no (B, N, N, d) tensor is
     built: the fast default) or ``mlp`` (two ReLU layers, materialised)."""
+    activity_window: int = 0
+    """W of the activity statistics (``parts.ActivityWindow``): each agent's node input gets the
+    mean and standard deviation of its node features over its observed samples of the last W
+    (so the encoder reads 3x the node features); 0 = off (the paper's input)."""
     behaviour_window: int = 20
     """L, the behavioural observation horizon of the role module, in samples (the paper does not
     give L; the temporal window length is used)."""
@@ -149,6 +153,9 @@ class ModelConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise MrtgnError(f"must be a positive integer, got {value!r}", field=name)
+        if isinstance(self.activity_window, bool) or not isinstance(self.activity_window, int) \
+                or self.activity_window < 0:
+            raise MrtgnError(f"must be an integer >= 0, got {self.activity_window!r}", field="activity_window")
         if self.embed_dim % self.num_heads:
             raise MrtgnError(f"embed_dim {self.embed_dim} is not divisible by num_heads "
                              f"{self.num_heads}", field="embed_dim")

@@ -29,7 +29,7 @@ from mrtgn.model.config import ModelConfig
 from mrtgn.model.decode import DENSE_PARTITIONERS, PARTITIONERS, same_team_matrix
 from mrtgn.model.encoders import Encoder
 from mrtgn.model.losses import label_mask, role_balance_penalty, same_team_targets, total_loss
-from mrtgn.model.parts import IntentHead, MetaRoleModule, TeamHead, pooled_dim, spread_from_moments, team_pool
+from mrtgn.model.parts import ActivityWindow, IntentHead, MetaRoleModule, TeamHead, pooled_dim, spread_from_moments, team_pool
 from mrtgn.model.state import RecurrentState, StateSpec
 
 
@@ -78,6 +78,7 @@ class TeamIntentModel(nn.Module):
         super().__init__()
         self.name, self.config, self.num_intents, self.node_dim = name, config, num_intents, node_dim
         self.encoder = encoder
+        self.activity = ActivityWindow(node_dim, config.activity_window) if config.activity_window > 0 else None
         self.dropout = nn.Dropout(config.dropout)
         self.roles = None
         if config.use_role_memory:
@@ -90,6 +91,8 @@ class TeamIntentModel(nn.Module):
 
     def initial_state(self, batch_size: int, num_agents: int, device: torch.device | str = "cpu") -> RecurrentState:
         specs = dict(self.encoder.state_specs())
+        if self.activity is not None:
+            specs.update(self.activity.state_specs())
         if self.roles is not None:
             specs.update(MetaRoleModule.state_specs(self.node_dim, self.config.behaviour_window))
         return RecurrentState.zeros(specs, batch_size, num_agents, device)
@@ -107,7 +110,10 @@ class TeamIntentModel(nn.Module):
         """One window (a ``WindowBatch`` or any object with its fields) -> outputs, new state."""
         state = state.reset(window.reset)
         observed = label_mask(window)
-        z, state = self.encoder(window.node_features, window.edge_features, observed, state)
+        x = window.node_features
+        if self.activity is not None:
+            x, state = self.activity.run(x, observed, state)                 # (B, L, N, 3F)
+        z, state = self.encoder(x, window.edge_features, observed, state)
         z = self.dropout(z)                                                   # (B, L, N, D)
         h, role_probs = z, None
         if self.roles is not None:
@@ -131,6 +137,8 @@ class TeamIntentModel(nn.Module):
         specs = self.encoder.stream_specs()
         if specs is None:
             return None
+        if self.activity is not None:
+            specs = {**specs, **self.activity.stream_specs()}
         if self.roles is not None:
             specs = {**specs, **MetaRoleModule.stream_specs(self.node_dim, self.config.behaviour_window)}
         return specs
@@ -153,9 +161,10 @@ class TeamIntentModel(nn.Module):
         intent_logits = self.intent_head.plan()
         partition, threshold = DENSE_PARTITIONERS[self.config.team_decoder], self.config.team_threshold
         with_spread = self.config.team_pool_stats == "mean-std"
+        activity = self.activity.stream_step if self.activity is not None else None
 
         def step(x: Tensor, e: Tensor, rows: dict[str, Tensor], sample: int) -> StreamOutput:
-            z = encode(x, e, rows)                                            # (n, D)
+            z = encode(activity(x, rows, sample) if activity is not None else x, e, rows)  # (n, D)
             h, role_probs = roles(z, x, rows, sample) if roles is not None else (z, None)
             if pair_logits is None:
                 prob = torch.softmax(intent_logits(h), dim=-1)

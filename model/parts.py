@@ -399,6 +399,84 @@ def sliding_behaviour_descriptor(seq: Tensor, valid: Tensor, window: int, kind: 
     return sums[..., :-1] / sums[..., -1:].clamp(min=1.0)
 
 
+def sliding_moments(seq: Tensor, valid: Tensor, window: int) -> tuple[Tensor, Tensor]:
+    """Mean and standard deviation over the valid entries of every length-``window`` window
+    ending at the last S - window + 1 positions of seq (..., S, F) (invalid entries already
+    zero), by differences of a float64 cumulative sum. Returns two (..., S - window + 1, F);
+    both are zero for a window without a valid entry."""
+    x = seq.to(torch.float64)  # squared in float64: float32 rounding of x^2 would survive the sqrt of ~0
+    vals = torch.cat([x, x * x, valid[..., None].to(torch.float64)], dim=-1)
+    cs = torch.cumsum(torch.nn.functional.pad(vals, (0, 0, 1, 0)), dim=-2)  # (..., S + 1, 2F + 1)
+    sums = cs[..., window:, :] - cs[..., :-window, :]                       # windows (l - window, l]
+    count = sums[..., -1:].clamp(min=1.0)
+    f = seq.shape[-1]
+    mean = sums[..., :f] / count
+    var = (sums[..., f:2 * f] / count - mean * mean).clamp(min=0.0)
+    return mean.to(seq.dtype), var.sqrt().to(seq.dtype)
+
+
+class ActivityWindow(nn.Module):
+    """Activity statistics of each agent's own recent motion, appended to its node input:
+    x'_i(t) = [x_i(t) || mean_W x_i || std_W x_i], the mean and standard deviation of each node
+    feature over the samples of (t - W, t] at which the agent was observed (the current one
+    included; causal, and blind to what the observation protocol hides).
+
+    Why: the per-sample inputs carry the instantaneous turn rate and speed, but the missions
+    differ in how these *vary* over seconds: a weaving decoy (SSS) has a large turn-rate spread
+    around a small mean, an orbiting escort (EPS, phase 3) a steady non-zero turn rate, a
+    formation member small speed and turn spreads. The memory can learn such statistics, but 52
+    training scenarios are few; computing them costs nothing to learn. No parameters; the carried
+    state is the last W - 1 inputs (batch) or a ring of W (streaming), like the role module's
+    behaviour window. ``ModelConfig.activity_window`` = W (0: off).
+    """
+
+    def __init__(self, node_dim: int, window: int):
+        super().__init__()
+        self.node_dim, self.window = node_dim, window
+
+    @property
+    def out_dim(self) -> int:
+        return 3 * self.node_dim
+
+    def state_specs(self) -> dict[str, StateSpec]:
+        """The last W - 1 samples' inputs and whether each was observed."""
+        w = self.window - 1
+        return {"act_hist": StateSpec((w, self.node_dim)), "act_hist_valid": StateSpec((w,), torch.bool)}
+
+    def stream_specs(self) -> dict[str, StateSpec]:
+        """A ring of the last W inputs, slot s mod W, each with 1 + the sample it was written at
+        (0 = never written)."""
+        return {"act_ring": StateSpec((self.window, self.node_dim)), "act_ring_stamp": StateSpec((self.window,), torch.long)}
+
+    def run(self, x: Tensor, observed: Tensor, state: RecurrentState) -> tuple[Tensor, RecurrentState]:
+        """x (B, L, N, F), observed (B, L, N) -> x' (B, L, N, 3F), new state."""
+        w = self.window - 1
+        xs = (x * observed[..., None]).transpose(1, 2)                         # (B, N, L, F)
+        seq = torch.cat([state["act_hist"], xs], dim=2)                        # (B, N, W-1+L, F)
+        seq_valid = torch.cat([state["act_hist_valid"], observed.transpose(1, 2)], dim=2)
+        mean, std = sliding_moments(seq, seq_valid, self.window)              # (B, N, L, F) each
+        stats = torch.cat([mean, std], dim=-1).transpose(1, 2) * observed[..., None]
+        out = torch.cat([x, stats], dim=-1)                                    # (B, L, N, 3F)
+        if w == 0:
+            return out, state
+        return out, state.replace(act_hist=seq[:, :, -w:], act_hist_valid=seq_valid[:, :, -w:])
+
+    def stream_step(self, x: Tensor, rows: dict[str, Tensor], sample: int) -> Tensor:
+        """One sample whose n agents are all observed: x (n, F) -> x' (n, 3F); ``rows`` (the
+        :meth:`stream_specs` state of those agents) is updated in place."""
+        pos = sample % self.window
+        rows["act_ring"][:, pos] = x
+        rows["act_ring_stamp"][:, pos] = sample + 1
+        stamp = rows["act_ring_stamp"]
+        valid = (stamp > 0) & (stamp > sample + 1 - self.window)               # (n, W)
+        w = valid[..., None].to(x.dtype)                                       # (n, W, 1)
+        count = w.sum(1)                                                       # (n, 1), >= 1
+        mean = (rows["act_ring"] * w).sum(1) / count
+        # two passes: E[x^2] - mean^2 in float32 would cancel, and the sqrt amplifies that
+        var = (((rows["act_ring"] - mean[:, None]) * w) ** 2).sum(1) / count
+        return torch.cat([x, mean, var.sqrt()], dim=-1)
+
+
 def bounded_softmax(logits: Tensor, bound: float) -> Tensor:
     """softmax over the last axis of logits known to lie in [-bound, bound] (cosine / tau):
     exp(x - bound) / sum cannot overflow, and needs no max reduction, which over a short axis

@@ -20,6 +20,8 @@ VARIANTS = [(name, {}) for name in MODELS] + [
     ("mr-tgn", {"use_team_head": False}),
     ("mr-tgn", {"edge_encoder": "mlp", "fuse": "gate", "behaviour_descriptor": "both",
                 "role_similarity": "dot", "team_score": "bilinear"}),
+    ("mr-tgn", {"activity_window": 3}),
+    ("gat", {"activity_window": 6}),
 ]
 IDS = [name + "".join(f"-{k}={v}" for k, v in over.items()) for name, over in VARIANTS]
 

@@ -292,3 +292,38 @@ def test_bounded_softmax_equals_softmax():
     assert torch.allclose(bounded_softmax(x, 10.0), torch.softmax(x, -1), atol=1e-6)
     y = torch.rand(6, 8) * 200 - 100                             # tau = 0.01: the fallback
     assert torch.allclose(bounded_softmax(y, 100.0), torch.softmax(y, -1))
+
+
+def test_activity_window_hand_values_with_a_gap_and_across_windows():
+    """x = 1..6 of one feature, W = 3, the agent unseen at samples 1 and 4: the statistics are
+    over the observed samples of (t - 3, t] only; split into two windows they are the same."""
+    from mrtgn.model.parts import ActivityWindow
+
+    act = ActivityWindow(node_dim=1, window=3)
+    x = torch.arange(1.0, 7.0).reshape(1, 6, 1, 1)
+    observed = torch.tensor([1, 0, 1, 1, 0, 1], dtype=torch.bool).reshape(1, 6, 1)
+    x = x * observed[..., None]
+    state = RecurrentState.zeros(act.state_specs(), 1, 1)
+    whole, _ = act.run(x, observed, state)
+    # t=0: {1}; t=2: {1, 3}; t=3: {3, 4}; t=5: {4, 6}; unobserved samples get zero statistics
+    want_mean = torch.tensor([1.0, 0.0, 2.0, 3.5, 0.0, 5.0])
+    want_std = torch.tensor([0.0, 0.0, 1.0, 0.5, 0.0, 1.0])
+    assert torch.allclose(whole[0, :, 0], torch.stack([x[0, :, 0, 0], want_mean, want_std], dim=-1))
+    first, state = act.run(x[:, :4], observed[:, :4], state)
+    second, _ = act.run(x[:, 4:], observed[:, 4:], state)
+    assert torch.equal(torch.cat([first, second], dim=1), whole)
+    rows = {k: torch.zeros((1, *s.shape), dtype=s.dtype) for k, s in act.stream_specs().items()}
+    for t in (0, 2, 3, 5):  # the streaming ring gives the same, sample by sample
+        assert torch.allclose(act.stream_step(x[0, t, :], rows, t), whole[0, t], atol=1e-6)
+
+
+def test_activity_window_is_off_by_default_and_validated():
+    from mrtgn.model import build_model
+
+    assert ModelConfig().activity_window == 0
+    assert build_model("mr-tgn").activity is None
+    model = build_model("mr-tgn", ModelConfig(activity_window=5))  # invariant features: 6 per node
+    assert (model.activity.window, model.activity.out_dim) == (5, 18)
+    assert {"act_hist", "act_hist_valid"} <= set(model.initial_state(1, 2).keys())
+    with pytest.raises(MrtgnError, match="activity_window"):
+        ModelConfig(activity_window=-1)
