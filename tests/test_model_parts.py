@@ -327,3 +327,25 @@ def test_activity_window_is_off_by_default_and_validated():
     assert {"act_hist", "act_hist_valid"} <= set(model.initial_state(1, 2).keys())
     with pytest.raises(MrtgnError, match="activity_window"):
         ModelConfig(activity_window=-1)
+
+
+# ModelConfig's fields when the checkpoint format was introduced (commit 8305380)
+FORMAT1_MODEL_FIELDS = {
+    "embed_dim", "memory_dim", "message_dim", "edge_embed_dim", "num_heads", "dropout", "num_prototypes", "window",
+    "use_role_memory", "use_node_memory", "use_attention", "use_team_head", "edge_encoder", "behaviour_window",
+    "behaviour_descriptor", "role_similarity", "role_temperature", "fuse", "team_score", "team_dim", "team_decoder",
+    "team_threshold", "intent_pooling", "pool_grad_to_team", "temporal_kernel", "gat_layers", "intent_loss_weight",
+    "team_loss_weight", "role_balance_weight",
+}
+
+
+def test_every_model_field_added_since_format_1_has_the_value_older_runs_had():
+    """A run folder or checkpoint written before a field existed must still load: the field then
+    takes its legacy value (the one that builds the same model), not today's default."""
+    import dataclasses
+
+    from mrtgn.model.checkpoint import LEGACY_MODEL_FIELDS
+
+    added = {f.name for f in dataclasses.fields(ModelConfig)} - FORMAT1_MODEL_FIELDS
+    assert added == set(LEGACY_MODEL_FIELDS)
+    assert LEGACY_MODEL_FIELDS["activity_window"] == 0 and LEGACY_MODEL_FIELDS["team_pool_stats"] == "mean"
