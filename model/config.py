@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 from mrtgn.errors import MrtgnError
+from mrtgn.labels import INTENT_NAMES
 
 FuseKind = Literal["concat", "sum", "gate"]
 EdgeEncoderKind = Literal["linear", "mlp"]
@@ -141,6 +142,20 @@ class ModelConfig:
     # --- losses --------------------------------------------------------------------------------
     intent_loss_weight: float = 1.0
     """Weight of the intent cross-entropy."""
+    ambiguous_phase1_intents: tuple[str, ...] = ()
+    """Intents that phase 1 cannot tell apart *by design*, trained with a set-valued target there:
+    for a labelled phase-1 sample whose intent is in the set, the intent loss is
+    -log sum_{k in set} p_k instead of -log p_label. () = off (plain cross-entropy everywhere).
+
+    Why: in the default dataset SSS and EPS teams fly the same formation and ingress in phase 1,
+    so their phase-1 labels are a coin flip given everything observable. Plain cross-entropy
+    still rewards a confident call there, and the only way to make one on the training split
+    is to recognise the team itself (its cruise altitude, speed, formation spacing): the model
+    learns that lookup, keeps it for the whole mission, and carries a coin-flip decision into
+    phases 2 and 3 on unseen scenarios (validation predictions are constant per team from
+    phase 1 on). The set target leaves the phase-1 split between the set's members free, so
+    nothing rewards the lookup; scoring is unchanged (the true label in every phase). Needs
+    phase labels (samples with phase -1 keep the plain loss)."""
     team_loss_weight: float = 1.0
     """Weight of the class-balanced pairwise same-team BCE."""
     role_balance_weight: float = 0.1
@@ -168,6 +183,10 @@ class ModelConfig:
         for name in ("intent_loss_weight", "team_loss_weight", "role_balance_weight"):
             if getattr(self, name) < 0.0:
                 raise MrtgnError(f"must be >= 0, got {getattr(self, name)!r}", field=name)
+        unknown = [k for k in self.ambiguous_phase1_intents if k not in INTENT_NAMES]
+        if unknown or len(set(self.ambiguous_phase1_intents)) == 1:
+            raise MrtgnError(f"must be () or two or more of {', '.join(INTENT_NAMES)}, got "
+                             f"{list(self.ambiguous_phase1_intents)}", field="ambiguous_phase1_intents")
         for name, allowed in _CHOICES.items():
             if getattr(self, name) not in allowed:
                 raise MrtgnError(f"unknown value {getattr(self, name)!r} (allowed: "

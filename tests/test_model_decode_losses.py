@@ -9,6 +9,7 @@ import torch.nn.functional as F
 
 from mrtgn.model.decode import PARTITIONERS, partition_average_linkage, partition_components, same_team_matrix
 from mrtgn.model.losses import intent_loss, prototype_usage_entropy, role_balance_penalty, team_loss, total_loss
+from mrtgn.errors import MrtgnError
 from mrtgn.model.config import ModelConfig
 
 
@@ -67,6 +68,24 @@ def test_intent_loss_is_mean_over_labelled_observed():
     want = 0.5 * (-F.log_softmax(torch.tensor([2.0, 0.0]), 0)[0] - F.log_softmax(torch.tensor([0.0, 1.0]), 0)[1])
     assert torch.allclose(intent_loss(logits, intent, mask), want)
     assert float(intent_loss(logits, intent, torch.zeros_like(mask))) == 0.0
+
+
+def test_ambiguous_phase1_intents_score_the_set_in_phase_1_only():
+    """Intents (A, B, C), set {A, B}: a phase-1 A sample scores -log(p_A + p_B); the same sample
+    in phase 2, and a phase-1 C sample, keep the plain cross-entropy."""
+    logits = torch.tensor([[[[1.0, 2.0, 0.0], [1.0, 2.0, 0.0], [1.0, 2.0, 0.0]]]])   # (1, 1, 3, 3)
+    intent = torch.tensor([[[0, 0, 2]]])
+    phase = torch.tensor([[[1, 2, 1]]])
+    mask = torch.ones(1, 1, 3, dtype=torch.bool)
+    logp = F.log_softmax(torch.tensor([1.0, 2.0, 0.0]), 0)
+    want = (-torch.logaddexp(logp[0], logp[1]) - logp[0] - logp[2]) / 3
+    ambiguous = torch.tensor([True, True, False])
+    assert torch.allclose(intent_loss(logits, intent, mask, phase, ambiguous), want)
+    assert torch.allclose(intent_loss(logits, intent, mask), -(2 * logp[0] + logp[2]) / 3)
+    with pytest.raises(MrtgnError, match="ambiguous_phase1_intents"):
+        ModelConfig(ambiguous_phase1_intents=("SSS",))
+    with pytest.raises(MrtgnError, match="ambiguous_phase1_intents"):
+        ModelConfig(ambiguous_phase1_intents=("SSS", "XYZ"))
 
 
 def test_team_loss_is_class_balanced():
