@@ -183,6 +183,8 @@ class ModelConfig:
         for name in ("intent_loss_weight", "team_loss_weight", "role_balance_weight"):
             if getattr(self, name) < 0.0:
                 raise MrtgnError(f"must be >= 0, got {getattr(self, name)!r}", field=name)
+        # a list (from JSON or Python) becomes the tuple a config file gives, so configs compare equal
+        object.__setattr__(self, "ambiguous_phase1_intents", tuple(self.ambiguous_phase1_intents))
         unknown = [k for k in self.ambiguous_phase1_intents if k not in INTENT_NAMES]
         if unknown or len(set(self.ambiguous_phase1_intents)) == 1:
             raise MrtgnError(f"must be () or two or more of {', '.join(INTENT_NAMES)}, got "

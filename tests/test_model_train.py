@@ -212,6 +212,18 @@ def test_load_run_refuses_a_checkpoint_of_another_model(graphs, tmp_path):
         load_run(tmp_path / "m")
 
 
+def test_a_run_with_a_tuple_config_field_loads_and_resumes(graphs, tmp_path):
+    """Tuple fields (here the ambiguous-intent set) come back from the checkpoint as lists; the
+    run must still load and resume (both compare the checkpoint's config with config.toml)."""
+    config = SMALL.replace(ambiguous_phase1_intents=["SSS", "EPS"])  # a list, as from a JSON spec
+    assert config.ambiguous_phase1_intents == ("SSS", "EPS")
+    train(graphs, tmp_path / "r", model_name="mr-tgn", model_config=config, train_config=FAST.replace(epochs=1))
+    assert load_run(tmp_path / "r").config.model == config
+    result = train(graphs, tmp_path / "r", model_name="mr-tgn", model_config=config,
+                   train_config=FAST.replace(epochs=2), resume=True)
+    assert len(result.metrics) == 2
+
+
 def test_state_resets_between_groups_and_carries_within(graphs):
     """carried_windows: scenario A then B (two groups) gives B's outputs exactly as B alone;
     within a group the state is carried (B in one long window == B in short windows)."""
