@@ -159,6 +159,16 @@ class ModelConfig:
     team_loss_weight: float = 1.0
     """Weight of the class-balanced pairwise same-team BCE."""
     role_balance_weight: float = 0.1
+    role_loss_weight: float = 0.0
+    """Weight of an auxiliary role classification (0 = off: no role head, the paper's losses).
+    A linear head on h predicts each agent's simulator role (striker, flanker, decoy,
+    penetrator, escort, ...; ``labels.ROLE_NAMES``) with cross-entropy over the labelled
+    samples outside phase 1. Why: the team intent is one label per team, while the role is a
+    label of each agent's *own* behaviour (weaving decoy, orbiting escort, flankers leaving the
+    striker): 4x the supervision for the per-agent cues that tell SSS from EPS, which 38 + 36
+    training teams do not teach through the intent alone. Phase 1 is left out because there
+    the SSS and EPS roles fly the same formation slots. Samples without a role label (-1, e.g.
+    the published dataset) are skipped."""
     """Weight of the prototype-usage regulariser log K - H(mean_i alpha_i) (0 disables it)."""
 
     def __post_init__(self) -> None:
@@ -180,7 +190,7 @@ class ModelConfig:
             raise MrtgnError(f"must be > 0, got {self.role_temperature!r}", field="role_temperature")
         if not 0.0 < self.team_threshold < 1.0:
             raise MrtgnError(f"must be in (0, 1), got {self.team_threshold!r}", field="team_threshold")
-        for name in ("intent_loss_weight", "team_loss_weight", "role_balance_weight"):
+        for name in ("intent_loss_weight", "team_loss_weight", "role_balance_weight", "role_loss_weight"):
             if getattr(self, name) < 0.0:
                 raise MrtgnError(f"must be >= 0, got {getattr(self, name)!r}", field=name)
         # a list (from JSON or Python) becomes the tuple a config file gives, so configs compare equal

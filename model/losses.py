@@ -5,6 +5,8 @@
 - Team: pairwise same-team BCE over the observed pairs i != j, class-balanced (mean over the
   same-team pairs and mean over the different-team pairs weigh 1/2 each), because most pairs of a
   20-agent scenario are different-team and an unbalanced loss learns "never same team".
+- Role classification (optional, ``role_loss_weight``): cross-entropy of the auxiliary role
+  head over the labelled samples outside phase 1.
 - Role: the prototype-usage regulariser log K - H(mean alpha) (>= 0, zero when the observed
   agents use the K prototypes equally on average), computed in the forward pass as ``aux_loss``.
 """
@@ -98,6 +100,10 @@ def total_loss(config: ModelConfig, out: Any, window: Any) -> tuple[Tensor, dict
     if out.team_logits is not None:
         parts["loss/team"] = team_loss(out.team_logits, window.team, mask)
         total = total + config.team_loss_weight * parts["loss/team"]
+    if out.role_logits is not None:
+        # outside phase 1, where SSS and EPS roles fly the same slots (ModelConfig.role_loss_weight)
+        parts["loss/role"] = intent_loss(out.role_logits, window.role, mask & (window.phase != 1))
+        total = total + config.role_loss_weight * parts["loss/role"]
     parts["loss/role_reg"] = out.aux_loss
     total = total + out.aux_loss
     if out.role_probs is not None:

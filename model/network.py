@@ -25,6 +25,7 @@ from typing import Any, Callable, NamedTuple
 import torch
 from torch import Tensor, nn
 
+from mrtgn.labels import ROLE_NAMES
 from mrtgn.model.config import ModelConfig
 from mrtgn.model.decode import DENSE_PARTITIONERS, PARTITIONERS, same_team_matrix
 from mrtgn.model.encoders import Encoder
@@ -48,6 +49,8 @@ class ModelOutput:
     observed: Tensor
     """(B, L, N) bool, the agent-samples the outputs are meaningful for."""
     role_balance_weight: float = 0.0
+    role_logits: Tensor | None = None
+    """(B, L, N, R) logits of the auxiliary role head (``role_loss_weight`` > 0), else None."""
 
     @property
     def aux_loss(self) -> Tensor:
@@ -86,6 +89,7 @@ class TeamIntentModel(nn.Module):
                                         config.behaviour_window, config.behaviour_descriptor,
                                         config.role_similarity, config.role_temperature, config.fuse)
         self.team_head = TeamHead(config.embed_dim, config.team_dim, config.team_score) if config.use_team_head else None
+        self.role_head = nn.Linear(config.embed_dim, len(ROLE_NAMES)) if config.role_loss_weight > 0 else None
         self.intent_head = IntentHead(pooled_dim(config.embed_dim, config.team_pool_stats) if self.team_head is not None
                                       else config.embed_dim, num_intents)
 
@@ -124,7 +128,9 @@ class TeamIntentModel(nn.Module):
         else:
             team_logits = self.team_head(z)                                   # (B, L, N, N)
             intent_logits = self.team_intent_logits(h, self._pool_weights(team_logits, window, observed), observed)
-        out = ModelOutput(team_logits, intent_logits, role_probs, h, observed, self.config.role_balance_weight)
+        role_logits = self.role_head(h) if self.role_head is not None else None      # (B, L, N, R)
+        out = ModelOutput(team_logits, intent_logits, role_probs, h, observed, self.config.role_balance_weight,
+                          role_logits)
         return out, state
 
     def team_intent_logits(self, h: Tensor, weights: Tensor, observed: Tensor) -> Tensor:

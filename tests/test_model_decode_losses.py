@@ -88,6 +88,23 @@ def test_ambiguous_phase1_intents_score_the_set_in_phase_1_only():
         ModelConfig(ambiguous_phase1_intents=("SSS", "XYZ"))
 
 
+def test_role_loss_is_cross_entropy_outside_phase_1_and_weighted():
+    """Two agents: the phase-1 one is left out of the role loss, the phase-2 one scores
+    -log softmax(role logits)[role]; the total adds role_loss_weight times that."""
+    cfg = ModelConfig(role_loss_weight=0.5)
+    role_logits = torch.zeros(1, 1, 2, 9)
+    role_logits[0, 0, 1, 3] = 2.0
+    out = SimpleNamespace(intent_logits=torch.zeros(1, 1, 2, 5), team_logits=None, role_probs=None,
+                          aux_loss=torch.tensor(0.0), role_logits=role_logits)
+    window = SimpleNamespace(observed=torch.ones(1, 1, 2, dtype=torch.bool), valid_time=torch.ones(1, 1, dtype=torch.bool),
+                             intent=torch.tensor([[[0, 0]]]), team=torch.tensor([[[0, 0]]]),
+                             role=torch.tensor([[[5, 3]]]), phase=torch.tensor([[[1, 2]]]))
+    total, parts = total_loss(cfg, out, window)
+    want = -float(F.log_softmax(role_logits[0, 0, 1], 0)[3])
+    assert math.isclose(float(parts["loss/role"]), want, rel_tol=1e-6)
+    assert math.isclose(float(total), math.log(5) + 0.5 * want, rel_tol=1e-6)
+
+
 def test_team_loss_is_class_balanced():
     # 3 agents, teams [0, 0, 1]: ordered pairs i != j: 2 same-team, 4 different-team
     logits = torch.tensor([[0.0, 2.0, -1.0], [2.0, 0.0, 0.5], [-1.0, 0.5, 0.0]])[None, None]
@@ -120,7 +137,7 @@ def test_prototype_usage_entropy_and_penalty():
 def test_total_loss_weights_parts():
     cfg = ModelConfig(intent_loss_weight=2.0, team_loss_weight=0.5)
     out = SimpleNamespace(intent_logits=torch.zeros(1, 1, 2, 5), team_logits=torch.zeros(1, 1, 2, 2),
-                          role_probs=None, aux_loss=torch.tensor(0.25))
+                          role_probs=None, aux_loss=torch.tensor(0.25), role_logits=None)
     window = SimpleNamespace(observed=torch.ones(1, 1, 2, dtype=torch.bool), valid_time=torch.ones(1, 1, dtype=torch.bool),
                              intent=torch.tensor([[[0, 3]]]), team=torch.tensor([[[0, 1]]]))
     total, parts = total_loss(cfg, out, window)

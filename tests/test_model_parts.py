@@ -349,4 +349,4 @@ def test_every_model_field_added_since_format_1_has_the_value_older_runs_had():
     added = {f.name for f in dataclasses.fields(ModelConfig)} - FORMAT1_MODEL_FIELDS
     assert added == set(LEGACY_MODEL_FIELDS)
     assert LEGACY_MODEL_FIELDS["activity_window"] == 0 and LEGACY_MODEL_FIELDS["team_pool_stats"] == "mean"
-    assert LEGACY_MODEL_FIELDS["ambiguous_phase1_intents"] == ()
+    assert LEGACY_MODEL_FIELDS["ambiguous_phase1_intents"] == () and LEGACY_MODEL_FIELDS["role_loss_weight"] == 0.0
