@@ -95,7 +95,7 @@ def check_type(value: Any, annotation: Any, *, path: str | Path | None, field: s
         names = " or ".join(_type_name(a) for a in args if a is not type(None))
         raise MrtgnError(f"expected {names}, got {_type_name(type(value))}", path=path, field=field)
     if origin in (tuple, list):
-        if not isinstance(value, list):
+        if not isinstance(value, (list, tuple)):  # a tuple: a legacy value merged into a stored table
             raise MrtgnError(f"expected a list, got {_type_name(type(value))}", path=path, field=field)
         item_type = args[0] if args else Any
         items = [check_type(v, item_type, path=path, field=f"{field}[{i}]") for i, v in enumerate(value)]

@@ -350,3 +350,15 @@ def test_every_model_field_added_since_format_1_has_the_value_older_runs_had():
     assert added == set(LEGACY_MODEL_FIELDS)
     assert LEGACY_MODEL_FIELDS["activity_window"] == 0 and LEGACY_MODEL_FIELDS["team_pool_stats"] == "mean"
     assert LEGACY_MODEL_FIELDS["ambiguous_phase1_intents"] == () and LEGACY_MODEL_FIELDS["role_loss_weight"] == 0.0
+
+
+def test_a_stored_config_without_the_added_fields_loads_with_their_legacy_values(tmp_path):
+    from mrtgn.model.checkpoint import LEGACY_MODEL_FIELDS
+    from mrtgn.model.runfolder import config_toml, load_run_config
+    from mrtgn.model.trainconfig import TrainConfig
+
+    text = config_toml(ModelConfig(), TrainConfig())
+    kept = [line for line in text.splitlines() if line.split(" = ")[0].strip() not in LEGACY_MODEL_FIELDS]
+    (tmp_path / "config.toml").write_text("\n".join(kept) + "\n")
+    loaded = load_run_config(tmp_path / "config.toml", stored=True).model
+    assert loaded == ModelConfig().replace(**LEGACY_MODEL_FIELDS)
