@@ -159,7 +159,7 @@ class ModelConfig:
     team_loss_weight: float = 1.0
     """Weight of the class-balanced pairwise same-team BCE."""
     role_balance_weight: float = 0.1
-    role_loss_weight: float = 0.0
+    role_loss_weight: float = 1.0
     """Weight of an auxiliary role classification (0 = off: no role head, the paper's losses).
     A linear head on h predicts each agent's simulator role (striker, flanker, decoy,
     penetrator, escort, ...; ``labels.ROLE_NAMES``) with cross-entropy over the labelled
@@ -168,7 +168,12 @@ class ModelConfig:
     striker): 4x the supervision for the per-agent cues that tell SSS from EPS, which 38 + 36
     training teams do not teach through the intent alone. Phase 1 is left out because there
     the SSS and EPS roles fly the same formation slots. Samples without a role label (-1, e.g.
-    the published dataset) are skipped."""
+    the published dataset) are skipped.
+
+    Measured (docs/results/levers, rounds 11-12; MR-TGN, 3 seeds, 6 epochs): on a second
+    validation set of 40 unseen scenarios (16 SSS, 18 EPS teams) IP 90.9 +- 1.2 % against
+    86.6 +- 1.6 % without, higher on every seed, SSS recall 45 % against 14 %; weight 2 gave
+    91.5 +- 4.9 % with worse teams (pair F1 0.80 against 0.85), 0.5 gave 83.7 %. Default 1."""
     """Weight of the prototype-usage regulariser log K - H(mean_i alpha_i) (0 disables it)."""
 
     def __post_init__(self) -> None:

@@ -9,6 +9,12 @@ OUT_DIR/<variant>/seed-<s>/ (a normal run folder; a rerun resumes or skips finis
 Printed per variant, mean +- std over seeds: validation IP at the best epoch (the checkpoint a
 run keeps), the mean of the last two epochs (less dependent on one lucky epoch), validation TA
 at 0.5, and, from calibration.json, the TA / same-team pair F1 at the calibrated threshold.
+
+``--second-val FOLDER``: also score each run's kept checkpoint on the validation split of another
+graph folder from the same distributions (``subset.py`` makes one from ``scenarios/large.toml``:
+40 validation scenarios, 16 SSS and 18 EPS teams, against the default split's 3 and 8), and print
+IP, mission IP, SSS / EPS recall, phase-2 / phase-3 IP and pair F1 there. The default validation
+split is too small to rank levers on SSS against EPS (README, "A second validation set").
 """
 
 from __future__ import annotations
@@ -48,6 +54,7 @@ def main() -> None:
     parser.add_argument("--graphs", required=True)
     parser.add_argument("--out", required=True)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--second-val", help="another graph folder whose validation split scores every run too")
     args = parser.parse_args()
     spec = json.loads(Path(args.spec).read_text())
     jobs = [(args.graphs, args.out, v["name"], v.get("model", "mr-tgn"), s, spec["epochs"],
@@ -74,6 +81,40 @@ def main() -> None:
                          f"{np.mean([p['pair_f1'] for p in picked]):.3f}")
         print(f"| {v['name']} | {_fmt(best)} | {_fmt(last2)} | {_fmt(ta)} | {cal_cells} | "
               f"{[round(100 * b, 1) for b in best]} |")
+    if args.second_val:
+        jobs = [(str(Path(args.out) / v["name"] / f"seed-{s}"), args.second_val) for v in spec["variants"]
+                for s in spec["seeds"]]
+        with ProcessPoolExecutor(args.workers) as pool:
+            scores = dict(zip(jobs, pool.map(_second_val, jobs)))
+        print(f"\nSecond validation set {args.second_val} (kept checkpoint, mean +- std over seeds):\n")
+        print("| variant | IP | mission IP | SSS recall | EPS recall | phase-2 IP | phase-3 IP | pair F1 | IP per seed |")
+        print("|---|---|---|---|---|---|---|---|---|")
+        for v in spec["variants"]:
+            rows = [scores[(str(Path(args.out) / v["name"] / f"seed-{s}"), args.second_val)] for s in spec["seeds"]]
+            cells = " | ".join(_fmt([r[k] for r in rows]) for k in ("ip", "ip_mission", "sss", "eps", "ph2", "ph3"))
+            print(f"| {v['name']} | {cells} | {np.mean([r['f1'] for r in rows]):.3f} | "
+                  f"{[round(100 * r['ip'], 1) for r in rows]} |")
+
+
+def _second_val(job: tuple[str, str]) -> dict[str, float]:
+    """The kept checkpoint of one run scored on another folder's validation split (cached in
+    RUN/eval/second-val/)."""
+    from mrtgn.eval.evaluate import evaluate_run
+    from mrtgn.model.device import torch_threads
+
+    run, graphs = job
+    out = Path(run) / "eval" / "second-val"
+    metrics_path = out / "metrics.json"
+    if metrics_path.is_file() and json.loads(metrics_path.read_text())["data"]["dir"] == str(Path(graphs)):
+        m = json.loads(metrics_path.read_text())
+    else:
+        with torch_threads(1):
+            m = evaluate_run(run, graphs, split="val", out_dir=out)
+    labels, confusion = m["confusion_labels"], np.asarray(m["confusion"], dtype=float)
+    recall = {name: confusion[i, i] / max(confusion[i].sum(), 1.0) for i, name in enumerate(labels)}
+    return {"ip": m["ip_accuracy"], "ip_mission": m["ip_mission_accuracy"], "sss": recall["SSS"],
+            "eps": recall["EPS"], "ph2": m["by_phase"]["2"]["ip_accuracy"], "ph3": m["by_phase"]["3"]["ip_accuracy"],
+            "f1": m["ta_pair_f1"]}
 
 
 if __name__ == "__main__":
