@@ -86,8 +86,9 @@ def role_balance_penalty(role_probs: Tensor, mask: Tensor) -> Tensor:
 
 
 def total_loss(config: ModelConfig, out: Any, window: Any) -> tuple[Tensor, dict[str, Tensor]]:
-    """Weighted sum of the parts; returns (total, {"loss/intent", "loss/team", "loss/role_reg",
-    "role/usage_entropy" (diagnostic, present with a role module)})."""
+    """Weighted sum of the parts; returns (total, {"loss/intent", "loss/team" (with a team head),
+    "loss/role" (with a role head), "loss/role_reg", "role/usage_entropy" (diagnostic, present
+    with a role module)})."""
     mask = label_mask(window)
     if config.ambiguous_phase1_intents:
         ambiguous = torch.tensor([name in config.ambiguous_phase1_intents for name in INTENT_NAMES],
@@ -102,6 +103,7 @@ def total_loss(config: ModelConfig, out: Any, window: Any) -> tuple[Tensor, dict
         total = total + config.team_loss_weight * parts["loss/team"]
     if out.role_logits is not None:
         # outside phase 1, where SSS and EPS roles fly the same slots (ModelConfig.role_loss_weight)
+        # (the same masked cross-entropy as the intent's, over the role labels)
         parts["loss/role"] = intent_loss(out.role_logits, window.role, mask & (window.phase != 1))
         total = total + config.role_loss_weight * parts["loss/role"]
     parts["loss/role_reg"] = out.aux_loss

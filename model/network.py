@@ -13,6 +13,11 @@ Decoder design (the partition is not differentiable):
   the intent loss shape the team head end to end. ``teacher`` pools over the true teams (exact
   team context, but a train/test mismatch), ``mix`` uses the mean of both. ``decode`` pools h over
   the predicted hard teams, so every member of a team gets the same intent distribution.
+- Auxiliary role head (``role_loss_weight`` > 0, the default): a linear map of h to the
+  simulator's roles, trained with cross-entropy outside phase 1 (``ModelConfig.role_loss_weight``
+  says why); training only, ``decode`` and the streaming plan do not use it.
+- Optional activity statistics (``activity_window``): the encoder reads [x || mean_W x ||
+  std_W x] per agent (``parts.ActivityWindow``).
 - Without a team head (the ablation, Attention-LSTM) each agent's intent is f_intent(h_i) and
   ``decode`` returns team_pred = -1 everywhere (the evaluator reports TA as null).
 """
@@ -71,7 +76,8 @@ class StreamOutput(NamedTuple):
 
 
 class TeamIntentModel(nn.Module):
-    """Encoder -> dropout -> [meta-role module] -> team head, team pooling, intent head.
+    """[Activity window] -> encoder -> dropout -> [meta-role module] -> team head, team pooling,
+    intent head [, role head].
 
     Dropout is applied once, to z: the team head and the role module (hence h and the intent
     head) see the same dropped embedding, and the recurrence itself stays dropout-free.
