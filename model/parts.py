@@ -383,31 +383,34 @@ def behaviour_descriptor(diffs: Tensor, valid: Tensor, kind: str) -> Tensor:
     return parts[0] if len(parts) == 1 else torch.cat(parts, dim=-1)
 
 
+def sliding_sums(vals: Tensor, window: int) -> Tensor:
+    """Sums of vals (..., S, C) over every length-``window`` window that fits, in float64: the
+    window ending at position l (l = window - 1 .. S - 1) at output l - window + 1. Differences
+    of one cumulative sum: O(S) instead of O(S * window)."""
+    cs = torch.cumsum(F.pad(vals.to(torch.float64), (0, 0, 1, 0)), dim=-2)  # (..., S + 1, C)
+    return cs[..., window:, :] - cs[..., :-window, :]
+
+
 def sliding_behaviour_descriptor(seq: Tensor, valid: Tensor, window: int, kind: str) -> Tensor:
     """``behaviour_descriptor`` of every length-``window`` window ending at the last
-    S - window positions of seq (..., S, F) (invalid entries already zero), by differences of
-    a float64 cumulative sum: O(S) instead of O(S * window), and exact to float32 rounding.
-    Returns (..., S - window, Fd)."""
+    S - window positions of seq (..., S, F) (invalid entries already zero), exact to float32
+    rounding. Returns (..., S - window, Fd)."""
     parts = []
     if kind in ("mean-diff", "both"):
         parts.append(seq)
     if kind in ("mean-abs-diff", "both"):
         parts.append(seq.abs())
-    vals = torch.cat(parts + [valid[..., None].to(seq.dtype)], dim=-1).to(torch.float64)
-    cs = torch.cumsum(vals, dim=-2)
-    sums = (cs[..., window:, :] - cs[..., :-window, :]).to(seq.dtype)     # windows (l, l + window]
+    sums = sliding_sums(torch.cat(parts + [valid[..., None].to(seq.dtype)], dim=-1), window)[..., 1:, :]
+    sums = sums.to(seq.dtype)  # divided in the input precision, as trained runs were
     return sums[..., :-1] / sums[..., -1:].clamp(min=1.0)
 
 
 def sliding_moments(seq: Tensor, valid: Tensor, window: int) -> tuple[Tensor, Tensor]:
     """Mean and standard deviation over the valid entries of every length-``window`` window
     ending at the last S - window + 1 positions of seq (..., S, F) (invalid entries already
-    zero), by differences of a float64 cumulative sum. Returns two (..., S - window + 1, F);
-    both are zero for a window without a valid entry."""
+    zero). Returns two (..., S - window + 1, F); both are zero for a window without a valid entry."""
     x = seq.to(torch.float64)  # squared in float64: float32 rounding of x^2 would survive the sqrt of ~0
-    vals = torch.cat([x, x * x, valid[..., None].to(torch.float64)], dim=-1)
-    cs = torch.cumsum(torch.nn.functional.pad(vals, (0, 0, 1, 0)), dim=-2)  # (..., S + 1, 2F + 1)
-    sums = cs[..., window:, :] - cs[..., :-window, :]                       # windows (l - window, l]
+    sums = sliding_sums(torch.cat([x, x * x, valid[..., None].to(torch.float64)], dim=-1), window)
     count = sums[..., -1:].clamp(min=1.0)
     f = seq.shape[-1]
     mean = sums[..., :f] / count
