@@ -43,6 +43,9 @@ class Checkpoint:
     best_value: float = float("-inf")
     best_epoch: int = -1
     metrics: list[dict[str, float]] = field(default_factory=list)
+    raw_model_state: dict[str, torch.Tensor] | None = None
+    """The weights training continues from when ``model_state`` holds their moving average
+    (``TrainConfig.ema_decay`` > 0); None otherwise (``model_state`` is then both)."""
 
 
 def save_checkpoint(path: str | Path, ckpt: Checkpoint) -> None:
@@ -81,8 +84,8 @@ LEGACY_MODEL_FIELDS: dict[str, Any] = {"input_features": "paper", "team_pool_sta
 """ModelConfig fields added after checkpoint format 1, with the value every older run had."""
 LEGACY_TRAIN_FIELDS: dict[str, Any] = {
     "lr_schedule": "constant", "weight_decay": 0.0, "tbptt_window": 0, "augment_rotate": False,
-    "augment_translate_m": 0.0, "input_noise": 0.0, "calibrate_team_decoder": False,
+    "augment_translate_m": 0.0, "input_noise": 0.0, "calibrate_team_decoder": False, "ema_decay": 0.0,
 }
 """TrainConfig fields added after checkpoint format 1, with the value every older run had."""
 
-_OPTIONAL = {"optimizer_state", "rng_state", "best_value", "best_epoch", "metrics"}
+_OPTIONAL = {"optimizer_state", "rng_state", "best_value", "best_epoch", "metrics", "raw_model_state"}

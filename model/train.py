@@ -6,7 +6,8 @@ samples, paper 20); model state is reset at each group's first window and carrie
 across the others (TBPTT, :mod:`mrtgn.model.windows`). Adam (lr 0.003 by default, paper 0.001), gradient-norm
 clipping. After each epoch the validation split is scored (:mod:`mrtgn.model.validation`), the
 ``last`` checkpoint is written (and ``best`` when ``best_metric`` improved), then metrics.csv and
-train.log.
+train.log. With ``ema_decay`` > 0 the validation and the checkpoints' weights are the moving
+average of the trained ones (:func:`make_weight_average`).
 
 Reproducibility: one :func:`~mrtgn.model.seeding.seed_everything` call; epoch ``e`` shuffles with
 ``default_rng([seed, e])`` (the loader's rule); the checkpoint holds every RNG state, so ``resume=True``
@@ -24,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 
 from mrtgn.dataset.inputs import SceneAugmentation
 from mrtgn.dataset.loader import WindowLoader
@@ -102,7 +104,7 @@ def _train(graph_dir: str | Path, out_dir: str | Path, model_name: str, model_co
         if ckpt.epoch > train_config.epochs:
             raise MrtgnError(f"run already trained {ckpt.epoch} epochs, more than the {train_config.epochs} asked for",
                              path=paths.last, field="epoch")
-        model.load_state_dict(ckpt.model_state)
+        model.load_state_dict(ckpt.raw_model_state if ckpt.raw_model_state is not None else ckpt.model_state)
         optimizer.load_state_dict(ckpt.optimizer_state)
         restore_rng_state(ckpt.rng_state)
         ckpt.train_config = train_config.to_dict()
@@ -111,6 +113,8 @@ def _train(graph_dir: str | Path, out_dir: str | Path, model_name: str, model_co
     if resume:
         record_config(paths, model_config, train_config)
 
+    average = make_weight_average(model, train_config, ckpt)
+    scored = average.module if average is not None else model  # the weights validation and checkpoints see
     augment = SceneAugmentation(rotate=train_config.augment_rotate, translate_m=train_config.augment_translate_m)
     loader = WindowLoader(data.train, data.normalization, window=train_config.tbptt_window or model_config.window,
                           batch_size=train_config.batch_size, observe=train_config.observe,
@@ -124,14 +128,16 @@ def _train(graph_dir: str | Path, out_dir: str | Path, model_name: str, model_co
         t0 = time.perf_counter()
         set_learning_rate(optimizer, train_config, epoch)
         row: dict[str, float] = {"epoch": epoch + 1}  # written as an integer in metrics.csv
-        row.update(_train_epoch(model, optimizer, loader, train_config, epoch, progress, last_val))
-        row.update(validate(model, data.val, data.normalization, model_config=model_config,
+        row.update(_train_epoch(model, optimizer, loader, train_config, epoch, progress, last_val, average))
+        row.update(validate(scored, data.val, data.normalization, model_config=model_config,
                             batch_size=train_config.batch_size, observe=train_config.observe,
                             device=device))
         row["time/epoch_s"] = time.perf_counter() - t0
         ckpt.metrics.append(row)
         ckpt.epoch = epoch + 1
-        ckpt.model_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+        ckpt.model_state = {k: v.detach().clone() for k, v in scored.state_dict().items()}
+        if average is not None:
+            ckpt.raw_model_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
         ckpt.optimizer_state = optimizer.state_dict()
         ckpt.rng_state = rng_state()
         value = row[train_config.best_metric]
@@ -178,6 +184,22 @@ def _calibrate(model, paths: RunPaths, data, model_name: str, model_config: Mode
     progress.log(f"team thresholds from validation: {chosen}")
 
 
+def make_weight_average(model: torch.nn.Module, train_config: TrainConfig,
+                        ckpt: Checkpoint) -> AveragedModel | None:
+    """The moving average of the weights (``TrainConfig.ema_decay``), or None when it is off.
+
+    theta_avg <- decay theta_avg + (1 - decay) theta after every optimiser step; the first
+    update copies theta. A resumed run restores the average from ``ckpt.model_state``.
+    """
+    if train_config.ema_decay == 0.0:
+        return None
+    average = AveragedModel(model, multi_avg_fn=get_ema_multi_avg_fn(train_config.ema_decay))
+    if ckpt.raw_model_state is not None:  # resuming after at least one epoch
+        average.module.load_state_dict(ckpt.model_state)
+        average.n_averaged.fill_(ckpt.epoch)  # > 0: the next update averages instead of copying
+    return average
+
+
 def make_optimizer(model: torch.nn.Module, train_config: TrainConfig) -> torch.optim.Optimizer:
     """Adam (the paper's), or AdamW when ``weight_decay`` > 0 (decoupled decay)."""
     if train_config.weight_decay > 0.0:
@@ -220,7 +242,8 @@ def _bar_values(row: dict[str, float]) -> dict[str, float]:
 
 
 def _train_epoch(model, optimizer, loader: WindowLoader, train_config: TrainConfig, epoch: int,
-                 progress: Progress, shown: dict[str, float]) -> dict[str, float]:
+                 progress: Progress, shown: dict[str, float],
+                 average: AveragedModel | None = None) -> dict[str, float]:
     """One pass over the training split; returns the epoch means ``train/<loss name>``.
 
     The bar shows the running mean loss and ``shown`` (the previous epoch's validation figures).
@@ -239,6 +262,8 @@ def _train_epoch(model, optimizer, loader: WindowLoader, train_config: TrainConf
         if train_config.grad_clip_norm > 0.0:
             torch.nn.utils.clip_grad_norm_(model.parameters(), train_config.grad_clip_norm)
         optimizer.step()
+        if average is not None:
+            average.update_parameters(model)
         steps += 1
         for name, value in {"loss": loss, **parts}.items():
             sums[name] = sums.get(name, 0.0) + float(value.detach())

@@ -55,6 +55,13 @@ class TrainConfig:
     """Standard deviation of Gaussian noise added to the normalised node and edge features of
     the observed agents while training (0 = none): the exact feature values of a training
     scenario stop being a way to recognise it."""
+    ema_decay: float = 0.0
+    """Exponential moving average of the weights, updated after every optimiser step with this
+    decay (0 = off; ``torch.optim.swa_utils.AveragedModel``, whose first update copies the
+    weights). When on, validation, the best-epoch choice, the calibration and the ``model_state``
+    of both checkpoints (so every evaluation) use the averaged weights; the raw weights that
+    training continues from are kept beside them (``Checkpoint.raw_model_state``) for resuming.
+    0.99 averages over ~100 of the 175 steps of an epoch on the default dataset."""
     calibrate_team_decoder: bool = True
     """After training, choose each team decoder's same-team threshold on the validation split
     (best pair F1; :mod:`mrtgn.model.calibration`) and keep it in ``calibration.json``, which
@@ -93,6 +100,8 @@ class TrainConfig:
                              field="lr_schedule")
         if not self.weight_decay >= 0.0:
             raise MrtgnError(f"must be >= 0, got {self.weight_decay!r}", field="weight_decay")
+        if not 0.0 <= self.ema_decay < 1.0:
+            raise MrtgnError(f"must be in [0, 1), got {self.ema_decay!r}", field="ema_decay")
         if not self.input_noise >= 0.0:
             raise MrtgnError(f"must be >= 0, got {self.input_noise!r}", field="input_noise")
         if not self.augment_translate_m >= 0.0:

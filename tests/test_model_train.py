@@ -308,7 +308,53 @@ def test_dump_toml_round_trips_every_config_field(tmp_path):
 def test_train_config_validation():
     for bad in ({"epochs": 0}, {"lr": 0.0}, {"batch_size": -1}, {"observe": "half"},
                 {"best_metric": "val/loss"}, {"grad_clip_norm": -1.0}, {"device": "gpu0"},
-                {"num_threads": -1}):
+                {"num_threads": -1}, {"ema_decay": 1.0}, {"ema_decay": -0.1}):
         with pytest.raises(MrtgnError) as err:
             TrainConfig(**bad)
         assert err.value.field == next(iter(bad))
+
+
+def test_weight_average_update_by_hand():
+    """ema_decay d: the first update copies theta, then avg <- d avg + (1 - d) theta."""
+    from mrtgn.model.train import make_weight_average
+
+    layer = torch.nn.Linear(1, 1, bias=False)
+    fresh = Checkpoint(model_name="x", model_config={}, train_config={}, fingerprint={}, epoch=0, model_state={})
+    average = make_weight_average(layer, FAST.replace(ema_decay=0.75), fresh)
+    with torch.no_grad():
+        for value in (4.0, 8.0, 0.0):
+            layer.weight.fill_(value)
+            average.update_parameters(layer)
+    # 4 -> 0.75 * 4 + 0.25 * 8 = 5 -> 0.75 * 5 + 0.25 * 0 = 3.75
+    assert average.module.weight.item() == 3.75
+    assert make_weight_average(layer, FAST, fresh) is None
+
+
+def test_weight_average_is_what_validation_and_checkpoints_see_and_resumes_exactly(graphs, tmp_path):
+    from mrtgn.model.trainingdata import load_training_data
+    from mrtgn.model.registry import build_model
+    from mrtgn.model.validation import validate
+
+    ema = FAST.replace(ema_decay=0.5)
+    out_a, out_b = tmp_path / "a", tmp_path / "b"
+    train(graphs, out_a, model_name="mr-tgn", model_config=SMALL, train_config=ema)
+    last = load_checkpoint(RunPaths(out_a).last)
+    assert last.raw_model_state is not None and not _same_weights(last.model_state, last.raw_model_state)
+    assert load_checkpoint(RunPaths(out_a).best).raw_model_state is not None
+    # the epoch's validation figures are those of the averaged weights
+    data = load_training_data(graphs, "full", SMALL.input_features)
+    model = build_model("mr-tgn", SMALL)
+    model.load_state_dict(last.model_state)
+    scores = validate(model, data.val, data.normalization, model_config=model.config, batch_size=2, observe="full")
+    assert scores["val/loss"] == pytest.approx(last.metrics[-1]["val/loss"], rel=1e-6)
+    model.load_state_dict(last.raw_model_state)
+    raw = validate(model, data.val, data.normalization, model_config=model.config, batch_size=2, observe="full")
+    assert raw["val/loss"] != pytest.approx(last.metrics[-1]["val/loss"], rel=1e-6)
+    # killed inside epoch 3, resumed: the same averaged and raw weights as the uninterrupted run
+    with pytest.raises(KeyboardInterrupt):
+        train(graphs, out_b, model_name="mr-tgn", model_config=SMALL, train_config=ema, progress=_KillAt(2 * 4 + 2))
+    train(graphs, out_b, model_name="mr-tgn", model_config=SMALL, train_config=ema, resume=True)
+    resumed = load_checkpoint(RunPaths(out_b).last)
+    assert _same_weights(resumed.model_state, last.model_state)
+    assert _same_weights(resumed.raw_model_state, last.raw_model_state)
+    assert load_run(out_b).model.state_dict().keys() == last.model_state.keys()
