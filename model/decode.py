@@ -3,8 +3,8 @@
 The number of teams is inferred, never fixed. ``components``: connected components of the graph
 {P_ij > threshold} over the observed agents, computed for every (batch, sample) at once by
 boolean transitive closure (repeated squaring; log2 N matrix products). ``average-linkage``:
-agglomerative clustering on the distance 1 - P (scipy), cut at 1 - threshold; it does not chain
-two teams through one ambiguous pair, at the price of a Python loop over samples.
+agglomerative clustering on the distance 1 - P, cut at 1 - threshold, batched over samples in
+torch (at most N - 1 merge steps); it does not chain two teams through one ambiguous pair.
 
 Labels are 0..M-1 numbered by the lowest agent slot of each team; -1 for unobserved agents.
 """
@@ -14,10 +14,7 @@ from __future__ import annotations
 import math
 from typing import Callable
 
-import numpy as np
 import torch
-from scipy.cluster.hierarchy import fcluster, linkage
-from scipy.spatial.distance import squareform
 from torch import Tensor
 
 
@@ -72,30 +69,52 @@ def partition_average_linkage(prob: Tensor, observed: Tensor, threshold: float) 
 
 
 def average_linkage_cuts(prob: Tensor, observed: Tensor, thresholds: tuple[float, ...]) -> list[Tensor]:
-    """:func:`partition_average_linkage` at several thresholds, the tree built once per sample
-    (the calibration sweep: building the tree is the cost, cutting it is cheap)."""
+    """:func:`partition_average_linkage` at several thresholds from one merge sequence per sample
+    (the calibration sweep), every sample of the batch at once.
+
+    Agglomerative UPGMA on D = 1 - (P + P^T) / 2 (float64): repeatedly merge the closest pair of
+    clusters (a, b), a < b, into slot a, with the Lance-Williams update of average linkage
+
+        D(k, a + b) = (n_a D(k, a) + n_b D(k, b)) / (n_a + n_b),
+
+    which keeps D(k, c) the mean distance between the members of k and c. Average linkage has
+    no inversions (merge heights never decrease), so stopping a sample at its first merge above
+    1 - t gives exactly the flat clusters of ``scipy.cluster.hierarchy.fcluster(linkage(...,
+    "average"), 1 - t, "distance")`` (tested against it). At most N - 1 merge steps of batched
+    (S, N, N) tensor work; the loop ends as soon as no sample has a merge left below the
+    largest cut. Slot a stays the lowest slot of its cluster, the representative the labels use.
+    """
     shape = observed.shape
-    p = _symmetric(prob).detach().cpu().numpy().reshape(-1, shape[-1], shape[-1])
-    obs = observed.detach().cpu().numpy().reshape(-1, shape[-1]).astype(bool)
-    reps = [np.zeros(obs.shape, dtype=np.int64) for _ in thresholds]
-    for row in range(obs.shape[0]):
-        idx = np.flatnonzero(obs[row])
-        if idx.size == 0:
-            continue
-        if idx.size == 1:
-            for rep in reps:
-                rep[row, idx] = idx
-            continue
-        dist = 1.0 - p[row][np.ix_(idx, idx)]
-        np.fill_diagonal(dist, 0.0)
-        z = linkage(squareform(np.clip(dist, 0.0, None), checks=False), method="average")
-        for rep, threshold in zip(reps, thresholds):
-            cluster = fcluster(z, t=1.0 - threshold, criterion="distance")
-            for c in np.unique(cluster):
-                members = idx[cluster == c]
-                rep[row, members] = members.min()
-    return [_relabel_by_representative(torch.from_numpy(rep).to(observed.device).view(shape), observed.bool())
-            for rep in reps]
+    n = shape[-1]
+    obs = observed.reshape(-1, n).bool()
+    s = obs.shape[0]
+    eye = torch.eye(n, dtype=torch.bool, device=obs.device)
+    live = obs[:, :, None] & obs[:, None, :] & ~eye
+    dist = 1.0 - _symmetric(prob.detach()).reshape(s, n, n).to(torch.float64)
+    dist = torch.where(live, dist, torch.full_like(dist, math.inf))               # (S, N, N)
+    size = obs.to(torch.float64)                                                  # (S, N) members per slot
+    rep = torch.arange(n, device=obs.device).expand(s, n).clone()                 # (S, N) each agent's slot
+    cuts = [1.0 - t for t in thresholds]
+    reps = [rep.clone() for _ in cuts]
+    rows = torch.arange(s, device=obs.device)
+    for _ in range(n - 1):
+        height, flat = dist.view(s, n * n).min(dim=-1)                            # (S,)
+        merge = height <= max(cuts)                                               # inf never merges
+        if not bool(merge.any()):
+            break
+        lo, hi = torch.minimum(flat // n, flat % n), torch.maximum(flat // n, flat % n)
+        n_lo, n_hi = size[rows, lo], size[rows, hi]
+        merged = (n_lo[:, None] * dist[rows, lo] + n_hi[:, None] * dist[rows, hi]) / (n_lo + n_hi)[:, None]
+        merged[rows, lo] = math.inf                                               # the diagonal
+        new_lo = torch.where(merge[:, None], merged, dist[rows, lo])              # (S, N)
+        gone = torch.where(merge[:, None], torch.full_like(new_lo, math.inf), dist[rows, hi])
+        dist[rows, lo], dist[rows, :, lo] = new_lo, new_lo
+        dist[rows, hi], dist[rows, :, hi] = gone, gone
+        size[rows, lo] = torch.where(merge, n_lo + n_hi, n_lo)
+        rep = torch.where(merge[:, None] & (rep == hi[:, None]), lo[:, None], rep)
+        for k, cut in enumerate(cuts):
+            reps[k] = torch.where((merge & (height <= cut))[:, None], rep, reps[k])
+    return [_relabel_by_representative(r.view(shape), observed.bool()) for r in reps]
 
 
 PARTITIONERS: dict[str, Callable[[Tensor, Tensor, float], Tensor]] = {

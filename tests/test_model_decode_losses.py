@@ -4,6 +4,7 @@ import math
 from types import SimpleNamespace
 
 import pytest
+import numpy as np
 import torch
 import torch.nn.functional as F
 
@@ -44,6 +45,64 @@ def test_components_chain_but_average_linkage_does_not():
     observed = torch.ones(3, dtype=torch.bool)
     assert partition_components(prob, observed, 0.5).tolist() == [0, 0, 0]
     assert partition_average_linkage(prob, observed, 0.5).tolist() == [0, 0, 1]
+
+
+def _scipy_average_linkage(prob, observed, threshold):
+    """Reference: scipy's average linkage + fcluster at distance 1 - threshold, labels 0..M-1
+    numbered by each team's lowest slot, -1 unobserved."""
+    from scipy.cluster.hierarchy import fcluster, linkage
+    from scipy.spatial.distance import squareform
+
+    p = (0.5 * (prob + prob.T)).double().numpy()
+    idx = np.flatnonzero(observed.numpy())
+    labels = np.full(observed.shape[0], -1)
+    if idx.size == 1:
+        labels[idx] = 0
+    if idx.size < 2:
+        return labels.tolist()
+    dist = 1.0 - p[np.ix_(idx, idx)]
+    np.fill_diagonal(dist, 0.0)
+    cluster = fcluster(linkage(squareform(dist, checks=False), method="average"), t=1.0 - threshold,
+                       criterion="distance")
+    order = {c: k for k, c in enumerate(dict.fromkeys(cluster))}   # first appearance = lowest slot
+    labels[idx] = [order[c] for c in cluster]
+    return labels.tolist()
+
+
+def test_average_linkage_equals_scipy_on_random_batches():
+    """The batched torch UPGMA gives scipy's flat clusters at every threshold, with masks."""
+    from mrtgn.model.decode import average_linkage_cuts
+
+    gen = torch.Generator().manual_seed(0)
+    n = 9
+    # block structure plus noise, so there are teams to find and near-ties to break
+    team = torch.randint(0, 4, (3, 4, n), generator=gen)
+    prob = 0.6 * (team[..., :, None] == team[..., None, :]) + 0.4 * torch.rand(3, 4, n, n, generator=gen)
+    observed = torch.rand(3, 4, n, generator=gen) > 0.2
+    observed[0, 0] = False                                    # an empty sample
+    observed[0, 1] = torch.arange(n) == 3                     # a lone agent
+    thresholds = (0.3, 0.5, 0.65, 0.8, 0.95)
+    cuts = average_linkage_cuts(prob, observed, thresholds)
+    checked = 0
+    for t, labels in zip(thresholds, cuts):
+        assert labels.shape == (3, 4, n)
+        for b in range(3):
+            for l in range(4):
+                assert labels[b, l].tolist() == _scipy_average_linkage(prob[b, l], observed[b, l], t)
+                checked += len(set(labels[b, l].tolist()) - {-1}) > 1
+    assert checked > 20                                       # most samples have several teams
+
+
+def test_average_linkage_never_merges_two_separated_cliques():
+    """Two cliques at P = 0.9 inside, 0.2 across but one cross pair at 0.7: components joins them
+    at 0.5; average linkage closes each clique first (height 0.1) and then sees the mean cross
+    distance (0.3 + 15 x 0.8) / 16 = 0.77 > 0.5, so it keeps them apart."""
+    prob = torch.full((8, 8), 0.2)
+    prob[:4, :4] = prob[4:, 4:] = 0.9
+    prob[0, 4] = prob[4, 0] = 0.7
+    observed = torch.ones(8, dtype=torch.bool)
+    assert partition_average_linkage(prob, observed, 0.5).tolist() == [0, 0, 0, 0, 1, 1, 1, 1]
+    assert partition_components(prob, observed, 0.5).tolist() == [0] * 8
 
 
 def test_components_uses_the_symmetrised_probability_and_long_chains():

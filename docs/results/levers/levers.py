@@ -13,7 +13,8 @@ at 0.5, and, from calibration.json, the TA / same-team pair F1 at the calibrated
 ``--second-val FOLDER``: also score each run's kept checkpoint on the validation split of another
 graph folder from the same distributions (``subset.py`` makes one from ``scenarios/large.toml``:
 40 validation scenarios, 16 SSS and 18 EPS teams, against the default split's 3 and 8), and print
-IP, mission IP, SSS / EPS recall, phase-2 / phase-3 IP and pair F1 there. The default validation
+IP, mission IP, SSS / EPS recall, phase-2 / phase-3 IP and pair F1 there; ``--team-decoder D``
+decodes the teams there with decoder D at its calibrated threshold instead of the run's own. The default validation
 split is too small to rank levers on SSS against EPS (README, "A second validation set").
 """
 
@@ -55,6 +56,8 @@ def main() -> None:
     parser.add_argument("--out", required=True)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--second-val", help="another graph folder whose validation split scores every run too")
+    parser.add_argument("--team-decoder", default=None,
+                        help="decode the second-val teams with this decoder (its calibrated threshold) instead of the run's")
     args = parser.parse_args()
     spec = json.loads(Path(args.spec).read_text())
     jobs = [(args.graphs, args.out, v["name"], v.get("model", "mr-tgn"), s, spec["epochs"],
@@ -82,34 +85,36 @@ def main() -> None:
         print(f"| {v['name']} | {_fmt(best)} | {_fmt(last2)} | {_fmt(ta)} | {cal_cells} | "
               f"{[round(100 * b, 1) for b in best]} |")
     if args.second_val:
-        jobs = [(str(Path(args.out) / v["name"] / f"seed-{s}"), args.second_val) for v in spec["variants"]
-                for s in spec["seeds"]]
+        jobs = [(str(Path(args.out) / v["name"] / f"seed-{s}"), args.second_val, args.team_decoder)
+                for v in spec["variants"] for s in spec["seeds"]]
         with ProcessPoolExecutor(args.workers) as pool:
             scores = dict(zip(jobs, pool.map(_second_val, jobs)))
-        print(f"\nSecond validation set {args.second_val} (kept checkpoint, mean +- std over seeds):\n")
+        decoder = f", teams by {args.team_decoder}" if args.team_decoder else ""
+        print(f"\nSecond validation set {args.second_val} (kept checkpoint{decoder}, mean +- std over seeds):\n")
         print("| variant | IP | mission IP | SSS recall | EPS recall | phase-2 IP | phase-3 IP | pair F1 | IP per seed |")
         print("|---|---|---|---|---|---|---|---|---|")
         for v in spec["variants"]:
-            rows = [scores[(str(Path(args.out) / v["name"] / f"seed-{s}"), args.second_val)] for s in spec["seeds"]]
+            rows = [scores[(str(Path(args.out) / v["name"] / f"seed-{s}"), args.second_val, args.team_decoder)]
+                    for s in spec["seeds"]]
             cells = " | ".join(_fmt([r[k] for r in rows]) for k in ("ip", "ip_mission", "sss", "eps", "ph2", "ph3"))
             print(f"| {v['name']} | {cells} | {np.mean([r['f1'] for r in rows]):.3f} | "
                   f"{[round(100 * r['ip'], 1) for r in rows]} |")
 
 
-def _second_val(job: tuple[str, str]) -> dict[str, float]:
+def _second_val(job: tuple[str, str, str | None]) -> dict[str, float]:
     """The kept checkpoint of one run scored on another folder's validation split (cached in
-    RUN/eval/second-val/)."""
+    RUN/eval/second-val/, or RUN/eval/second-val-DECODER/ with another team decoder)."""
     from mrtgn.eval.evaluate import evaluate_run
     from mrtgn.model.device import torch_threads
 
-    run, graphs = job
-    out = Path(run) / "eval" / "second-val"
+    run, graphs, decoder = job
+    out = Path(run) / "eval" / ("second-val" if decoder is None else f"second-val-{decoder}")
     metrics_path = out / "metrics.json"
     if metrics_path.is_file() and json.loads(metrics_path.read_text())["data"]["dir"] == str(Path(graphs)):
         m = json.loads(metrics_path.read_text())
     else:
         with torch_threads(1):
-            m = evaluate_run(run, graphs, split="val", out_dir=out)
+            m = evaluate_run(run, graphs, split="val", out_dir=out, team_decoder=decoder)
     labels, confusion = m["confusion_labels"], np.asarray(m["confusion"], dtype=float)
     recall = {name: confusion[i, i] / max(confusion[i].sum(), 1.0) for i, name in enumerate(labels)}
     return {"ip": m["ip_accuracy"], "ip_mission": m["ip_mission_accuracy"], "sss": recall["SSS"],
