@@ -36,8 +36,8 @@ on the climbs and dives that matter.
 
 Scene augmentation (:class:`SceneAugmentation`, training only) rotates a whole scenario about the
 vertical axis by a random angle and translates it horizontally, consistently for positions,
-velocities, headings and every edge feature; labels are unchanged. One draw per scenario and
-epoch (memory carries over the scenario's windows, so the scene must not turn between them).
+velocities, headings and every edge feature, and may mirror it; labels are unchanged. One draw
+per scenario and epoch (memory carries over the scenario's windows, so the scene must not turn between them).
 """
 
 from __future__ import annotations
@@ -160,16 +160,24 @@ class SceneAugmentation:
     """Rotate about the vertical axis by an angle uniform in [0, 2 pi)."""
     translate_m: float = 0.0
     """Shift x and y each by a uniform draw in [-translate_m, +translate_m] (m)."""
+    mirror: bool = False
+    """With probability 1/2, reflect the scenario in the north axis (x -> -x) first. Unlike a
+    rotation this changes the ``invariant`` features (left and right swap: the signs of turn
+    rates, of the right components and of the heading differences), so it is new data for
+    them; the mission geometry is mirror-symmetric, only its handedness (e.g. which way an
+    egress turns) is not, and the mirrored scenes fly it the other way round."""
 
     @property
     def active(self) -> bool:
-        return self.rotate or self.translate_m > 0.0
+        return self.rotate or self.translate_m > 0.0 or self.mirror
 
-    def draw(self, rng: np.random.Generator) -> tuple[float, float, float]:
-        """(angle rad, shift x m, shift y m) for one scenario."""
+    def draw(self, rng: np.random.Generator) -> tuple[float, float, float, bool]:
+        """(angle rad, shift x m, shift y m, mirrored) for one scenario (the mirror draw comes
+        last, so the rotations and shifts of a run without it are unchanged)."""
         angle = float(rng.uniform(0.0, 2.0 * np.pi)) if self.rotate else 0.0
         shift = rng.uniform(-self.translate_m, self.translate_m, size=2) if self.translate_m > 0 else np.zeros(2)
-        return angle, float(shift[0]), float(shift[1])
+        mirrored = bool(rng.random() < 0.5) if self.mirror else False
+        return angle, float(shift[0]), float(shift[1]), mirrored
 
 
 def _rotate_xy(u: np.ndarray, v: np.ndarray, angle: float) -> tuple[np.ndarray, np.ndarray]:
@@ -180,21 +188,30 @@ def _rotate_xy(u: np.ndarray, v: np.ndarray, angle: float) -> tuple[np.ndarray, 
 
 
 def augment_scene(nodes: np.ndarray, edges: np.ndarray, active: np.ndarray, angle: float,
-                  shift_x_m: float, shift_y_m: float) -> tuple[np.ndarray, np.ndarray]:
+                  shift_x_m: float, shift_y_m: float, mirrored: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Stored features of a scenario (slice) moved rigidly: ``nodes (..., N, 10)``, ``edges (..., N, N,
     11)``, ``active (..., N)`` -> new float32 arrays (inactive entries stay 0).
 
-    Rotation by ``angle`` clockwise about the vertical axis, then a horizontal shift. Invariant
-    under it: z, speed, turn rate, acceleration, distance, dz, speed and altitude differences,
-    heading difference, closing velocity.
+    With ``mirrored``, first the reflection x -> -x (headings th -> -th, turn rates and heading
+    differences change sign); then rotation by ``angle`` clockwise about the vertical axis, then
+    a horizontal shift. Invariant under the rotation and shift: z, speed, turn rate,
+    acceleration, distance, dz, speed and altitude differences, heading difference, closing
+    velocity.
     """
     n = nodes.astype(np.float64)  # a copy: the stored arrays are read-only memory maps
+    e = edges.astype(np.float64)
+    if mirrored:
+        for col in (_X, _VX, _TURN):
+            n[..., col] = -n[..., col]
+        n[..., _HEADING] = wrap_angle(-n[..., _HEADING])
+        for col in (_E_DX, _E_DVX):
+            e[..., col] = -e[..., col]
+        e[..., _E_DH] = wrap_angle(-e[..., _E_DH])
     x, y = _rotate_xy(n[..., _X], n[..., _Y], angle)
     n[..., _X], n[..., _Y] = x + shift_x_m, y + shift_y_m
     n[..., _VX], n[..., _VY] = _rotate_xy(n[..., _VX], n[..., _VY], angle)
     n[..., _HEADING] = wrap_angle(n[..., _HEADING] + angle)
     n *= active[..., None]
-    e = edges.astype(np.float64)
     e[..., _E_DX], e[..., _E_DY] = _rotate_xy(e[..., _E_DX], e[..., _E_DY], angle)
     e[..., _E_DVX], e[..., _E_DVY] = _rotate_xy(e[..., _E_DVX], e[..., _E_DVY], angle)
     return n.astype(np.float32), e.astype(np.float32)

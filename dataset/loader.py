@@ -65,7 +65,7 @@ class _Prepared:
     scenario: ScenarioGraph
     observed: np.ndarray  # (T, N) bool
     index: int = 0  # position among the loader's scenarios (keys the augmentation draw)
-    motion: tuple[float, float, float] | None = None  # (angle, shift x, shift y) of this epoch
+    motion: tuple[float, float, float, bool] | None = None  # (angle, shift x, shift y, mirrored) of this epoch
 
 
 def _prepare(scenarios: Sequence[ScenarioGraph], observe: str) -> list[_Prepared]:

@@ -85,6 +85,7 @@ LEGACY_MODEL_FIELDS: dict[str, Any] = {"input_features": "paper", "team_pool_sta
 LEGACY_TRAIN_FIELDS: dict[str, Any] = {
     "lr_schedule": "constant", "weight_decay": 0.0, "tbptt_window": 0, "augment_rotate": False,
     "augment_translate_m": 0.0, "input_noise": 0.0, "calibrate_team_decoder": False, "ema_decay": 0.0,
+    "augment_mirror": False,
 }
 """TrainConfig fields added after checkpoint format 1, with the value every older run had."""
 

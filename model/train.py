@@ -115,7 +115,8 @@ def _train(graph_dir: str | Path, out_dir: str | Path, model_name: str, model_co
 
     average = make_weight_average(model, train_config, ckpt)
     scored = average.module if average is not None else model  # the weights validation and checkpoints see
-    augment = SceneAugmentation(rotate=train_config.augment_rotate, translate_m=train_config.augment_translate_m)
+    augment = SceneAugmentation(rotate=train_config.augment_rotate, translate_m=train_config.augment_translate_m,
+                                mirror=train_config.augment_mirror)
     loader = WindowLoader(data.train, data.normalization, window=train_config.tbptt_window or model_config.window,
                           batch_size=train_config.batch_size, observe=train_config.observe,
                           shuffle=True, seed=train_config.seed, augment=augment)

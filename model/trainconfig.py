@@ -51,6 +51,10 @@ class TrainConfig:
     (:class:`mrtgn.dataset.inputs.SceneAugmentation`; labels unchanged)."""
     augment_translate_m: float = 0.0
     """Shift each training scenario horizontally by up to this much in x and y (m), once per epoch."""
+    augment_mirror: bool = False
+    """Reflect each training scenario in the north axis with probability 1/2, once per epoch
+    (``SceneAugmentation.mirror``): new data for the ``invariant`` features, which a rotation
+    leaves unchanged."""
     input_noise: float = 0.0
     """Standard deviation of Gaussian noise added to the normalised node and edge features of
     the observed agents while training (0 = none): the exact feature values of a training

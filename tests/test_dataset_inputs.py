@@ -87,6 +87,41 @@ def test_invariant_set_is_invariant_under_rigid_motion():
     assert paper_changed  # the stored features themselves did move
 
 
+def test_mirror_reflects_the_scene_and_swaps_left_and_right():
+    """x -> -x on a two-sample scene: the stored features equal those recomputed from the
+    reflected trajectories, and the invariant set changes only in the signs of its left/right
+    columns (turn rate, right, dv_right, sin_dheading)."""
+    rng = np.random.default_rng(1)
+    p = rng.normal(0, 3000, (2, 4, 3))
+    v = rng.normal(0, 150, (2, 4, 3))
+    active = np.ones((2, 4), dtype=bool)
+    times = np.array([0.0, 0.1])
+    nodes, _ = node_features(times, p, v, active)
+    edges = edge_features(nodes, active)
+    assert np.abs(nodes[1, :, 8]).max() > 0.01                               # the agents do turn
+    flip = np.array([-1.0, 1.0, 1.0])
+    want_nodes, _ = node_features(times, p * flip, v * flip, active)
+    n, e = augment_scene(nodes, edges, active, 0.0, 0.0, 0.0, mirrored=True)
+    np.testing.assert_allclose(n, want_nodes, rtol=1e-5, atol=1e-4)
+    np.testing.assert_allclose(e, edge_features(want_nodes, active), rtol=1e-5, atol=1e-3)
+    fs = FEATURE_SETS["invariant"]
+    sign_n = np.array([-1.0 if name == "turn_rate" else 1.0 for name in fs.node_names])
+    sign_e = np.array([-1.0 if name in ("right", "dv_right", "sin_dheading") else 1.0 for name in fs.edge_names])
+    np.testing.assert_allclose(fs.nodes(n), fs.nodes(nodes) * sign_n, rtol=1e-5, atol=1e-4)
+    np.testing.assert_allclose(fs.edges(n, e), fs.edges(nodes, edges) * sign_e, rtol=1e-4, atol=1e-3)
+    twice = augment_scene(n, e, active, 0.0, 0.0, 0.0, mirrored=True)
+    np.testing.assert_allclose(twice[0], nodes, rtol=1e-5, atol=1e-3)
+
+
+def test_mirror_draw_is_a_fair_coin_and_leaves_the_other_draws_alone():
+    draws = [SceneAugmentation(rotate=True, translate_m=100.0, mirror=True).draw(np.random.default_rng(k))
+             for k in range(400)]
+    plain = [SceneAugmentation(rotate=True, translate_m=100.0).draw(np.random.default_rng(k)) for k in range(400)]
+    assert [d[:3] for d in draws] == [d[:3] for d in plain] and not any(d[3] for d in plain)
+    assert 160 < sum(d[3] for d in draws) < 240
+    assert SceneAugmentation(rotate=False, mirror=True).active
+
+
 @pytest.fixture(scope="module")
 def toy(tmp_path_factory):
     root = tmp_path_factory.mktemp("inputs")
