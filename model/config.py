@@ -25,6 +25,7 @@ IntentPoolingKind = Literal["soft", "teacher", "mix"]
 BehaviourDescriptorKind = Literal["mean-diff", "mean-abs-diff", "both"]
 InputFeaturesKind = Literal["paper", "invariant"]
 TeamPoolStatsKind = Literal["mean", "mean-std"]
+RoleHeadKind = Literal["linear", "mlp"]
 
 _CHOICES: dict[str, tuple[str, ...]] = {
     "fuse": ("concat", "sum", "gate"),
@@ -36,6 +37,7 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "behaviour_descriptor": ("mean-diff", "mean-abs-diff", "both"),
     "input_features": ("paper", "invariant"),
     "team_pool_stats": ("mean", "mean-std"),
+    "role_head": ("linear", "mlp"),
 }
 
 
@@ -159,6 +161,7 @@ class ModelConfig:
     team_loss_weight: float = 1.0
     """Weight of the class-balanced pairwise same-team BCE."""
     role_balance_weight: float = 0.1
+    """Weight of the prototype-usage regulariser log K - H(mean_i alpha_i) (0 disables it)."""
     role_loss_weight: float = 1.0
     """Weight of an auxiliary role classification (0 = off: no role head, the paper's losses).
     A linear head on h predicts each agent's simulator role (striker, flanker, decoy,
@@ -174,7 +177,11 @@ class ModelConfig:
     validation set of 40 unseen scenarios (16 SSS, 18 EPS teams) IP 90.9 +- 1.2 % against
     86.6 +- 1.6 % without, higher on every seed, SSS recall 45 % against 14 %; weight 2 gave
     91.5 +- 4.9 % with worse teams (pair F1 0.80 against 0.85), 0.5 gave 83.7 %. Default 1."""
-    """Weight of the prototype-usage regulariser log K - H(mean_i alpha_i) (0 disables it)."""
+    role_head: RoleHeadKind = "linear"
+    """The auxiliary role head (with ``role_loss_weight`` > 0): ``linear`` (one linear map of h)
+    or ``mlp`` (Linear-ReLU-Linear, hidden width ``embed_dim``), which gives the role task a
+    projection of its own so it needs to shape h less, and through it the shared encoder z that
+    the team head reads."""
 
     def __post_init__(self) -> None:
         for name in ("embed_dim", "memory_dim", "message_dim", "edge_embed_dim", "num_heads",

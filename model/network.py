@@ -13,7 +13,8 @@ Decoder design (the partition is not differentiable):
   the intent loss shape the team head end to end. ``teacher`` pools over the true teams (exact
   team context, but a train/test mismatch), ``mix`` uses the mean of both. ``decode`` pools h over
   the predicted hard teams, so every member of a team gets the same intent distribution.
-- Auxiliary role head (``role_loss_weight`` > 0, the default): a linear map of h to the
+- Auxiliary role head (``role_loss_weight`` > 0, the default): a linear map (or an MLP,
+  ``role_head``) of h to the
   simulator's roles, trained with cross-entropy outside phase 1 (``ModelConfig.role_loss_weight``
   says why); training only, ``decode`` and the streaming plan do not use it.
 - Optional activity statistics (``activity_window``): the encoder reads [x || mean_W x ||
@@ -75,6 +76,14 @@ class StreamOutput(NamedTuple):
     role_probs: Tensor | None  # (n, K), or None without a role module
 
 
+def make_role_head(config: ModelConfig) -> nn.Module:
+    """h (..., D) -> role logits (..., R): ``linear`` or ``mlp`` (``ModelConfig.role_head``)."""
+    d, r = config.embed_dim, len(ROLE_NAMES)
+    if config.role_head == "mlp":
+        return nn.Sequential(nn.Linear(d, d), nn.ReLU(), nn.Linear(d, r))
+    return nn.Linear(d, r)
+
+
 class TeamIntentModel(nn.Module):
     """[Activity window] -> encoder -> dropout -> [meta-role module] -> team head, team pooling,
     intent head [, role head].
@@ -95,7 +104,7 @@ class TeamIntentModel(nn.Module):
                                         config.behaviour_window, config.behaviour_descriptor,
                                         config.role_similarity, config.role_temperature, config.fuse)
         self.team_head = TeamHead(config.embed_dim, config.team_dim, config.team_score) if config.use_team_head else None
-        self.role_head = nn.Linear(config.embed_dim, len(ROLE_NAMES)) if config.role_loss_weight > 0 else None
+        self.role_head = make_role_head(config) if config.role_loss_weight > 0 else None
         self.intent_head = IntentHead(pooled_dim(config.embed_dim, config.team_pool_stats) if self.team_head is not None
                                       else config.embed_dim, num_intents)
 

@@ -1,5 +1,6 @@
 """Hard partitions from hand-made probability matrices; losses against hand-computed values."""
 
+import dataclasses
 import math
 from types import SimpleNamespace
 
@@ -203,3 +204,29 @@ def test_total_loss_weights_parts():
     assert math.isclose(float(parts["loss/intent"]), math.log(5), rel_tol=1e-6)
     assert math.isclose(float(parts["loss/team"]), math.log(2), rel_tol=1e-6)
     assert math.isclose(float(total), 2 * math.log(5) + 0.5 * math.log(2) + 0.25, rel_tol=1e-6)
+
+
+def test_role_head_switch_builds_a_linear_map_or_an_mlp_and_trains_through_either():
+    from mrtgn.labels import ROLE_NAMES
+    from mrtgn.model.network import make_role_head
+    from mrtgn.model.registry import build_model
+    from mrtgn.model.synthetic import synthetic_scenarios
+
+    linear = make_role_head(ModelConfig(embed_dim=8))
+    mlp = make_role_head(ModelConfig(embed_dim=8, role_head="mlp"))
+    assert isinstance(linear, torch.nn.Linear) and (linear.in_features, linear.out_features) == (8, len(ROLE_NAMES))
+    assert [type(m).__name__ for m in mlp] == ["Linear", "ReLU", "Linear"] and mlp[2].out_features == len(ROLE_NAMES)
+    with pytest.raises(MrtgnError, match="role_head"):
+        ModelConfig(role_head="deep")
+    torch.manual_seed(0)
+    model = build_model("mr-tgn", ModelConfig(embed_dim=8, memory_dim=8, message_dim=8, edge_embed_dim=8,
+                                              num_heads=2, num_prototypes=4, window=4, behaviour_window=3,
+                                              team_dim=4, role_head="mlp", input_features="paper"))
+    window = synthetic_scenarios(2, 5, 4, seed=0)
+    window = dataclasses.replace(window, role=torch.randint(0, len(ROLE_NAMES), window.team.shape),
+                                 phase=torch.full_like(window.team, 2))     # labelled, outside phase 1
+    out, _ = model(window, model.initial_state(2, 5))
+    assert out.role_logits.shape == (2, 4, 5, len(ROLE_NAMES))
+    loss, parts = model.loss(out, window)
+    loss.backward()
+    assert parts["loss/role"] > 0 and model.role_head[0].weight.grad.abs().sum() > 0
