@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from typing import Callable
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -123,10 +124,59 @@ PARTITIONERS: dict[str, Callable[[Tensor, Tensor, float], Tensor]] = {
 }
 """``ModelConfig.team_decoder`` -> partition function."""
 
+def partition_average_linkage_dense(prob: Tensor, threshold: float) -> Tensor:
+    """``partition_average_linkage`` of one sample whose N agents are all observed: prob (N, N)
+    -> labels (N,). The streaming Predictor's decode.
+
+    Average linkage only merges two clusters whose mean distance is <= 1 - t, so some pair
+    between them has P >= t: its clusters refine the connected components of {P >= t}. So the
+    components come first (cheap, in torch); a component whose pairs all have P >= t is final
+    (every mean distance in it is <= 1 - t), and UPGMA runs in numpy only inside the others
+    (usually a team or two that a stray pair chained), on their small submatrices.
+    """
+    sym = 0.5 * (prob + prob.T)
+    adj = sym >= threshold
+    adj.fill_diagonal_(True)
+    rep = _representatives(adj)                                               # (N,) lowest slot
+    # a component whose pairs all have P >= t is one cluster (every mean distance <= 1 - t)
+    chained = ((rep[:, None] == rep[None, :]) & ~adj).any(dim=1)              # (N,) in a non-clique
+    if bool(chained.any()):
+        rep_np, dist_all = rep.cpu().numpy().copy(), 1.0 - sym.detach().cpu().double().numpy()
+        cut = 1.0 - threshold
+        for root in np.unique(rep_np[chained.cpu().numpy()]):
+            members = np.flatnonzero(rep_np == root)                          # ascending slots
+            rep_np[members] = members[_upgma_roots(dist_all[np.ix_(members, members)], cut)]
+        rep = torch.from_numpy(rep_np).to(prob.device)
+    is_root = rep == torch.arange(rep.shape[0], device=rep.device)
+    return (torch.cumsum(is_root, dim=0) - 1)[rep]
+
+
+def _upgma_roots(dist: np.ndarray, cut: float) -> np.ndarray:
+    """Average linkage of one small (m, m) distance matrix stopped above ``cut``: the index of
+    each point's cluster representative (its lowest index), as in :func:`average_linkage_cuts`."""
+    m = dist.shape[0]
+    d = dist.copy()
+    np.fill_diagonal(d, np.inf)
+    size = np.ones(m)
+    rep = np.arange(m)
+    for _ in range(m - 1):
+        k = int(np.argmin(d))
+        a, b = divmod(k, m)
+        if not d[a, b] <= cut:
+            break
+        lo, hi = min(a, b), max(a, b)
+        row = (size[lo] * d[lo] + size[hi] * d[hi]) / (size[lo] + size[hi])
+        row[lo] = row[hi] = np.inf
+        d[lo], d[:, lo] = row, row
+        d[hi], d[:, hi] = np.inf, np.inf
+        size[lo] += size[hi]
+        rep[rep == hi] = lo
+    return rep
+
+
 DENSE_PARTITIONERS: dict[str, Callable[[Tensor, float], Tensor]] = {
     "components": partition_components_dense,
-    "average-linkage": lambda prob, threshold: partition_average_linkage(
-        prob[None], torch.ones(prob.shape[:1], dtype=torch.bool, device=prob.device)[None], threshold)[0],
+    "average-linkage": partition_average_linkage_dense,
 }
 """The same for one sample with every agent observed: prob (N, N) -> labels (N,)."""
 

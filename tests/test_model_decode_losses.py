@@ -230,3 +230,25 @@ def test_role_head_switch_builds_a_linear_map_or_an_mlp_and_trains_through_eithe
     loss, parts = model.loss(out, window)
     loss.backward()
     assert parts["loss/role"] > 0 and model.role_head[0].weight.grad.abs().sum() > 0
+
+
+@pytest.mark.parametrize("threshold", [0.3, 0.5, 0.7, 0.85])
+def test_dense_average_linkage_equals_the_batched_one(threshold):
+    """The Predictor's one-sample decode (components first, UPGMA inside the big ones) gives
+    the batched decoder's labels, on samples where components chain teams."""
+    from mrtgn.model.decode import DENSE_PARTITIONERS
+
+    gen = torch.Generator().manual_seed(1)
+    n = 14
+    chained = 0
+    for _ in range(30):
+        team = torch.randint(0, 5, (n,), generator=gen)
+        same = team[:, None] == team[None, :]
+        prob = torch.where(same, 0.6 + 0.4 * torch.rand(n, n, generator=gen), 0.5 * torch.rand(n, n, generator=gen))
+        stray = torch.randint(0, n, (2, 4), generator=gen)            # four strong cross-team links
+        prob[stray[0], stray[1]] = 0.7 + 0.3 * torch.rand(4, generator=gen)
+        observed = torch.ones(n, dtype=torch.bool)
+        want = partition_average_linkage(prob, observed, threshold)
+        assert DENSE_PARTITIONERS["average-linkage"](prob, threshold).tolist() == want.tolist()
+        chained += not torch.equal(partition_components(prob, observed, threshold), want)
+    assert chained > 5                                          # the refinement step was exercised
