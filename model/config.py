@@ -115,10 +115,17 @@ class ModelConfig:
     balls, close to transitive), ``bilinear`` = (P z_i) . (P z_j) / sqrt(d) + beta."""
     team_dim: int = 16
     """Width of the team projection P."""
-    team_decoder: TeamDecoderKind = "components"
+    team_decoder: TeamDecoderKind = "average-linkage"
     """Hard partition at inference: ``components`` = connected components of the graph
     {P_ij > team_threshold}; ``average-linkage`` = agglomerative clustering on 1 - P, cut at
-    1 - team_threshold. Either way the number of teams is inferred."""
+    1 - team_threshold. Either way the number of teams is inferred. Average linkage is the
+    default because one stray pair above the threshold chains two teams under components (and
+    the merged team then gets one intent), while average linkage joins two clusters only when
+    their *mean* probability passes it. Measured (docs/results/levers, round 14; MR-TGN, 3 seeds,
+    6 epochs, each decoder at its own threshold calibrated on validation): same-team pair F1 on
+    the second validation set 0.902 against 0.864 (with ``ema_decay`` 0.99), 0.853 against 0.820
+    (without), IP unchanged (94.3 against 94.4 %). Cost: the Predictor's decode runs
+    components first and UPGMA only inside non-clique components (``decode``)."""
     team_threshold: float = 0.5
     """Same-team probability threshold of the team decoder."""
     intent_pooling: IntentPoolingKind = "soft"

@@ -59,13 +59,23 @@ class TrainConfig:
     """Standard deviation of Gaussian noise added to the normalised node and edge features of
     the observed agents while training (0 = none): the exact feature values of a training
     scenario stop being a way to recognise it."""
-    ema_decay: float = 0.0
+    ema_decay: float = 0.99
     """Exponential moving average of the weights, updated after every optimiser step with this
-    decay (0 = off; ``torch.optim.swa_utils.AveragedModel``, whose first update copies the
-    weights). When on, validation, the best-epoch choice, the calibration and the ``model_state``
-    of both checkpoints (so every evaluation) use the averaged weights; the raw weights that
-    training continues from are kept beside them (``Checkpoint.raw_model_state``) for resuming.
-    0.99 averages over ~100 of the 175 steps of an epoch on the default dataset."""
+    decay (0 = off, the paper's; ``torch.optim.swa_utils.AveragedModel``, whose first update
+    copies the weights). When on, validation, the best-epoch choice, the calibration and the
+    ``model_state`` of both checkpoints (so every evaluation) use the averaged weights; the raw
+    weights that training continues from are kept beside them (``Checkpoint.raw_model_state``)
+    for resuming. 0.99 averages over ~100 of the 175 steps of an epoch on the default dataset.
+
+    Why: at 0.003 with 175 steps an epoch the raw weights swing between epochs (validation IP
+    by up to 10 points), and the best epoch chosen on the 11-scenario validation split was
+    often an early, EPS-leaning one (epoch 2 for two of three seeds). Averaged, the validation
+    curve rises every epoch and the kept checkpoint is the fifth or sixth. Measured
+    (docs/results/levers, round 14; MR-TGN, 3 seeds, 6 epochs): on the second validation set
+    (40 unseen scenarios) IP 94.4 +- 0.1 % against 88.7 +- 3.5 % without, SSS recall 90 %
+    against 22 %, phase-3 IP 96.4 against 84.2 %; 0.995 gave 91.0 +- 2.6 %. On the default
+    validation split it scores lower (86.5 against 89.7 %; its 3 SSS and 8 EPS teams reward
+    leaning to EPS)."""
     calibrate_team_decoder: bool = True
     """After training, choose each team decoder's same-team threshold on the validation split
     (best pair F1; :mod:`mrtgn.model.calibration`) and keep it in ``calibration.json``, which

@@ -119,15 +119,15 @@ def test_evaluate_with_another_team_decoder(trained, tmp_path):
 
     run_dir, graphs = trained / "runs" / "mr-tgn", trained / "graphs"
     res = CliRunner().invoke(app, ["evaluate", str(run_dir), "--data", str(graphs), "--split", "all",
-                                   "--team-decoder", "average-linkage"])
+                                   "--team-decoder", "components"])
     assert res.exit_code == 0, res.output
-    m = json.loads((run_dir / "eval" / "all-full-average-linkage" / "metrics.json").read_text())
-    assert m["team_decoder"] == "average-linkage"
+    m = json.loads((run_dir / "eval" / "all-full-components" / "metrics.json").read_text())
+    assert m["team_decoder"] == "components"
 
     run = load_run(run_dir)
-    assert run.model.config.team_decoder == "components"  # the run itself is unchanged
-    run.use_team_decoder("average-linkage")  # at the threshold calibrated for it on validation
-    assert run.model.config.team_threshold == run.team_thresholds["average-linkage"] == m["team_threshold"]
+    assert run.model.config.team_decoder == "average-linkage"  # the run itself is unchanged
+    run.use_team_decoder("components")  # at the threshold calibrated for it on validation
+    assert run.model.config.team_threshold == run.team_thresholds["components"] == m["team_threshold"]
     results = []
     for sc in load_graphs(graphs):
         p = run.predict_scenario(sc)
@@ -137,11 +137,11 @@ def test_evaluate_with_another_team_decoder(trained, tmp_path):
 
     out = tmp_path / "same"
     own = ev.evaluate_run(run_dir, graphs, split="all", out_dir=out)
-    assert own["team_decoder"] == "components"
-    switched = ev.evaluate_run(run_dir, graphs, split="all", out_dir=out, team_decoder="average-linkage")
+    assert own["team_decoder"] == "average-linkage"
+    switched = ev.evaluate_run(run_dir, graphs, split="all", out_dir=out, team_decoder="components")
     assert switched["ta_accuracy"] == pytest.approx(m["ta_accuracy"])
     keys = {str(np.load(f)["key"]).rsplit(":", 2)[1] for f in (out / "cache").glob("*.npz")}
-    assert keys == {"average-linkage"}
+    assert keys == {"components"}
 
     bad = CliRunner().invoke(app, ["evaluate", str(run_dir), "--data", str(graphs), "--team-decoder", "kmeans"])
     assert bad.exit_code == 2 and "team_decoder: unknown team decoder 'kmeans'" in bad.output

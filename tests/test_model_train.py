@@ -327,7 +327,7 @@ def test_weight_average_update_by_hand():
             average.update_parameters(layer)
     # 4 -> 0.75 * 4 + 0.25 * 8 = 5 -> 0.75 * 5 + 0.25 * 0 = 3.75
     assert average.module.weight.item() == 3.75
-    assert make_weight_average(layer, FAST, fresh) is None
+    assert make_weight_average(layer, FAST.replace(ema_decay=0.0), fresh) is None
 
 
 def test_weight_average_is_what_validation_and_checkpoints_see_and_resumes_exactly(graphs, tmp_path):
