@@ -124,18 +124,21 @@ def predictor_latencies(model, norm, n: int, samples: int, engine: str) -> list[
 
 def bench_predictor(agent_counts: list[int], samples: int) -> None:
     """The dense engine (the default for MR-TGN) against the window engine (padded one-sample
-    windows through ``forward``, the reference) in the same run, and the features' share, for the
-    default ``invariant`` feature set and the paper's (side by side: the invariant set costs its
-    feature transform every sample). The team decoder is the default (threshold + connected
-    components); a calibrated threshold changes its value only, not its cost."""
+    windows through ``forward``, the reference) in the same run, and the features' share: the
+    default ``invariant`` feature set with each team decoder (``average-linkage``, the default,
+    beside ``components``, the one it replaced), and the paper's features with the default
+    decoder (the invariant set costs its feature transform every sample). The decoders run at
+    the default threshold 0.5; a calibrated threshold changes which pairs chain, so the
+    average-linkage figure depends a little on the weights (random here)."""
     torch.set_num_threads(1)
     print(f"Predictor latency per sample, mr-tgn, 1 thread, {samples} samples after 10 warm-up")
-    print(f"{'features':>9} {'agents':>6} {'median_ms':>10} {'p90_ms':>7} {'features_ms':>12} "
+    print(f"{'features':>9} {'decoder':>15} {'agents':>6} {'median_ms':>10} {'p90_ms':>7} {'features_ms':>12} "
           f"{'window_engine_ms':>17} {'dense/window':>13} {'goal_ms':>8}")
+    variants = (("invariant", "average-linkage"), ("invariant", "components"), ("paper", "average-linkage"))
     for n in agent_counts:
-        for features in ("invariant", "paper"):
+        for features, decoder in variants:
             torch.manual_seed(0)
-            model = build_model("mr-tgn", ModelConfig(input_features=features)).eval()
+            model = build_model("mr-tgn", ModelConfig(input_features=features, team_decoder=decoder)).eval()
             norm = Normalization.identity(clip=10.0, features=features)
             times = predictor_latencies(model, norm, n, samples, "dense")
             reference = predictor_latencies(model, norm, n, samples, "window")
@@ -151,7 +154,7 @@ def bench_predictor(agent_counts: list[int], samples: int) -> None:
                     f_times.append(time.perf_counter() - t0)
             goal = LATENCY_GOALS_MS.get(n)
             median, ref = statistics.median(times), statistics.median(reference)
-            print(f"{features:>9} {n:>6} {1e3 * median:>10.3f} {1e3 * times[int(0.9 * len(times))]:>7.3f} "
+            print(f"{features:>9} {decoder:>15} {n:>6} {1e3 * median:>10.3f} {1e3 * times[int(0.9 * len(times))]:>7.3f} "
                   f"{1e3 * statistics.median(f_times):>12.3f} {1e3 * ref:>17.3f} {median / ref:>13.2f} "
                   f"{'' if goal is None else f'{goal:.0f}':>8}")
 

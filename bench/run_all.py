@@ -9,7 +9,8 @@ from __future__ import annotations
 import subprocess
 import sys
 
-BENCHMARKS = ("bench.bench_flight", "bench.bench_simulate", "bench.bench_graphs", "bench.bench_train", "bench.bench_ray")
+BENCHMARKS = ("bench.bench_flight", "bench.bench_simulate", "bench.bench_graphs", "bench.bench_train", "bench.bench_decode",
+              "bench.bench_ray")
 """Run with their defaults; `bench.bench_models GRAPH_DIR` needs a graph folder and `bench.gpu_check` a GPU:
 both are run by hand."""
 
