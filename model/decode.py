@@ -124,6 +124,7 @@ PARTITIONERS: dict[str, Callable[[Tensor, Tensor, float], Tensor]] = {
 }
 """``ModelConfig.team_decoder`` -> partition function."""
 
+
 def partition_average_linkage_dense(prob: Tensor, threshold: float) -> Tensor:
     """``partition_average_linkage`` of one sample whose N agents are all observed: prob (N, N)
     -> labels (N,). The streaming Predictor's decode.
