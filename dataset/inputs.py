@@ -37,7 +37,8 @@ on the climbs and dives that matter.
 Scene augmentation (:class:`SceneAugmentation`, training only) rotates a whole scenario about the
 vertical axis by a random angle and translates it horizontally, consistently for positions,
 velocities, headings and every edge feature, and may mirror it; labels are unchanged. One draw
-per scenario and epoch (memory carries over the scenario's windows, so the scene must not turn between them).
+per scenario and epoch (memory carries over the scenario's windows, so the scene must not turn
+between them).
 """
 
 from __future__ import annotations
