@@ -4,7 +4,7 @@ The team head is trained with a class-balanced BCE, so its probabilities are not
 the hard partition: at the default 0.5, one ambiguous pair is enough for connected components to
 chain two teams into one (and the merged team then gets one intent). After training,
 :func:`calibrate_team_decoder` scores the best checkpoint on the *validation* split for every
-threshold of :data:`THRESHOLDS` and every decoder, and keeps per decoder the threshold with the
+threshold of :func:`candidate_thresholds` and every decoder, and keeps per decoder the threshold with the
 highest same-team pair F1 (ties: the higher pairwise accuracy, then the lower threshold).
 
 Pair F1, not pairwise accuracy (TA), is the objective because TA is dominated by the easy
@@ -16,6 +16,7 @@ applies them: the calibration changes nothing but the decode threshold, never th
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Iterable
 
@@ -31,11 +32,29 @@ from mrtgn.model.windows import carried_windows
 
 THRESHOLDS: tuple[float, ...] = tuple(round(0.3 + 0.05 * k, 2) for k in range(14)) + (0.97, 0.98, 0.99)
 """Candidate same-team probability thresholds, 0.30 to 0.95 by 0.05, then 0.97, 0.98, 0.99. With
-the ``distance`` team score a pair's probability never exceeds sigmoid(beta): on the default
-dataset that is ~0.8 and the best thresholds sit at 0.70-0.80; trained on 518 scenarios the team
-head separates teams more sharply and the best one reached 0.95, the top of the first grid
-(docs/results/learning-curve), hence the finer top end."""
+the ``distance`` team score a pair's probability never exceeds sigmoid(beta) (see
+:data:`DISTANCE_CUTS`); trained on 518 scenarios the team head separates teams more sharply and
+the best one reached 0.95, the top of the first grid (docs/results/learning-curve), hence the
+finer top end."""
+DISTANCE_CUTS: tuple[float, ...] = (0.01, 0.02, 0.05, 0.1, 0.2, 0.35, 0.5, 0.75, 1.0)
+"""Extra candidates for the ``distance`` team score, as cuts on the projected squared distance:
+P_ij = sigmoid(beta - d_ij) with d_ij >= 0, so P never exceeds sigmoid(beta) and "P > t" is
+"d < beta - logit(t)". The same-team pairs sit just under that ceiling, so the useful thresholds
+crowd into its last few hundredths, where the 0.05 grid has one point or none (the default
+recipe's MR-TGN, seeds 0-2: beta 2.13-2.27, ceiling 0.894-0.906; the grid's best was 0.85 for
+each, with 0.90 at or above nearly every pair). Each cut c adds the threshold sigmoid(beta - c)."""
 OBJECTIVE = "pair_f1"
+
+
+def candidate_thresholds(model: torch.nn.Module) -> tuple[float, ...]:
+    """:data:`THRESHOLDS`, plus sigmoid(beta - c) for every c of :data:`DISTANCE_CUTS` when the
+    model's team head uses the ``distance`` score (rounded to 1e-4, sorted, no duplicates)."""
+    head = getattr(model, "team_head", None)
+    if head is None or head.kind != "distance":
+        return THRESHOLDS
+    beta = float(head.beta.detach().cpu())
+    extra = (round(1.0 / (1.0 + math.exp(c - beta)), 4) for c in DISTANCE_CUTS)
+    return tuple(sorted(set(THRESHOLDS) | {t for t in extra if 0.0 < t < 1.0}))
 
 
 @dataclass
@@ -78,12 +97,14 @@ def _key(row: dict) -> tuple:
 def calibrate_team_decoder(model: torch.nn.Module, scenarios: Iterable[ScenarioGraph], normalization: Normalization, *,
                            window: int, batch_size: int, observe: str, device: torch.device | str = "cpu",
                            decoders: tuple[str, ...] = tuple(PARTITIONERS),
-                           thresholds: tuple[float, ...] = THRESHOLDS) -> dict:
-    """Sweep ``thresholds`` for each decoder on ``scenarios``; returns the ``calibration.json`` dict:
+                           thresholds: tuple[float, ...] | None = None) -> dict:
+    """Sweep ``thresholds`` (default :func:`candidate_thresholds`) for each decoder on
+    ``scenarios``; returns the ``calibration.json`` dict:
     ``{"objective", "thresholds": {decoder: best}, "sweep": {decoder: [row per threshold]}}``.
     A model without a team head gets empty tables."""
     if getattr(model, "team_head", None) is None:
         return {"objective": OBJECTIVE, "thresholds": {}, "sweep": {}}
+    thresholds = candidate_thresholds(model) if thresholds is None else tuple(thresholds)
     loader = WindowLoader(list(scenarios), normalization, window=window, batch_size=batch_size,
                           observe=observe, shuffle=False)
     was_training = model.training

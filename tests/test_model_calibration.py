@@ -11,10 +11,11 @@ import torch
 
 from mrtgn.dataset.synthetic import write_toy_dataset
 from mrtgn.errors import MrtgnError
-from mrtgn.model.calibration import THRESHOLDS, _Counts, _key
+from mrtgn.model.calibration import DISTANCE_CUTS, THRESHOLDS, _Counts, _key, candidate_thresholds
 from mrtgn.model.checkpoint import load_checkpoint, save_checkpoint
 from mrtgn.model.config import ModelConfig
 from mrtgn.model.decode import PARTITIONERS
+from mrtgn.model.registry import build_model
 from mrtgn.model.run import load_run
 from mrtgn.model.runfolder import RunPaths, load_run_config
 from mrtgn.model.train import TrainConfig, learning_rate, train
@@ -47,6 +48,21 @@ def test_a_bridge_chains_components_at_05_but_not_at_a_higher_threshold_or_avera
     assert PARTITIONERS["components"](p, observed, 0.7)[0].tolist() == [0, 0, 0, 1, 1, 1]
     # average linkage: the two cliques' mean similarity is (0.6 + 8 * 0.05) / 9 < 0.5
     assert PARTITIONERS["average-linkage"](p, observed, 0.5)[0].tolist() == [0, 0, 0, 1, 1, 1]
+
+
+def test_candidate_thresholds_add_cuts_under_the_distance_scores_ceiling():
+    model = build_model("mr-tgn", SMALL)  # distance team score
+    with torch.no_grad():
+        model.team_head.beta.fill_(2.0)
+    cands = candidate_thresholds(model)
+    ceiling = 1.0 / (1.0 + math.exp(-2.0))  # 0.8808: no pair can score above it
+    # c = 0.01 -> sigmoid(1.99) = 0.8797; c = 1.0 -> sigmoid(1.0) = 0.7311
+    assert 0.8797 in cands and 0.7311 in cands
+    assert set(THRESHOLDS) <= set(cands) and list(cands) == sorted(set(cands))
+    extra = sorted(set(cands) - set(THRESHOLDS))
+    assert len(extra) == len(DISTANCE_CUTS) and all(t < ceiling for t in extra)
+    assert candidate_thresholds(build_model("mr-tgn", SMALL.replace(team_score="bilinear"))) == THRESHOLDS
+    assert candidate_thresholds(build_model("mr-tgn", SMALL.replace(use_team_head=False))) == THRESHOLDS
 
 
 def test_counts_by_hand():
@@ -89,8 +105,9 @@ def test_training_writes_a_calibration_that_load_run_applies(run_dir):
     paths = RunPaths(out)
     cal = json.loads(paths.calibration.read_text())
     assert set(cal["thresholds"]) == set(PARTITIONERS) and cal["split"] == "val"
+    best_model = load_run(out).model
     for decoder, rows in cal["sweep"].items():
-        assert [r["threshold"] for r in rows] == list(THRESHOLDS)
+        assert [r["threshold"] for r in rows] == list(candidate_thresholds(best_model))
         best = max(rows, key=_key)
         assert cal["thresholds"][decoder] == best["threshold"]
     run = load_run(out)
