@@ -141,8 +141,16 @@ class ModelConfig:
     SSS against 14-21 m/s EPS on the default dataset). Measured on validation (MR-TGN, seed 0,
     6 epochs; docs/results/levers): best-epoch IP 83.3 % against 87.8 % with ``mean``, so the
     default stays ``mean``."""
-    pool_grad_to_team: bool = True
-    """Let the intent loss back-propagate into the team head through the soft pooling weights."""
+    pool_grad_to_team: bool = False
+    """Let the intent loss back-propagate into the team head through the soft pooling weights.
+    Off (the weights are detached in the pool; the team head learns from the team loss alone):
+    with it on, the intent loss can move P_ij towards whatever pooling helps the intent of the
+    moment, e.g. pooling an SSS team with its EPS look-alikes, which the team loss then has to
+    undo. Measured on validation (MR-TGN, seeds 0-2, 6 epochs; docs/results/levers, round 18):
+    best-epoch IP 89.9 +- 1.8 % against 86.6 +- 1.6 %; on the 40-scenario second validation set
+    IP 95.0 +- 0.7 against 94.3 +- 0.0, EPS recall 83 against 73 %, phase-3 IP 97.6 against
+    96.1, same-team pair F1 0.912 against 0.911. ``true`` is what every run before 2026-12-17
+    trained with."""
     temporal_kernel: int = 3
     """STGCN causal temporal convolution kernel size (samples)."""
     gat_layers: int = 2

@@ -8,9 +8,10 @@ Decoder design (the partition is not differentiable):
   average linkage (or connected components) at a threshold: the number of teams is inferred.
 - Step 2, intent: while training, each agent's intent comes from its *soft* team pool
   u_i = sum_j P_ij h_j / sum_j P_ij with P = sigmoid(team logits) (``intent_pooling = "soft"``,
-  the default), which approximates pooling over the predicted team, keeps training and
-  inference consistent (the intent head learns to live with the team head's mistakes) and lets
-  the intent loss shape the team head end to end. ``teacher`` pools over the true teams (exact
+  the default), which approximates pooling over the predicted team and keeps training and
+  inference consistent (the intent head learns to live with the team head's mistakes). The pool
+  weights are detached by default (``pool_grad_to_team = false``: the team head learns from the
+  team loss only; letting the intent loss into it scored lower on validation). ``teacher`` pools over the true teams (exact
   team context, but a train/test mismatch), ``mix`` uses the mean of both. ``decode`` pools h over
   the predicted hard teams, so every member of a team gets the same intent distribution.
 - Auxiliary role head (``role_loss_weight`` > 0, the default): a linear map (or an MLP,
