@@ -4,8 +4,8 @@ The team head is trained with a class-balanced BCE, so its probabilities are not
 the hard partition: at the default 0.5, one ambiguous pair is enough for connected components to
 chain two teams into one (and the merged team then gets one intent). After training,
 :func:`calibrate_team_decoder` scores the best checkpoint on the *validation* split for every
-threshold of :func:`candidate_thresholds` and every decoder, and keeps per decoder the threshold with the
-highest same-team pair F1 (ties: the higher pairwise accuracy, then the lower threshold).
+threshold of :func:`candidate_thresholds` and every decoder, and keeps per decoder the threshold
+with the highest same-team pair F1 (ties: the higher pairwise accuracy, then the lower threshold).
 
 Pair F1, not pairwise accuracy (TA), is the objective because TA is dominated by the easy
 cross-team pairs: predicting every agent alone already scores ~89 % TA on this data, while its

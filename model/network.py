@@ -11,9 +11,10 @@ Decoder design (the partition is not differentiable):
   the default), which approximates pooling over the predicted team and keeps training and
   inference consistent (the intent head learns to live with the team head's mistakes). The pool
   weights are detached by default (``pool_grad_to_team = false``: the team head learns from the
-  team loss only; letting the intent loss into it scored lower on validation). ``teacher`` pools over the true teams (exact
-  team context, but a train/test mismatch), ``mix`` uses the mean of both. ``decode`` pools h over
-  the predicted hard teams, so every member of a team gets the same intent distribution.
+  team loss only; letting the intent loss into it scored lower on validation). ``teacher`` pools
+  over the true teams (exact team context, but a train/test mismatch), ``mix`` uses the mean of
+  both. ``decode`` pools h over the predicted hard teams, so every member of a team gets the same
+  intent distribution.
 - Auxiliary role head (``role_loss_weight`` > 0, the default): a linear map (or an MLP,
   ``role_head``) of h to the
   simulator's roles, trained with cross-entropy outside phase 1 (``ModelConfig.role_loss_weight``

@@ -105,12 +105,11 @@ def test_training_writes_a_calibration_that_load_run_applies(run_dir):
     paths = RunPaths(out)
     cal = json.loads(paths.calibration.read_text())
     assert set(cal["thresholds"]) == set(PARTITIONERS) and cal["split"] == "val"
-    best_model = load_run(out).model
+    run = load_run(out)
     for decoder, rows in cal["sweep"].items():
-        assert [r["threshold"] for r in rows] == list(candidate_thresholds(best_model))
+        assert [r["threshold"] for r in rows] == list(candidate_thresholds(run.model))
         best = max(rows, key=_key)
         assert cal["thresholds"][decoder] == best["threshold"]
-    run = load_run(out)
     assert run.model.config.team_threshold == cal["thresholds"][run.model.config.team_decoder]
     run.use_team_decoder("average-linkage")
     assert run.model.config.team_threshold == cal["thresholds"]["average-linkage"]
