@@ -130,8 +130,11 @@ def acmi_text(df: pd.DataFrame, scenario: Scenario, overlay: AircraftOverlay | N
 
 
 def escape(value: str) -> str:
-    """An ACMI property value: commas (the property separator) and backslashes escaped."""
-    return value.replace("\\", "\\\\").replace(",", "\\,")
+    """An ACMI property value: backslashes and commas (the property separator) escaped, and each
+    line break preceded by a backslash (Tacview's continuation), so a multi-line value stays one
+    record instead of starting a new line of the file."""
+    value = value.replace("\r\n", "\n").replace("\r", "\n")
+    return value.replace("\\", "\\\\").replace(",", "\\,").replace("\n", "\\\n")
 
 
 def _read(path: Path, reader):

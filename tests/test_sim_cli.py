@@ -79,6 +79,19 @@ def test_plot_scenario_writes_a_png(simulated, tmp_path):
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
 
 
+def test_acmi_escape_keeps_a_value_on_one_record():
+    from mrtgn.sim.acmi import escape
+
+    assert escape("plain") == "plain"
+    assert escape("a,b") == "a\\,b"                      # the property separator
+    assert escape("c:\\x") == "c:\\\\x"                # a backslash is doubled first
+    # a line break, from any platform, becomes Tacview's continuation: backslash + newline
+    assert escape("one\ntwo\r\nthree\rfour") == "one\\\ntwo\\\nthree\\\nfour"
+    # every physical line but the last ends in an unescaped backslash, so a reader joins them
+    lines = escape("x\n,\\\ny").split("\n")
+    assert lines == ["x\\", "\\,\\\\\\", "y"]
+
+
 def test_export_acmi_header_and_one_object_per_aircraft(simulated, tmp_path):
     acmi = tmp_path / "cli.acmi"
     res = runner.invoke(app, ["export-acmi", str(simulated / "cli.parquet"), "--out", str(acmi)])
