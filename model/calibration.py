@@ -26,7 +26,7 @@ from torch import Tensor
 from mrtgn.dataset.graphs import ScenarioGraph
 from mrtgn.dataset.loader import WindowLoader
 from mrtgn.dataset.normalization import Normalization
-from mrtgn.model.decode import PARTITIONERS, average_linkage_cuts, same_team_matrix
+from mrtgn.model.decode import PARTITIONERS, average_linkage_cuts
 from mrtgn.model.validation import pair_tally
 from mrtgn.model.windows import carried_windows
 
@@ -117,8 +117,7 @@ def calibrate_team_decoder(model: torch.nn.Module, scenarios: Iterable[ScenarioG
             cuts = (average_linkage_cuts(prob, observed, thresholds) if decoder == "average-linkage"
                     else [PARTITIONERS[decoder](prob, observed, t) for t in thresholds])
             for t, team_pred in zip(thresholds, cuts):
-                logits = model.team_intent_logits(out.embeddings, same_team_matrix(team_pred), observed)
-                intent_pred = torch.where(observed, logits.argmax(-1), torch.full_like(team_pred, -1))
+                intent_pred, _ = model.hard_team_intents(out.embeddings, team_pred, observed)
                 counts[(decoder, t)].add(team_pred, batch.team, intent_pred, batch.intent, observed)
     model.train(was_training)
     sweep = {d: [counts[(d, t)].row(t) for t in thresholds] for d in decoders}

@@ -25,6 +25,7 @@ IntentPoolingKind = Literal["soft", "teacher", "mix"]
 BehaviourDescriptorKind = Literal["mean-diff", "mean-abs-diff", "both"]
 InputFeaturesKind = Literal["paper", "invariant"]
 TeamPoolStatsKind = Literal["mean", "mean-std"]
+IntentInputKind = Literal["team", "agent-and-team"]
 RoleHeadKind = Literal["linear", "mlp"]
 
 _CHOICES: dict[str, tuple[str, ...]] = {
@@ -37,6 +38,7 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "behaviour_descriptor": ("mean-diff", "mean-abs-diff", "both"),
     "input_features": ("paper", "invariant"),
     "team_pool_stats": ("mean", "mean-std"),
+    "intent_input": ("team", "agent-and-team"),
     "role_head": ("linear", "mlp"),
 }
 
@@ -141,6 +143,15 @@ class ModelConfig:
     SSS against 14-21 m/s EPS on the default dataset). Measured on validation (MR-TGN, seed 0,
     6 epochs; docs/results/levers): best-epoch IP 83.3 % against 87.8 % with ``mean``, so the
     default stays ``mean``."""
+    intent_input: IntentInputKind = "team"
+    """What the intent head reads, with a team head: ``team`` = the team pool u_i alone (the
+    paper: each predicted team gets f_intent(u_T)); ``agent-and-team`` = [h_i || u_i], each
+    member's own embedding beside its team's pool, and the team's intent is the mean of its
+    members' posteriors, p_T = mean_{i in T} softmax(f_intent([h_i || u_T])), so a team still
+    gets one intent. Why: a team pool that holds a wrongly merged agent (or misses one) is all
+    the paper's head sees, while the agent's own behaviour keeps evidence that pooling averages
+    away; the ablation without a team head, which reads h_i alone, scored IP above the full
+    model (docs/results/no-pool-grad-6epochs-mrtgn-tgn)."""
     pool_grad_to_team: bool = False
     """Let the intent loss back-propagate into the team head through the soft pooling weights.
     Off (the weights are detached in the pool; the team head learns from the team loss alone):

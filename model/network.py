@@ -14,7 +14,8 @@ Decoder design (the partition is not differentiable):
   team loss only; letting the intent loss into it scored lower on validation). ``teacher`` pools
   over the true teams (exact team context, but a train/test mismatch), ``mix`` uses the mean of
   both. ``decode`` pools h over the predicted hard teams, so every member of a team gets the same
-  intent distribution.
+  intent distribution. With ``intent_input = "agent-and-team"`` the head reads [h_i || u_i] and
+  ``decode`` gives each team the mean of its members' posteriors (still one intent per team).
 - Auxiliary role head (``role_loss_weight`` > 0, the default): a linear map (or an MLP,
   ``role_head``) of h to the
   simulator's roles, trained with cross-entropy outside phase 1 (``ModelConfig.role_loss_weight``
@@ -107,7 +108,9 @@ class TeamIntentModel(nn.Module):
                                         config.role_similarity, config.role_temperature, config.fuse)
         self.team_head = TeamHead(config.embed_dim, config.team_dim, config.team_score) if config.use_team_head else None
         self.role_head = make_role_head(config) if config.role_loss_weight > 0 else None
-        self.intent_head = IntentHead(pooled_dim(config.embed_dim, config.team_pool_stats) if self.team_head is not None
+        with_agent = config.intent_input == "agent-and-team"
+        self.intent_head = IntentHead(pooled_dim(config.embed_dim, config.team_pool_stats)
+                                      + (config.embed_dim if with_agent else 0) if self.team_head is not None
                                       else config.embed_dim, num_intents)
 
     def initial_state(self, batch_size: int, num_agents: int, device: torch.device | str = "cpu") -> RecurrentState:
@@ -152,8 +155,23 @@ class TeamIntentModel(nn.Module):
 
     def team_intent_logits(self, h: Tensor, weights: Tensor, observed: Tensor) -> Tensor:
         """(..., N, I) intent logits of each agent from its team pool (``team_pool_stats``) of h
-        under the (soft or 0/1) same-team weights (..., N, N)."""
-        return self.intent_head(team_pool(h, weights, observed, self.config.team_pool_stats))
+        under the (soft or 0/1) same-team weights (..., N, N), beside h itself with
+        ``intent_input = "agent-and-team"``."""
+        u = team_pool(h, weights, observed, self.config.team_pool_stats)          # (..., N, D')
+        if self.config.intent_input == "agent-and-team":
+            u = torch.cat([h, u], dim=-1)                                        # (..., N, D + D')
+        return self.intent_head(u)
+
+    def hard_team_intents(self, h: Tensor, team_pred: Tensor, observed: Tensor) -> tuple[Tensor, Tensor]:
+        """intent_pred (..., N) (-1 unobserved) and intent_prob (..., N, I) of each agent's
+        predicted team under the hard partition team_pred (..., N): f_intent of the team's mean
+        h, or with ``intent_input = "agent-and-team"`` the team's mean of its members'
+        posteriors, so every member of a team gets the same distribution."""
+        same = same_team_matrix(team_pred)
+        prob = torch.softmax(self.team_intent_logits(h, same, observed), dim=-1)    # (..., N, I)
+        if self.config.intent_input == "agent-and-team":
+            prob = team_pool(prob, same, observed)
+        return torch.where(observed, prob.argmax(-1), torch.full_like(team_pred, -1)), prob
 
     def stream_specs(self) -> dict[str, StateSpec] | None:
         """Per-agent state of :meth:`stream_plan`; None when the encoder has no streaming plan."""
@@ -184,6 +202,7 @@ class TeamIntentModel(nn.Module):
         intent_logits = self.intent_head.plan()
         partition, threshold = DENSE_PARTITIONERS[self.config.team_decoder], self.config.team_threshold
         with_spread = self.config.team_pool_stats == "mean-std"
+        with_agent = self.config.intent_input == "agent-and-team"
         activity = self.activity.stream_step if self.activity is not None else None
 
         def step(x: Tensor, e: Tensor, rows: dict[str, Tensor], sample: int) -> StreamOutput:
@@ -199,7 +218,12 @@ class TeamIntentModel(nn.Module):
             if with_spread:                                                   # (M, 2D)
                 team_sq = h.new_zeros(team_h.shape).index_add_(0, team, h * h) / counts[:, None]
                 team_h = torch.cat([team_h, spread_from_moments(team_h, team_sq)], dim=-1)
-            team_prob = torch.softmax(intent_logits(team_h), dim=-1)          # (M, I)
+            if with_agent:                                                    # members' mean posterior
+                agent_prob = torch.softmax(intent_logits(torch.cat([h, team_h[team]], dim=-1)), dim=-1)
+                team_prob = agent_prob.new_zeros((counts.shape[0], agent_prob.shape[1]))
+                team_prob = team_prob.index_add_(0, team, agent_prob) / counts[:, None]
+            else:
+                team_prob = torch.softmax(intent_logits(team_h), dim=-1)      # (M, I)
             return StreamOutput(team, team_prob.argmax(-1)[team], team_prob[team], role_probs)
 
         return step
@@ -214,16 +238,15 @@ class TeamIntentModel(nn.Module):
 
         Returns team_pred (B, L, N) long (0..M-1 per sample, -1 unobserved or no team head),
         intent_pred (B, L, N) long (-1 unobserved) and intent_prob (B, L, N, I): with a team
-        head, the intent head applied to the mean of h over each predicted team.
+        head, the intent head applied to the mean of h over each predicted team (with
+        ``intent_input = "agent-and-team"``: the mean over the team of its members' posteriors).
         """
         observed = observed.bool()
-        if out.team_logits is None:
-            team_pred = torch.full(observed.shape, -1, dtype=torch.long, device=observed.device)
-            logits = out.intent_logits
-        else:
-            prob = torch.sigmoid(out.team_logits)
-            team_pred = PARTITIONERS[self.config.team_decoder](prob, observed, self.config.team_threshold)
-            logits = self.team_intent_logits(out.embeddings, same_team_matrix(team_pred), observed)
-        intent_prob = torch.softmax(logits, dim=-1)
+        if out.team_logits is not None:
+            team_pred = PARTITIONERS[self.config.team_decoder](torch.sigmoid(out.team_logits), observed,
+                                                                self.config.team_threshold)
+            return team_pred, *self.hard_team_intents(out.embeddings, team_pred, observed)
+        team_pred = torch.full(observed.shape, -1, dtype=torch.long, device=observed.device)
+        intent_prob = torch.softmax(out.intent_logits, dim=-1)
         intent_pred = torch.where(observed, intent_prob.argmax(-1), torch.full_like(team_pred, -1))
         return team_pred, intent_pred, intent_prob

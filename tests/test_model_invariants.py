@@ -266,6 +266,34 @@ def test_teacher_pooling_uses_true_teams_in_training_only(window):
     assert torch.allclose(out.intent_logits[obs], soft[obs], atol=1e-6)
 
 
+def test_agent_and_team_intent_reads_own_embedding_and_decodes_one_posterior_per_team(window):
+    from mrtgn.model.decode import same_team_matrix
+    from mrtgn.model.parts import team_pool
+
+    model = _model("mr-tgn", {"intent_input": "agent-and-team"})
+    out, _ = _run(model, window)
+    obs = window.observed
+    soft = torch.sigmoid(out.team_logits)
+    u = team_pool(out.embeddings, soft, obs)
+    want = model.intent_head(torch.cat([out.embeddings, u], dim=-1))     # [h_i || u_i]
+    assert torch.allclose(out.intent_logits[obs], want[obs], atol=1e-6)
+    team_pred, intent_pred, intent_prob = model.decode(out, obs)
+    same = same_team_matrix(team_pred)
+    agent = torch.softmax(model.intent_head(torch.cat([out.embeddings, team_pool(out.embeddings, same, obs)], -1)), -1)
+    shared = 0                              # agents in a predicted team of 2 or more (the case that matters)
+    for b, t in torch.nonzero(obs.any(-1)).tolist():
+        members = torch.nonzero(obs[b, t]).flatten()
+        for i in members:                   # by hand: the mean over i's team of the members' posteriors,
+            mates = members[team_pred[b, t, members] == team_pred[b, t, i]]    # so one per team
+            assert torch.allclose(intent_prob[b, t, i], agent[b, t, mates].mean(0), atol=1e-6)
+            assert torch.allclose(intent_prob[b, t, mates], intent_prob[b, t, i].expand(len(mates), -1), atol=1e-6)
+            shared += len(mates) > 1
+    assert shared > 0
+    assert torch.equal(intent_pred[obs], intent_prob[obs].argmax(-1))
+    # the paper's head reads the pool alone and is narrower
+    assert model.intent_head.net[0].in_features == 2 * _model("mr-tgn", {}).intent_head.net[0].in_features
+
+
 @pytest.mark.parametrize("through", [True, False])
 def test_intent_loss_reaches_team_head_only_through_soft_pooling(through, window):
     model = _model("mr-tgn", {"pool_grad_to_team": through, "team_loss_weight": 0.0}).train()
