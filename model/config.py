@@ -151,7 +151,10 @@ class ModelConfig:
     gets one intent. Why: a team pool that holds a wrongly merged agent (or misses one) is all
     the paper's head sees, while the agent's own behaviour keeps evidence that pooling averages
     away; the ablation without a team head, which reads h_i alone, scored IP above the full
-    model (docs/results/no-pool-grad-6epochs-mrtgn-tgn)."""
+    model (docs/results/no-pool-grad-6epochs-mrtgn-tgn). Measured on validation (MR-TGN, seeds
+    0-2, 6 epochs; docs/results/levers, round 19): best-epoch IP 86.7 +- 3.8 % against 88.1 +-
+    2.4 with ``team``, on the 40-scenario second validation set 93.7 +- 1.2 against 93.9 +- 1.2:
+    no gain, so the default stays ``team``."""
     pool_grad_to_team: bool = False
     """Let the intent loss back-propagate into the team head through the soft pooling weights.
     Off (the weights are detached in the pool; the team head learns from the team loss alone):
