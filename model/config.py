@@ -25,7 +25,7 @@ IntentPoolingKind = Literal["soft", "teacher", "mix"]
 BehaviourDescriptorKind = Literal["mean-diff", "mean-abs-diff", "both"]
 InputFeaturesKind = Literal["paper", "invariant"]
 TeamPoolStatsKind = Literal["mean", "mean-std"]
-IntentInputKind = Literal["team", "agent-and-team"]
+IntentInputKind = Literal["team", "agent-and-team", "agent"]
 RoleHeadKind = Literal["linear", "mlp"]
 
 _CHOICES: dict[str, tuple[str, ...]] = {
@@ -38,7 +38,7 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "behaviour_descriptor": ("mean-diff", "mean-abs-diff", "both"),
     "input_features": ("paper", "invariant"),
     "team_pool_stats": ("mean", "mean-std"),
-    "intent_input": ("team", "agent-and-team"),
+    "intent_input": ("team", "agent-and-team", "agent"),
     "role_head": ("linear", "mlp"),
 }
 
@@ -148,7 +148,9 @@ class ModelConfig:
     paper: each predicted team gets f_intent(u_T)); ``agent-and-team`` = [h_i || u_i], each
     member's own embedding beside its team's pool, and the team's intent is the mean of its
     members' posteriors, p_T = mean_{i in T} softmax(f_intent([h_i || u_T])), so a team still
-    gets one intent. Why: a team pool that holds a wrongly merged agent (or misses one) is all
+    gets one intent; ``agent`` = h_i alone, each agent its own intent (the team head still
+    trains the shared encoder and gives the partition, but the intent does not read it, so the
+    members of a predicted team may disagree: not the paper's sequential decoder). Why: a team pool that holds a wrongly merged agent (or misses one) is all
     the paper's head sees, while the agent's own behaviour keeps evidence that pooling averages
     away; the ablation without a team head, which reads h_i alone, scored IP above the full
     model (docs/results/no-pool-grad-6epochs-mrtgn-tgn). Measured on validation (MR-TGN, seeds

@@ -108,9 +108,10 @@ class TeamIntentModel(nn.Module):
                                         config.role_similarity, config.role_temperature, config.fuse)
         self.team_head = TeamHead(config.embed_dim, config.team_dim, config.team_score) if config.use_team_head else None
         self.role_head = make_role_head(config) if config.role_loss_weight > 0 else None
+        pooled = self.team_head is not None and config.intent_input != "agent"
         with_agent = config.intent_input == "agent-and-team"
         self.intent_head = IntentHead(pooled_dim(config.embed_dim, config.team_pool_stats)
-                                      + (config.embed_dim if with_agent else 0) if self.team_head is not None
+                                      + (config.embed_dim if with_agent else 0) if pooled
                                       else config.embed_dim, num_intents)
 
     def initial_state(self, batch_size: int, num_agents: int, device: torch.device | str = "cpu") -> RecurrentState:
@@ -156,7 +157,9 @@ class TeamIntentModel(nn.Module):
     def team_intent_logits(self, h: Tensor, weights: Tensor, observed: Tensor) -> Tensor:
         """(..., N, I) intent logits of each agent from its team pool (``team_pool_stats``) of h
         under the (soft or 0/1) same-team weights (..., N, N), beside h itself with
-        ``intent_input = "agent-and-team"``."""
+        ``intent_input = "agent-and-team"``; f_intent(h_i) alone with ``"agent"``."""
+        if self.config.intent_input == "agent":
+            return self.intent_head(h)
         u = team_pool(h, weights, observed, self.config.team_pool_stats)          # (..., N, D')
         if self.config.intent_input == "agent-and-team":
             u = torch.cat([h, u], dim=-1)                                        # (..., N, D + D')
@@ -166,7 +169,8 @@ class TeamIntentModel(nn.Module):
         """intent_pred (..., N) (-1 unobserved) and intent_prob (..., N, I) of each agent's
         predicted team under the hard partition team_pred (..., N): f_intent of the team's mean
         h, or with ``intent_input = "agent-and-team"`` the team's mean of its members'
-        posteriors, so every member of a team gets the same distribution."""
+        posteriors, so every member of a team gets the same distribution (with ``"agent"``: each
+        agent's own f_intent(h_i))."""
         same = same_team_matrix(team_pred)
         prob = torch.softmax(self.team_intent_logits(h, same, observed), dim=-1)    # (..., N, I)
         if self.config.intent_input == "agent-and-team":
@@ -203,15 +207,17 @@ class TeamIntentModel(nn.Module):
         partition, threshold = DENSE_PARTITIONERS[self.config.team_decoder], self.config.team_threshold
         with_spread = self.config.team_pool_stats == "mean-std"
         with_agent = self.config.intent_input == "agent-and-team"
+        own_intent = self.config.intent_input == "agent"
         activity = self.activity.stream_step if self.activity is not None else None
 
         def step(x: Tensor, e: Tensor, rows: dict[str, Tensor], sample: int) -> StreamOutput:
             z = encode(activity(x, rows, sample) if activity is not None else x, e, rows)  # (n, D)
             h, role_probs = roles(z, x, rows, sample) if roles is not None else (z, None)
-            if pair_logits is None:
+            if pair_logits is None or own_intent:
                 prob = torch.softmax(intent_logits(h), dim=-1)
-                return StreamOutput(torch.full(prob.shape[:1], -1, dtype=torch.long, device=prob.device),
-                                    prob.argmax(-1), prob, role_probs)
+                team = (partition(torch.sigmoid(pair_logits(z)), threshold) if own_intent
+                        else torch.full(prob.shape[:1], -1, dtype=torch.long, device=prob.device))
+                return StreamOutput(team, prob.argmax(-1), prob, role_probs)
             team = partition(torch.sigmoid(pair_logits(z)), threshold)        # (n,)
             counts = torch.bincount(team)                                     # (M,)
             team_h = h.new_zeros((counts.shape[0], h.shape[1])).index_add_(0, team, h) / counts[:, None]

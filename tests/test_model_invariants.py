@@ -294,6 +294,19 @@ def test_agent_and_team_intent_reads_own_embedding_and_decodes_one_posterior_per
     assert model.intent_head.net[0].in_features == 2 * _model("mr-tgn", {}).intent_head.net[0].in_features
 
 
+def test_own_intent_reads_h_alone_and_keeps_the_partition(window):
+    model = _model("mr-tgn", {"intent_input": "agent"})
+    out, _ = _run(model, window)
+    obs = window.observed
+    assert torch.allclose(out.intent_logits[obs], model.intent_head(out.embeddings)[obs], atol=1e-6)
+    team_pred, intent_pred, intent_prob = model.decode(out, obs)
+    paper = _model("mr-tgn", {})                       # the same partition rule: teams are still decoded
+    assert torch.equal(team_pred, paper.decode(out, obs)[0])
+    assert (team_pred[obs] >= 0).all()
+    assert torch.allclose(intent_prob[obs], torch.softmax(model.intent_head(out.embeddings), -1)[obs], atol=1e-6)
+    assert model.intent_head.net[0].in_features == SMALL.embed_dim
+
+
 @pytest.mark.parametrize("through", [True, False])
 def test_intent_loss_reaches_team_head_only_through_soft_pooling(through, window):
     model = _model("mr-tgn", {"pool_grad_to_team": through, "team_loss_weight": 0.0}).train()

@@ -121,6 +121,7 @@ DENSE_VARIANTS = {
     "mean-std-linkage": {"team_pool_stats": "mean-std", "team_decoder": "average-linkage"},
     "agent-and-team": {"intent_input": "agent-and-team"},
     "agent-and-team-linkage": {"intent_input": "agent-and-team", "team_decoder": "average-linkage"},
+    "own-intent": {"intent_input": "agent"},
     "activity": {"activity_window": 3}, "long-activity": {"activity_window": 8},
     "activity-tgn": {"activity_window": 5, "use_role_memory": False},
 }
