@@ -117,6 +117,15 @@ class ModelConfig:
     balls, close to transitive), ``bilinear`` = (P z_i) . (P z_j) / sqrt(d) + beta."""
     team_dim: int = 16
     """Width of the team projection P."""
+    team_head_hidden: int = 0
+    """0: P is linear (the paper's pairwise head); > 0: P is an MLP with this hidden width, so
+    the team head can carve its own team space out of z instead of bending z towards it."""
+    team_grad_to_encoder: bool = True
+    """Let the team loss train the shared encoder. Off: the team head reads z detached and
+    learns on what the intent and role losses made of z (best with ``team_head_hidden`` > 0).
+    Why ask: the ablation without a team head, i.e. without the team loss, scores IP above the
+    full model, and reading the intent from h_i alone *with* the team loss did not recover that
+    (docs/results/levers, round 20), so the team loss competes with the intent in the encoder."""
     team_decoder: TeamDecoderKind = "average-linkage"
     """Hard partition at inference: ``components`` = connected components of the graph
     {P_ij > team_threshold}; ``average-linkage`` = agglomerative clustering on 1 - P, cut at
@@ -221,6 +230,9 @@ class ModelConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise MrtgnError(f"must be a positive integer, got {value!r}", field=name)
+        if isinstance(self.team_head_hidden, bool) or not isinstance(self.team_head_hidden, int) \
+                or self.team_head_hidden < 0:
+            raise MrtgnError(f"must be an integer >= 0, got {self.team_head_hidden!r}", field="team_head_hidden")
         if isinstance(self.activity_window, bool) or not isinstance(self.activity_window, int) \
                 or self.activity_window < 0:
             raise MrtgnError(f"must be an integer >= 0, got {self.activity_window!r}", field="activity_window")

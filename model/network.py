@@ -106,7 +106,8 @@ class TeamIntentModel(nn.Module):
             self.roles = MetaRoleModule(node_dim, config.embed_dim, config.num_prototypes,
                                         config.behaviour_window, config.behaviour_descriptor,
                                         config.role_similarity, config.role_temperature, config.fuse)
-        self.team_head = TeamHead(config.embed_dim, config.team_dim, config.team_score) if config.use_team_head else None
+        self.team_head = (TeamHead(config.embed_dim, config.team_dim, config.team_score, config.team_head_hidden)
+                          if config.use_team_head else None)
         self.role_head = make_role_head(config) if config.role_loss_weight > 0 else None
         pooled = self.team_head is not None and config.intent_input != "agent"
         with_agent = config.intent_input == "agent-and-team"
@@ -147,7 +148,7 @@ class TeamIntentModel(nn.Module):
         if self.team_head is None:
             intent_logits = self.intent_head(h)
         else:
-            team_logits = self.team_head(z)                                   # (B, L, N, N)
+            team_logits = self.team_head(z if self.config.team_grad_to_encoder else z.detach())  # (B, L, N, N)
             intent_logits = self.team_intent_logits(h, self._pool_weights(team_logits, window, observed), observed)
         role_logits = self.role_head(h) if self.role_head is not None else None      # (B, L, N, R)
         out = ModelOutput(team_logits, intent_logits, role_probs, h, observed, self.config.role_balance_weight,

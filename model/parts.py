@@ -661,13 +661,14 @@ class TeamHead(nn.Module):
 
     ``distance``: l_ij = beta - ||P z_i - P z_j||^2 / d (the 1/d keeps the initial logits O(1));
     ``bilinear``: l_ij = (P z_i).(P z_j) / sqrt(d) + beta. Both are one (B, N, d) x (B, d, N)
-    matmul.
+    matmul. P is linear, or with ``hidden`` > 0 Linear(D, hidden)-ReLU-Linear(hidden, d).
     """
 
-    def __init__(self, embed_dim: int, team_dim: int, kind: str):
+    def __init__(self, embed_dim: int, team_dim: int, kind: str, hidden: int = 0):
         super().__init__()
         self.kind = kind
-        self.proj = nn.Linear(embed_dim, team_dim)
+        self.proj = (nn.Linear(embed_dim, team_dim) if hidden == 0 else
+                     nn.Sequential(nn.Linear(embed_dim, hidden), nn.ReLU(), nn.Linear(hidden, team_dim)))
         self.beta = nn.Parameter(torch.tensor(1.0))
 
     def forward(self, z: Tensor) -> Tensor:
@@ -676,8 +677,12 @@ class TeamHead(nn.Module):
 
     def plan(self) -> Callable[[Tensor], Tensor]:
         """``forward`` as a closure over the weights (the streaming Predictor)."""
-        weight, bias, beta, kind = self.proj.weight, self.proj.bias, self.beta, self.kind
-        return lambda z: pair_logits(F.linear(z, weight, bias), beta, kind)
+        beta, kind = self.beta, self.kind
+        if isinstance(self.proj, nn.Linear):
+            weight, bias = self.proj.weight, self.proj.bias
+            return lambda z: pair_logits(F.linear(z, weight, bias), beta, kind)
+        (w1, b1), (w2, b2) = [(layer.weight, layer.bias) for layer in (self.proj[0], self.proj[2])]
+        return lambda z: pair_logits(F.linear(torch.relu(F.linear(z, w1, b1)), w2, b2), beta, kind)
 
 
 def pair_logits(a: Tensor, beta: Tensor, kind: str) -> Tensor:

@@ -308,6 +308,17 @@ def test_own_intent_reads_h_alone_and_keeps_the_partition(window):
 
 
 @pytest.mark.parametrize("through", [True, False])
+def test_team_loss_reaches_the_encoder_only_when_allowed(through, window):
+    model = _model("mr-tgn", {"team_grad_to_encoder": through, "team_head_hidden": 6, "intent_loss_weight": 0.0,
+                              "role_loss_weight": 0.0, "role_balance_weight": 0.0}).train()
+    out, _ = model(window, model.initial_state(2, 5))
+    model.loss(out, window)[0].backward()
+    encoder = sum(float(p.grad.abs().sum()) for p in model.encoder.parameters() if p.grad is not None)
+    assert (encoder > 0) == through
+    assert float(model.team_head.proj[0].weight.grad.abs().sum()) > 0      # the head itself always learns
+
+
+@pytest.mark.parametrize("through", [True, False])
 def test_intent_loss_reaches_team_head_only_through_soft_pooling(through, window):
     model = _model("mr-tgn", {"pool_grad_to_team": through, "team_loss_weight": 0.0}).train()
     out, _ = model(window, model.initial_state(2, 5))
