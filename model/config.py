@@ -165,7 +165,8 @@ class ModelConfig:
     model (docs/results/no-pool-grad-6epochs-mrtgn-tgn). Measured on validation (MR-TGN, seeds
     0-2, 6 epochs; docs/results/levers, round 19): best-epoch IP 86.7 +- 3.8 % against 88.1 +-
     2.4 with ``team``, on the 40-scenario second validation set 93.7 +- 1.2 against 93.9 +- 1.2:
-    no gain, so the default stays ``team``."""
+    no gain, so the default stays ``team``. ``agent`` (round 20): 85.8 +- 2.3 and 90.8 +- 2.7,
+    worse on both."""
     pool_grad_to_team: bool = False
     """Let the intent loss back-propagate into the team head through the soft pooling weights.
     Off (the weights are detached in the pool; the team head learns from the team loss alone):
