@@ -117,9 +117,14 @@ class ModelConfig:
     balls, close to transitive), ``bilinear`` = (P z_i) . (P z_j) / sqrt(d) + beta."""
     team_dim: int = 16
     """Width of the team projection P."""
-    team_head_hidden: int = 0
+    team_head_hidden: int = 32
     """0: P is linear (the paper's pairwise head); > 0: P is an MLP with this hidden width, so
-    the team head can carve its own team space out of z instead of bending z towards it."""
+    the team head can carve its own team space out of z instead of bending z towards it.
+    Measured (docs/results/levers, round 21; MR-TGN, seeds 0-2, 6 epochs): 32 against 0 on the
+    default validation split best-epoch IP 89.3 +- 2.5 % against 88.1 +- 2.4, calibrated
+    same-team pair F1 0.969 against 0.924 (TA at 0.5: 96.2 against 90.8); on the 40-scenario
+    second validation set IP 94.6 +- 0.7 against 93.9 +- 1.2, pair F1 0.916 against 0.895.
+    Default 32 since 2026-12-20; every run before it had 0."""
     team_grad_to_encoder: bool = True
     """Let the team loss train the shared encoder. Off: the team head reads z detached and
     learns on what the intent and role losses made of z (best with ``team_head_hidden`` > 0).

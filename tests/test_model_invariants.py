@@ -323,7 +323,7 @@ def test_intent_loss_reaches_team_head_only_through_soft_pooling(through, window
     model = _model("mr-tgn", {"pool_grad_to_team": through, "team_loss_weight": 0.0}).train()
     out, _ = model(window, model.initial_state(2, 5))
     model.loss(out, window)[0].backward()
-    grad = float(model.team_head.proj.weight.grad.abs().sum())
+    grad = sum(float(p.grad.abs().sum()) for p in model.team_head.proj.parameters() if p.grad is not None)
     assert (grad > 0) == through
 
 
