@@ -130,7 +130,11 @@ class ModelConfig:
     learns on what the intent and role losses made of z (best with ``team_head_hidden`` > 0).
     Why ask: the ablation without a team head, i.e. without the team loss, scores IP above the
     full model, and reading the intent from h_i alone *with* the team loss did not recover that
-    (docs/results/levers, round 20), so the team loss competes with the intent in the encoder."""
+    (docs/results/levers, round 20), so the team loss competes with the intent in the encoder.
+    Measured (round 21, with ``team_head_hidden = 32``): off, best-epoch IP on the default
+    validation split 92.4 +- 0.8 % against 89.3 +- 2.5, but on the second validation set level
+    (94.6 +- 0.9 against 94.6 +- 0.7) with worse teams (pair F1 0.850 against 0.916) and SSS
+    recall unstable over seeds; default on."""
     team_decoder: TeamDecoderKind = "average-linkage"
     """Hard partition at inference: ``components`` = connected components of the graph
     {P_ij > team_threshold}; ``average-linkage`` = agglomerative clustering on 1 - P, cut at
@@ -164,14 +168,16 @@ class ModelConfig:
     members' posteriors, p_T = mean_{i in T} softmax(f_intent([h_i || u_T])), so a team still
     gets one intent; ``agent`` = h_i alone, each agent its own intent (the team head still
     trains the shared encoder and gives the partition, but the intent does not read it, so the
-    members of a predicted team may disagree: not the paper's sequential decoder). Why: a team pool that holds a wrongly merged agent (or misses one) is all
-    the paper's head sees, while the agent's own behaviour keeps evidence that pooling averages
-    away; the ablation without a team head, which reads h_i alone, scored IP above the full
-    model (docs/results/no-pool-grad-6epochs-mrtgn-tgn). Measured on validation (MR-TGN, seeds
-    0-2, 6 epochs; docs/results/levers, round 19): best-epoch IP 86.7 +- 3.8 % against 88.1 +-
-    2.4 with ``team``, on the 40-scenario second validation set 93.7 +- 1.2 against 93.9 +- 1.2:
-    no gain, so the default stays ``team``. ``agent`` (round 20): 85.8 +- 2.3 and 90.8 +- 2.7,
-    worse on both."""
+    members of a predicted team may disagree: not the paper's sequential decoder).
+
+    Why ask: a team pool that holds a wrongly merged agent (or misses one) is all the paper's
+    head sees, while the agent's own behaviour keeps evidence that pooling averages away; the
+    ablation without a team head, which reads h_i alone, scored IP above the full model
+    (docs/results/no-pool-grad-6epochs-mrtgn-tgn). Measured on validation (MR-TGN, seeds 0-2,
+    6 epochs; docs/results/levers): ``agent-and-team`` (round 19) best-epoch IP 86.7 +- 3.8 %
+    against 88.1 +- 2.4 with ``team``, on the 40-scenario second validation set 93.7 +- 1.2
+    against 93.9 +- 1.2; ``agent`` (round 20) 85.8 +- 2.3 and 90.8 +- 2.7. Neither gains, so the
+    default stays ``team``."""
     pool_grad_to_team: bool = False
     """Let the intent loss back-propagate into the team head through the soft pooling weights.
     Off (the weights are detached in the pool; the team head learns from the team loss alone):

@@ -3,9 +3,11 @@ role module) and the sequential multi-task decoder (team head, team pooling, int
 the interface of docs/architecture.md section 4.
 
 Decoder design (the partition is not differentiable):
-- Step 1, team assignment: pairwise same-team logits from z (``TeamHead``), trained with the
-  class-balanced pairwise BCE. At inference ``decode`` partitions the observed agents by
-  average linkage (or connected components) at a threshold: the number of teams is inferred.
+- Step 1, team assignment: pairwise same-team logits from z (``TeamHead``; its projection is an
+  MLP by default, ``team_head_hidden``, so the team loss bends the shared z less), trained with
+  the class-balanced pairwise BCE (``team_grad_to_encoder = false`` keeps it out of the
+  encoder). At inference ``decode`` partitions the observed agents by average linkage (or
+  connected components) at a threshold: the number of teams is inferred.
 - Step 2, intent: while training, each agent's intent comes from its *soft* team pool
   u_i = sum_j P_ij h_j / sum_j P_ij with P = sigmoid(team logits) (``intent_pooling = "soft"``,
   the default), which approximates pooling over the predicted team and keeps training and
