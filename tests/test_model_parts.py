@@ -350,6 +350,8 @@ def test_every_model_field_added_since_format_1_has_the_value_older_runs_had():
     assert added == set(LEGACY_MODEL_FIELDS)
     assert LEGACY_MODEL_FIELDS["activity_window"] == 0 and LEGACY_MODEL_FIELDS["team_pool_stats"] == "mean"
     assert LEGACY_MODEL_FIELDS["ambiguous_phase1_intents"] == () and LEGACY_MODEL_FIELDS["role_loss_weight"] == 0.0
+    # a run from before the hidden-layer default rebuilds the linear team head its weights fit
+    assert LEGACY_MODEL_FIELDS["team_head_hidden"] == 0 and ModelConfig().team_head_hidden == 32
 
 
 def test_a_stored_config_without_the_added_fields_loads_with_their_legacy_values(tmp_path):
