@@ -159,6 +159,36 @@ def bench_predictor(agent_counts: list[int], samples: int) -> None:
                   f"{'' if goal is None else f'{goal:.0f}':>8}")
 
 
+def bench_trained_predictor(run_dir: str, agent_counts: list[int], samples: int) -> None:
+    """``bench_predictor`` on a trained run instead of random weights: the run's normalisation
+    and its calibrated team threshold, with its own decoder and with the other one at the same
+    threshold, dense engine against the window engine. The flights are the same random ones, so
+    how often average linkage meets a non-clique component depends on the weights, which is
+    what this measures."""
+    from mrtgn.model import load_run
+
+    torch.set_num_threads(1)
+    run = load_run(run_dir)
+    model, base = run.model.eval(), run.model.config
+    print(f"Predictor latency per sample, trained run {run_dir} ({run.model_name}, features "
+          f"{base.input_features}, threshold {base.team_threshold:g}), 1 thread, {samples} samples after 10 warm-up")
+    print(f"{'decoder':>15} {'agents':>6} {'median_ms':>10} {'p90_ms':>7} {'window_engine_ms':>17} "
+          f"{'dense/window':>13} {'goal_ms':>8}")
+    decoders = (base.team_decoder,) + tuple(d for d in ("average-linkage", "components") if d != base.team_decoder)
+    try:
+        for n in agent_counts:
+            for decoder in decoders:
+                model.config = base.replace(team_decoder=decoder)
+                times = predictor_latencies(model, run.normalization, n, samples, "dense")
+                reference = predictor_latencies(model, run.normalization, n, samples, "window")
+                goal = LATENCY_GOALS_MS.get(n)
+                median, ref = statistics.median(times), statistics.median(reference)
+                print(f"{decoder:>15} {n:>6} {1e3 * median:>10.3f} {1e3 * times[int(0.9 * len(times))]:>7.3f} "
+                      f"{1e3 * ref:>17.3f} {median / ref:>13.2f} {'' if goal is None else f'{goal:.0f}':>8}")
+    finally:
+        model.config = base
+
+
 def profile_step(batch_size: int) -> None:
     """Top operators of one MR-TGN training step (forward + backward + Adam)."""
     from torch.profiler import ProfilerActivity, profile
@@ -194,9 +224,12 @@ def main() -> None:
     parser.add_argument("--groups", type=int, default=None, help="time only the first G groups, extrapolate")
     parser.add_argument("--latency-samples", type=int, default=100)
     parser.add_argument("--profile", action="store_true", help="print the top operators of one training step")
+    parser.add_argument("--run", default=None, help="also time the Predictor of this trained run folder")
     args = parser.parse_args()
     bench_training(args.batch_size, [int(x) for x in args.threads.split(",")], args.repeats, args.groups)
     bench_predictor([17, 30, 100, 200], args.latency_samples)
+    if args.run is not None:
+        bench_trained_predictor(args.run, [17, 30, 100, 200], args.latency_samples)
     if args.profile:
         profile_step(args.batch_size)
 
