@@ -174,10 +174,13 @@ class TeamIntentModel(nn.Module):
         h, or with ``intent_input = "agent-and-team"`` the team's mean of its members'
         posteriors, so every member of a team gets the same distribution (with ``"agent"``: each
         agent's own f_intent(h_i))."""
-        same = same_team_matrix(team_pred)
-        prob = torch.softmax(self.team_intent_logits(h, same, observed), dim=-1)    # (..., N, I)
-        if self.config.intent_input == "agent-and-team":
-            prob = team_pool(prob, same, observed)
+        if self.config.intent_input == "agent":                     # the partition is not read
+            prob = torch.softmax(self.intent_head(h), dim=-1)                       # (..., N, I)
+        else:
+            same = same_team_matrix(team_pred)
+            prob = torch.softmax(self.team_intent_logits(h, same, observed), dim=-1)
+            if self.config.intent_input == "agent-and-team":
+                prob = team_pool(prob, same, observed)
         return torch.where(observed, prob.argmax(-1), torch.full_like(team_pred, -1)), prob
 
     def stream_specs(self) -> dict[str, StateSpec] | None:
