@@ -135,6 +135,12 @@ class ModelConfig:
     validation split 92.4 +- 0.8 % against 89.3 +- 2.5, but on the second validation set level
     (94.6 +- 0.9 against 94.6 +- 0.7) with worse teams (pair F1 0.850 against 0.916) and SSS
     recall unstable over seeds; default on."""
+    team_grad_scale: float = 1.0
+    """With ``team_grad_to_encoder`` on, the factor on the team loss's gradient into the encoder
+    (the forward pass is unchanged: the head reads s * z + (1 - s) * stop_grad(z)); 1 = the full
+    pull, 0 = the same as ``team_grad_to_encoder = false``. Why ask: the detached head lifts IP on
+    the default validation split and loses teams on the second set (round 21), so a part of the
+    pull may keep the teams and free the intent."""
     team_decoder: TeamDecoderKind = "average-linkage"
     """Hard partition at inference: ``components`` = connected components of the graph
     {P_ij > team_threshold}; ``average-linkage`` = agglomerative clustering on 1 - P, cut at
@@ -257,6 +263,8 @@ class ModelConfig:
             raise MrtgnError(f"must be > 0, got {self.role_temperature!r}", field="role_temperature")
         if not 0.0 < self.team_threshold < 1.0:
             raise MrtgnError(f"must be in (0, 1), got {self.team_threshold!r}", field="team_threshold")
+        if not 0.0 <= self.team_grad_scale <= 1.0:
+            raise MrtgnError(f"must be in [0, 1], got {self.team_grad_scale!r}", field="team_grad_scale")
         for name in ("intent_loss_weight", "team_loss_weight", "role_balance_weight", "role_loss_weight"):
             if getattr(self, name) < 0.0:
                 raise MrtgnError(f"must be >= 0, got {getattr(self, name)!r}", field=name)

@@ -6,8 +6,9 @@ Decoder design (the partition is not differentiable):
 - Step 1, team assignment: pairwise same-team logits from z (``TeamHead``; its projection is an
   MLP by default, ``team_head_hidden``, so the team loss bends the shared z less), trained with
   the class-balanced pairwise BCE (``team_grad_to_encoder = false`` keeps it out of the
-  encoder). At inference ``decode`` partitions the observed agents by average linkage (or
-  connected components) at a threshold: the number of teams is inferred.
+  encoder, ``team_grad_scale`` lets a part of its gradient in). At inference ``decode``
+  partitions the observed agents by average linkage (or connected components) at a threshold:
+  the number of teams is inferred.
 - Step 2, intent: while training, each agent's intent comes from its *soft* team pool
   u_i = sum_j P_ij h_j / sum_j P_ij with P = sigmoid(team logits) (``intent_pooling = "soft"``,
   the default), which approximates pooling over the predicted team and keeps training and
@@ -150,12 +151,22 @@ class TeamIntentModel(nn.Module):
         if self.team_head is None:
             intent_logits = self.intent_head(h)
         else:
-            team_logits = self.team_head(z if self.config.team_grad_to_encoder else z.detach())  # (B, L, N, N)
+            team_logits = self.team_head(self._team_input(z))                                  # (B, L, N, N)
             intent_logits = self.team_intent_logits(h, self._pool_weights(team_logits, window, observed), observed)
         role_logits = self.role_head(h) if self.role_head is not None else None      # (B, L, N, R)
         out = ModelOutput(team_logits, intent_logits, role_probs, h, observed, self.config.role_balance_weight,
                           role_logits)
         return out, state
+
+    def _team_input(self, z: Tensor) -> Tensor:
+        """z as the team head reads it: the same values, the team loss's gradient into the
+        encoder scaled by ``team_grad_scale`` (0 without ``team_grad_to_encoder``)."""
+        scale = self.config.team_grad_scale if self.config.team_grad_to_encoder else 0.0
+        if scale == 1.0:
+            return z
+        if scale == 0.0:
+            return z.detach()
+        return scale * z + (1.0 - scale) * z.detach()
 
     def team_intent_logits(self, h: Tensor, weights: Tensor, observed: Tensor) -> Tensor:
         """(..., N, I) intent logits of each agent from its team pool (``team_pool_stats``) of h

@@ -318,6 +318,31 @@ def test_team_loss_reaches_the_encoder_only_when_allowed(through, window):
     assert float(model.team_head.proj[0].weight.grad.abs().sum()) > 0      # the head itself always learns
 
 
+def test_team_grad_scale_scales_the_encoder_gradient_and_nothing_else(window):
+    """Only the team loss: scale s gives s times the encoder gradient of s = 1, the same team
+    head gradient and the same forward values (eval mode, so dropout draws nothing)."""
+    grads = {}
+    for scale in (1.0, 0.25):
+        torch.manual_seed(0)
+        model = _model("mr-tgn", {"team_grad_scale": scale, "team_head_hidden": 6, "intent_loss_weight": 0.0,
+                                  "role_loss_weight": 0.0, "role_balance_weight": 0.0}).eval()
+        out, _ = model(window, model.initial_state(2, 5))
+        model.loss(out, window)[0].backward()
+        grads[scale] = (out.team_logits.detach(),
+                        torch.cat([p.grad.flatten() for p in model.encoder.parameters() if p.grad is not None]),
+                        torch.cat([p.grad.flatten() for p in model.team_head.parameters()]))
+    (logits1, enc1, head1), (logits_s, enc_s, head_s) = grads[1.0], grads[0.25]
+    assert torch.equal(logits1, logits_s)
+    assert float(enc1.abs().sum()) > 0
+    assert torch.allclose(enc_s, 0.25 * enc1, rtol=1e-4, atol=1e-7)
+    assert torch.allclose(head_s, head1, rtol=1e-5, atol=1e-7)
+
+
+def test_team_grad_scale_outside_unit_interval_is_refused():
+    with pytest.raises(MrtgnError, match="team_grad_scale"):
+        ModelConfig(team_grad_scale=1.5)
+
+
 @pytest.mark.parametrize("through", [True, False])
 def test_intent_loss_reaches_team_head_only_through_soft_pooling(through, window):
     model = _model("mr-tgn", {"pool_grad_to_team": through, "team_loss_weight": 0.0}).train()
