@@ -83,7 +83,7 @@ LEGACY_MODEL_FIELDS: dict[str, Any] = {"input_features": "paper", "team_pool_sta
                                        "ambiguous_phase1_intents": (), "role_loss_weight": 0.0,
                                        "role_head": "linear", "intent_input": "team",
                                        "team_head_hidden": 0, "team_grad_to_encoder": True,
-                                       "team_grad_scale": 1.0}
+                                       "team_grad_scale": 1.0, "team_edge_hidden": 0}
 """ModelConfig fields added after checkpoint format 1, with the value every older run had."""
 LEGACY_TRAIN_FIELDS: dict[str, Any] = {
     "lr_schedule": "constant", "weight_decay": 0.0, "tbptt_window": 0, "augment_rotate": False,

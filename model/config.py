@@ -135,6 +135,11 @@ class ModelConfig:
     validation split 92.4 +- 0.8 % against 89.3 +- 2.5, but on the second validation set level
     (94.6 +- 0.9 against 94.6 +- 0.7) with worse teams (pair F1 0.850 against 0.916) and SSS
     recall unstable over seeds; default on."""
+    team_edge_hidden: int = 0
+    """0: the team score reads z only (the paper's head); > 0: it adds a learned score of the
+    pair's edge features, (g(e_ij) + g(e_ji)) / 2 with g an MLP of this hidden width, so the
+    head sees the pair's current geometry (distance, relative velocity) directly and needs less
+    of it carried through the shared encoder (see ``team_grad_scale``)."""
     team_grad_scale: float = 1.0
     """With ``team_grad_to_encoder`` on, the factor on the team loss's gradient into the encoder
     (the forward pass is unchanged: the head reads s * z + (1 - s) * stop_grad(z)); 1 = the full
@@ -251,6 +256,9 @@ class ModelConfig:
         if isinstance(self.team_head_hidden, bool) or not isinstance(self.team_head_hidden, int) \
                 or self.team_head_hidden < 0:
             raise MrtgnError(f"must be an integer >= 0, got {self.team_head_hidden!r}", field="team_head_hidden")
+        if isinstance(self.team_edge_hidden, bool) or not isinstance(self.team_edge_hidden, int) \
+                or self.team_edge_hidden < 0:
+            raise MrtgnError(f"must be an integer >= 0, got {self.team_edge_hidden!r}", field="team_edge_hidden")
         if isinstance(self.activity_window, bool) or not isinstance(self.activity_window, int) \
                 or self.activity_window < 0:
             raise MrtgnError(f"must be an integer >= 0, got {self.activity_window!r}", field="activity_window")

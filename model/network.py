@@ -98,7 +98,8 @@ class TeamIntentModel(nn.Module):
     head) see the same dropped embedding, and the recurrence itself stays dropout-free.
     """
 
-    def __init__(self, name: str, config: ModelConfig, encoder: Encoder, node_dim: int = 10, num_intents: int = 5):
+    def __init__(self, name: str, config: ModelConfig, encoder: Encoder, node_dim: int = 10, num_intents: int = 5,
+                 edge_dim: int = 11):
         super().__init__()
         self.name, self.config, self.num_intents, self.node_dim = name, config, num_intents, node_dim
         self.encoder = encoder
@@ -109,8 +110,8 @@ class TeamIntentModel(nn.Module):
             self.roles = MetaRoleModule(node_dim, config.embed_dim, config.num_prototypes,
                                         config.behaviour_window, config.behaviour_descriptor,
                                         config.role_similarity, config.role_temperature, config.fuse)
-        self.team_head = (TeamHead(config.embed_dim, config.team_dim, config.team_score, config.team_head_hidden)
-                          if config.use_team_head else None)
+        self.team_head = (TeamHead(config.embed_dim, config.team_dim, config.team_score, config.team_head_hidden,
+                                   edge_dim, config.team_edge_hidden) if config.use_team_head else None)
         self.role_head = make_role_head(config) if config.role_loss_weight > 0 else None
         pooled = self.team_head is not None and config.intent_input != "agent"
         with_agent = config.intent_input == "agent-and-team"
@@ -151,7 +152,7 @@ class TeamIntentModel(nn.Module):
         if self.team_head is None:
             intent_logits = self.intent_head(h)
         else:
-            team_logits = self.team_head(self._team_input(z))                                  # (B, L, N, N)
+            team_logits = self.team_head(self._team_input(z), window.edge_features)        # (B, L, N, N)
             intent_logits = self.team_intent_logits(h, self._pool_weights(team_logits, window, observed), observed)
         role_logits = self.role_head(h) if self.role_head is not None else None      # (B, L, N, R)
         out = ModelOutput(team_logits, intent_logits, role_probs, h, observed, self.config.role_balance_weight,
@@ -232,10 +233,10 @@ class TeamIntentModel(nn.Module):
             h, role_probs = roles(z, x, rows, sample) if roles is not None else (z, None)
             if pair_logits is None or own_intent:
                 prob = torch.softmax(intent_logits(h), dim=-1)
-                team = (partition(torch.sigmoid(pair_logits(z)), threshold) if own_intent
+                team = (partition(torch.sigmoid(pair_logits(z, e)), threshold) if own_intent
                         else torch.full(prob.shape[:1], -1, dtype=torch.long, device=prob.device))
                 return StreamOutput(team, prob.argmax(-1), prob, role_probs)
-            team = partition(torch.sigmoid(pair_logits(z)), threshold)        # (n,)
+            team = partition(torch.sigmoid(pair_logits(z, e)), threshold)     # (n,)
             counts = torch.bincount(team)                                     # (M,)
             team_h = h.new_zeros((counts.shape[0], h.shape[1])).index_add_(0, team, h) / counts[:, None]
             if with_spread:                                                   # (M, 2D)

@@ -662,27 +662,45 @@ class TeamHead(nn.Module):
     ``distance``: l_ij = beta - ||P z_i - P z_j||^2 / d (the 1/d keeps the initial logits O(1));
     ``bilinear``: l_ij = (P z_i).(P z_j) / sqrt(d) + beta. Both are one (B, N, d) x (B, d, N)
     matmul. P is linear, or with ``hidden`` > 0 Linear(D, hidden)-ReLU-Linear(hidden, d).
+    With ``edge_hidden`` > 0 the score also reads the pair's own edge features:
+    l_ij += (g(e_ij) + g(e_ji)) / 2, g = Linear(E, edge_hidden)-ReLU-Linear(edge_hidden, 1), so
+    the head sees the pair's current geometry without the encoder having to carry it.
     """
 
-    def __init__(self, embed_dim: int, team_dim: int, kind: str, hidden: int = 0):
+    def __init__(self, embed_dim: int, team_dim: int, kind: str, hidden: int = 0, edge_dim: int = 0,
+                 edge_hidden: int = 0):
         super().__init__()
         self.kind = kind
         self.proj = (nn.Linear(embed_dim, team_dim) if hidden == 0 else
                      nn.Sequential(nn.Linear(embed_dim, hidden), nn.ReLU(), nn.Linear(hidden, team_dim)))
+        self.edge = (nn.Sequential(nn.Linear(edge_dim, edge_hidden), nn.ReLU(), nn.Linear(edge_hidden, 1))
+                     if edge_hidden > 0 else None)
         self.beta = nn.Parameter(torch.tensor(1.0))
 
-    def forward(self, z: Tensor) -> Tensor:
-        """z (..., N, D) -> logits (..., N, N)."""
-        return pair_logits(self.proj(z), self.beta, self.kind)
+    def forward(self, z: Tensor, e: Tensor | None = None) -> Tensor:
+        """z (..., N, D), e (..., N, N, E) (read only with an edge term) -> logits (..., N, N)."""
+        logits = pair_logits(self.proj(z), self.beta, self.kind)
+        return logits if self.edge is None else logits + symmetric_edge_score(self.edge(e))
 
-    def plan(self) -> Callable[[Tensor], Tensor]:
-        """``forward`` as a closure over the weights (the streaming Predictor)."""
+    def plan(self) -> Callable[[Tensor, Tensor], Tensor]:
+        """``forward`` as a closure over the weights (the streaming Predictor): (z, e) -> logits."""
         beta, kind = self.beta, self.kind
         if isinstance(self.proj, nn.Linear):
             weight, bias = self.proj.weight, self.proj.bias
-            return lambda z: pair_logits(F.linear(z, weight, bias), beta, kind)
-        (w1, b1), (w2, b2) = [(layer.weight, layer.bias) for layer in (self.proj[0], self.proj[2])]
-        return lambda z: pair_logits(F.linear(torch.relu(F.linear(z, w1, b1)), w2, b2), beta, kind)
+            node = lambda z: pair_logits(F.linear(z, weight, bias), beta, kind)  # noqa: E731
+        else:
+            (w1, b1), (w2, b2) = [(layer.weight, layer.bias) for layer in (self.proj[0], self.proj[2])]
+            node = lambda z: pair_logits(F.linear(torch.relu(F.linear(z, w1, b1)), w2, b2), beta, kind)  # noqa: E731
+        if self.edge is None:
+            return lambda z, e: node(z)
+        (v1, c1), (v2, c2) = [(layer.weight, layer.bias) for layer in (self.edge[0], self.edge[2])]
+        return lambda z, e: node(z) + symmetric_edge_score(F.linear(torch.relu(F.linear(e, v1, c1)), v2, c2))
+
+
+def symmetric_edge_score(score: Tensor) -> Tensor:
+    """(..., N, N, 1) per-direction edge scores g(e_ij) -> (..., N, N) (g(e_ij) + g(e_ji)) / 2."""
+    s = score.squeeze(-1)
+    return 0.5 * (s + s.transpose(-1, -2))
 
 
 def pair_logits(a: Tensor, beta: Tensor, kind: str) -> Tensor:

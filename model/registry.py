@@ -75,4 +75,4 @@ def build_model(name: str, config: ModelConfig | None = None, node_dim: int | No
     edge_dim = features.edge_dim if edge_dim is None else edge_dim
     encoder_node_dim = node_dim * (3 if config.activity_window > 0 else 1)  # ActivityWindow's [x || mean || std]
     encoder = MODELS[name].encoder(config, encoder_node_dim, edge_dim)
-    return TeamIntentModel(name, config, encoder, node_dim, num_intents)
+    return TeamIntentModel(name, config, encoder, node_dim, num_intents, edge_dim)

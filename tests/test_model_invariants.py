@@ -21,6 +21,7 @@ VARIANTS = [(name, {}) for name in MODELS] + [
     ("mr-tgn", {"edge_encoder": "mlp", "fuse": "gate", "behaviour_descriptor": "both",
                 "role_similarity": "dot", "team_score": "bilinear"}),
     ("mr-tgn", {"activity_window": 3}),
+    ("mr-tgn", {"team_edge_hidden": 4, "team_grad_scale": 0.1}),
     ("gat", {"activity_window": 6}),
 ]
 IDS = [name + "".join(f"-{k}={v}" for k, v in over.items()) for name, over in VARIANTS]

@@ -19,6 +19,7 @@ from mrtgn.model.parts import (
     TemporalAttention,
     behaviour_descriptor,
     causal_conv_window,
+    pair_logits,
     pair_mask,
     POOL_STD_EPS,
     team_pool,
@@ -195,6 +196,23 @@ def test_team_head_is_symmetric(kind):
     head = TeamHead(6, 4, kind)
     logits = head(torch.randn(2, 5, 6))
     assert torch.allclose(logits, logits.transpose(-1, -2), atol=1e-5)
+
+
+def test_team_head_edge_term_hand_values():
+    """With the edge term the logits are the node score plus (g(e_ij) + g(e_ji)) / 2, exactly:
+    g(e) = relu(e) summed (unit weights), so e_01 = 2, e_10 = 0 adds 1 to both l_01 and l_10."""
+    head = TeamHead(3, 2, "distance", edge_dim=1, edge_hidden=1)
+    with torch.no_grad():
+        head.edge[0].weight.fill_(1.0), head.edge[0].bias.zero_(), head.edge[2].weight.fill_(1.0), head.edge[2].bias.zero_()
+    z = torch.randn(3, 3)
+    e = torch.zeros(3, 3, 1)
+    e[0, 1, 0], e[2, 1, 0] = 2.0, 4.0
+    base = pair_logits(head.proj(z), head.beta, "distance")
+    added = head(z, e) - base
+    assert torch.allclose(added, torch.tensor([[0.0, 1.0, 0.0], [1.0, 0.0, 2.0], [0.0, 2.0, 0.0]]), atol=1e-6)
+    assert torch.allclose(head.plan()(z, e), head(z, e), atol=1e-6)     # the streaming closure agrees
+    plain = TeamHead(3, 2, "distance")                                 # no edge term: e is not read
+    assert plain.edge is None and torch.equal(plain(z, e), plain(z)) and torch.equal(plain.plan()(z, e), plain(z))
 
 
 def test_team_pool_hand_values():

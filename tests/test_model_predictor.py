@@ -122,7 +122,7 @@ DENSE_VARIANTS = {
     "agent-and-team": {"intent_input": "agent-and-team"},
     "agent-and-team-linkage": {"intent_input": "agent-and-team", "team_decoder": "average-linkage"},
     "own-intent": {"intent_input": "agent"},
-    "linear-team-head": {"team_head_hidden": 0},
+    "linear-team-head": {"team_head_hidden": 0}, "edge-team-head": {"team_edge_hidden": 4},
     "activity": {"activity_window": 3}, "long-activity": {"activity_window": 8},
     "activity-tgn": {"activity_window": 5, "use_role_memory": False},
 }
