@@ -135,17 +135,26 @@ class ModelConfig:
     validation split 92.4 +- 0.8 % against 89.3 +- 2.5, but on the second validation set level
     (94.6 +- 0.9 against 94.6 +- 0.7) with worse teams (pair F1 0.850 against 0.916) and SSS
     recall unstable over seeds; default on."""
-    team_edge_hidden: int = 0
+    team_edge_hidden: int = 16
     """0: the team score reads z only (the paper's head); > 0: it adds a learned score of the
     pair's edge features, (g(e_ij) + g(e_ji)) / 2 with g an MLP of this hidden width, so the
     head sees the pair's current geometry (distance, relative velocity) directly and needs less
-    of it carried through the shared encoder (see ``team_grad_scale``)."""
-    team_grad_scale: float = 1.0
+    of it carried through the shared encoder (see ``team_grad_scale``). Measured with
+    ``team_grad_scale = 0.1`` (docs/results/levers, round 25; MR-TGN, seeds 0-2, 6 epochs):
+    16 against 0, calibrated same-team pair F1 0.987 against 0.919 on the default validation
+    split and 0.978 against 0.851 on the second validation set, IP level (92.4 +- 1.3 against
+    92.9 +- 1.2; 95.7 +- 0.4 against 95.4 +- 0.1). Default 16 since 2026-12-20 16:05 UTC."""
+    team_grad_scale: float = 0.1
     """With ``team_grad_to_encoder`` on, the factor on the team loss's gradient into the encoder
     (the forward pass is unchanged: the head reads s * z + (1 - s) * stop_grad(z)); 1 = the full
-    pull, 0 = the same as ``team_grad_to_encoder = false``. Why ask: the detached head lifts IP on
-    the default validation split and loses teams on the second set (round 21), so a part of the
-    pull may keep the teams and free the intent."""
+    pull, 0 = the same as ``team_grad_to_encoder = false``. Why: the team loss's pull on the
+    shared encoder costs intent (rounds 20-21; the ablation without a team head scored above the
+    full model). Measured (rounds 23-25): s = 0.1 against 1, best-epoch IP on the default
+    validation split 92.9 +- 1.2 % against 89.3 +- 2.5 and 95.4 +- 0.1 against 94.6 +- 0.7 on
+    the second set, but worse teams (pair F1 0.919 / 0.851 against 0.969 / 0.916) until the team
+    score reads the edge features (``team_edge_hidden``): both together IP 92.4 +- 1.3 / 95.7 +-
+    0.4, pair F1 0.987 / 0.978. s = 0.3 was below both ends. Default 0.1 since 2026-12-20 (every
+    run before had 1)."""
     team_decoder: TeamDecoderKind = "average-linkage"
     """Hard partition at inference: ``components`` = connected components of the graph
     {P_ij > team_threshold}; ``average-linkage`` = agglomerative clustering on 1 - P, cut at
