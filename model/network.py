@@ -4,9 +4,10 @@ the interface of docs/architecture.md section 4.
 
 Decoder design (the partition is not differentiable):
 - Step 1, team assignment: pairwise same-team logits from z (``TeamHead``; its projection is an
-  MLP by default, ``team_head_hidden``, so the team loss bends the shared z less), trained with
-  the class-balanced pairwise BCE (``team_grad_to_encoder = false`` keeps it out of the
-  encoder, ``team_grad_scale`` lets a part of its gradient in). At inference ``decode``
+  MLP by default, ``team_head_hidden``, so the team loss bends the shared z less) plus, by
+  default, a learned score of the pair's own edge features (``team_edge_hidden``), trained with
+  the class-balanced pairwise BCE, of which only a tenth reaches the encoder by default
+  (``team_grad_scale``; ``team_grad_to_encoder = false`` keeps it out). At inference ``decode``
   partitions the observed agents by average linkage (or connected components) at a threshold:
   the number of teams is inferred.
 - Step 2, intent: while training, each agent's intent comes from its *soft* team pool
