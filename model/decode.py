@@ -56,12 +56,30 @@ def partition_components(prob: Tensor, observed: Tensor, threshold: float) -> Te
 def partition_components_dense(prob: Tensor, threshold: float) -> Tensor:
     """``partition_components`` of one sample whose N agents are all observed: prob (N, N) ->
     labels (N,), without masks (0.5 (p + p^T) > t is p + p^T > 2t exactly: halving is exact in
-    binary floating point). The streaming Predictor's decode."""
-    adj = (prob + prob.T) > 2.0 * threshold
-    adj.fill_diagonal_(True)
-    rep = _representatives(adj)
-    is_root = rep == torch.arange(rep.shape[0], device=rep.device)
-    return (torch.cumsum(is_root, dim=0) - 1)[rep]
+    binary floating point). The streaming Predictor's decode; in numpy, whose per-call cost on
+    these small matrices is a fraction of torch's."""
+    p = prob.detach().cpu().numpy()
+    adj = (p + p.T) > 2.0 * threshold
+    np.fill_diagonal(adj, True)
+    return _labels_from_representatives(_representatives_np(adj), prob.device)
+
+
+def _representatives_np(adj: np.ndarray) -> np.ndarray:
+    """:func:`_representatives` of one (N, N) bool matrix in numpy (the same closure)."""
+    n = adj.shape[0]
+    reach = adj.astype(np.float32)
+    for _ in range(max(1, math.ceil(math.log2(max(n, 2))))):
+        grown = np.minimum(reach @ reach, 1.0)                                # stays 0/1
+        if np.array_equal(grown, reach):
+            break
+        reach = grown
+    return reach.argmax(axis=1)                                               # the lowest slot
+
+
+def _labels_from_representatives(rep: np.ndarray, device: torch.device) -> Tensor:
+    """(N,) lowest slot of each agent's team -> labels 0..M-1 in slot order, as a tensor."""
+    is_root = rep == np.arange(rep.shape[0])
+    return torch.from_numpy((np.cumsum(is_root) - 1)[rep]).to(device)
 
 
 def partition_average_linkage(prob: Tensor, observed: Tensor, threshold: float) -> Tensor:
@@ -127,29 +145,27 @@ PARTITIONERS: dict[str, Callable[[Tensor, Tensor, float], Tensor]] = {
 
 def partition_average_linkage_dense(prob: Tensor, threshold: float) -> Tensor:
     """``partition_average_linkage`` of one sample whose N agents are all observed: prob (N, N)
-    -> labels (N,). The streaming Predictor's decode.
+    -> labels (N,). The streaming Predictor's decode (in numpy, as ``partition_components_dense``).
 
     Average linkage only merges two clusters whose mean distance is <= 1 - t, so some pair
     between them has P >= t: its clusters refine the connected components of {P >= t}. So the
-    components come first (cheap, in torch); a component whose pairs all have P >= t is final
-    (every mean distance in it is <= 1 - t), and UPGMA runs in numpy only inside the others
-    (usually a team or two that a stray pair chained), on their small submatrices.
+    components come first (cheap); a component whose pairs all have P >= t is final (every mean
+    distance in it is <= 1 - t), and UPGMA runs only inside the others (usually a team or two
+    that a stray pair chained), on their small submatrices.
     """
-    sym = 0.5 * (prob + prob.T)
+    p = prob.detach().cpu().numpy()
+    sym = 0.5 * (p + p.T)
     adj = sym >= threshold
-    adj.fill_diagonal_(True)
-    rep = _representatives(adj)                                               # (N,) lowest slot
+    np.fill_diagonal(adj, True)
+    rep = _representatives_np(adj)                                            # (N,) lowest slot
     # a component whose pairs all have P >= t is one cluster (every mean distance <= 1 - t)
-    chained = ((rep[:, None] == rep[None, :]) & ~adj).any(dim=1)              # (N,) in a non-clique
-    if bool(chained.any()):
-        rep_np, dist_all = rep.cpu().numpy().copy(), 1.0 - sym.detach().cpu().double().numpy()
-        cut = 1.0 - threshold
-        for root in np.unique(rep_np[chained.cpu().numpy()]):
-            members = np.flatnonzero(rep_np == root)                          # ascending slots
-            rep_np[members] = members[_upgma_roots(dist_all[np.ix_(members, members)], cut)]
-        rep = torch.from_numpy(rep_np).to(prob.device)
-    is_root = rep == torch.arange(rep.shape[0], device=rep.device)
-    return (torch.cumsum(is_root, dim=0) - 1)[rep]
+    chained = ((rep[:, None] == rep[None, :]) & ~adj).any(axis=1)             # (N,) in a non-clique
+    if chained.any():
+        dist_all, cut = 1.0 - sym.astype(np.float64), 1.0 - threshold
+        for root in np.unique(rep[chained]):
+            members = np.flatnonzero(rep == root)                             # ascending slots
+            rep[members] = members[_upgma_roots(dist_all[np.ix_(members, members)], cut)]
+    return _labels_from_representatives(rep, prob.device)
 
 
 def _upgma_roots(dist: np.ndarray, cut: float) -> np.ndarray:

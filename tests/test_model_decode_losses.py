@@ -234,8 +234,9 @@ def test_role_head_switch_builds_a_linear_map_or_an_mlp_and_trains_through_eithe
 
 @pytest.mark.parametrize("threshold", [0.3, 0.5, 0.7, 0.85])
 def test_dense_average_linkage_equals_the_batched_one(threshold):
-    """The Predictor's one-sample decode (components first, UPGMA inside the big ones) gives
-    the batched decoder's labels, on samples where components chain teams."""
+    """The Predictor's one-sample decoders (numpy; average linkage: components first, UPGMA
+    inside the big ones) give the batched decoders' labels, on samples where components chain
+    teams."""
     from mrtgn.model.decode import DENSE_PARTITIONERS
 
     gen = torch.Generator().manual_seed(1)
@@ -250,5 +251,7 @@ def test_dense_average_linkage_equals_the_batched_one(threshold):
         observed = torch.ones(n, dtype=torch.bool)
         want = partition_average_linkage(prob, observed, threshold)
         assert DENSE_PARTITIONERS["average-linkage"](prob, threshold).tolist() == want.tolist()
+        assert DENSE_PARTITIONERS["components"](prob, threshold).tolist() == \
+            partition_components(prob, observed, threshold).tolist()
         chained += not torch.equal(partition_components(prob, observed, threshold), want)
     assert chained > 5                                          # the refinement step was exercised
