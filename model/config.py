@@ -125,16 +125,6 @@ class ModelConfig:
     same-team pair F1 0.969 against 0.924 (TA at 0.5: 96.2 against 90.8); on the 40-scenario
     second validation set IP 94.6 +- 0.7 against 93.9 +- 1.2, pair F1 0.916 against 0.895.
     Default 32 since 2026-12-20; every run before it had 0."""
-    team_grad_to_encoder: bool = True
-    """Let the team loss train the shared encoder. Off: the team head reads z detached and
-    learns on what the intent and role losses made of z (best with ``team_head_hidden`` > 0).
-    Why ask: the ablation without a team head, i.e. without the team loss, scores IP above the
-    full model, and reading the intent from h_i alone *with* the team loss did not recover that
-    (docs/results/levers, round 20), so the team loss competes with the intent in the encoder.
-    Measured (round 21, with ``team_head_hidden = 32``): off, best-epoch IP on the default
-    validation split 92.4 +- 0.8 % against 89.3 +- 2.5, but on the second validation set level
-    (94.6 +- 0.9 against 94.6 +- 0.7) with worse teams (pair F1 0.850 against 0.916) and SSS
-    recall unstable over seeds; default on."""
     team_edge_hidden: int = 16
     """0: the team score reads z only (the paper's head); > 0: it adds a learned score of the
     pair's edge features, (g(e_ij) + g(e_ji)) / 2 with g an MLP of this hidden width, so the
@@ -145,11 +135,15 @@ class ModelConfig:
     split and 0.978 against 0.851 on the second validation set, IP level (92.4 +- 1.3 against
     92.9 +- 1.2; 95.7 +- 0.4 against 95.4 +- 0.1). Default 16 since 2026-12-20 16:05 UTC."""
     team_grad_scale: float = 0.1
-    """With ``team_grad_to_encoder`` on, the factor on the team loss's gradient into the encoder
-    (the forward pass is unchanged: the head reads s * z + (1 - s) * stop_grad(z)); 1 = the full
-    pull, 0 = the same as ``team_grad_to_encoder = false``. Why: the team loss's pull on the
-    shared encoder costs intent (rounds 20-21; the ablation without a team head scored above the
-    full model). Measured (rounds 23-25): s = 0.1 against 1, best-epoch IP on the default
+    """s, the factor on the team loss's gradient into the shared encoder (the forward pass is
+    unchanged: the head reads s * z + (1 - s) * stop_grad(z)); 1 = the full pull, 0 = the head
+    learns on z detached (what the intent and role losses made of it). Why: the team loss's pull
+    on the encoder costs intent (rounds 20-21; the ablation without a team head scored above the
+    full model, and reading the intent from h_i alone *with* the team loss did not recover
+    that). Measured: s = 0 (round 21, then the switch ``team_grad_to_encoder = false``, which
+    stored runs still carry) best-epoch IP on the default validation split 92.4 +- 0.8 % against
+    89.3 +- 2.5, level on the second set with worse teams (pair F1 0.850 against 0.916); rounds
+    23-25: s = 0.1 against 1, best-epoch IP on the default
     validation split 92.9 +- 1.2 % against 89.3 +- 2.5 and 95.4 +- 0.1 against 94.6 +- 0.7 on
     the second set, but worse teams (pair F1 0.919 / 0.851 against 0.969 / 0.916) until the team
     score reads the edge features (``team_edge_hidden``): both together IP 92.4 +- 1.3 / 95.7 +-

@@ -7,7 +7,7 @@ Decoder design (the partition is not differentiable):
   MLP by default, ``team_head_hidden``, so the team loss bends the shared z less) plus, by
   default, a learned score of the pair's own edge features (``team_edge_hidden``), trained with
   the class-balanced pairwise BCE, of which only a tenth reaches the encoder by default
-  (``team_grad_scale``; ``team_grad_to_encoder = false`` keeps it out). At inference ``decode``
+  (``team_grad_scale``; 0 keeps it out). At inference ``decode``
   partitions the observed agents by average linkage (or connected components) at a threshold:
   the number of teams is inferred.
 - Step 2, intent: while training, each agent's intent comes from its *soft* team pool
@@ -162,8 +162,8 @@ class TeamIntentModel(nn.Module):
 
     def _team_input(self, z: Tensor) -> Tensor:
         """z as the team head reads it: the same values, the team loss's gradient into the
-        encoder scaled by ``team_grad_scale`` (0 without ``team_grad_to_encoder``)."""
-        scale = self.config.team_grad_scale if self.config.team_grad_to_encoder else 0.0
+        encoder scaled by ``team_grad_scale``."""
+        scale = self.config.team_grad_scale
         if scale == 1.0:
             return z
         if scale == 0.0:

@@ -33,7 +33,7 @@ from mrtgn.dataset.normalization import write_normalization
 from mrtgn.errors import MrtgnError
 from mrtgn.io import atomic_write_json, atomic_write_text
 from mrtgn.model.config import ModelConfig
-from mrtgn.model.checkpoint import LEGACY_MODEL_FIELDS, LEGACY_TRAIN_FIELDS
+from mrtgn.model.checkpoint import LEGACY_TRAIN_FIELDS, stored_model_table
 from mrtgn.model.tomlconfig import config_sections, dataclass_from_table, dataclass_to_table, dump_toml, read_toml
 from mrtgn.model.trainconfig import TrainConfig
 from mrtgn.model.trainingdata import TrainingData
@@ -164,7 +164,7 @@ def load_run_config(path: Path, stored: bool = False) -> RunConfig:
     sections = config_sections(read_toml(path), path)
     model_table, train_table = sections["model"], sections["train"]
     if stored:
-        model_table = {**LEGACY_MODEL_FIELDS, **model_table}
+        model_table = stored_model_table(model_table)
         train_table = {**LEGACY_TRAIN_FIELDS, **train_table}
     return RunConfig(
         model=dataclass_from_table(ModelConfig, model_table, path=path, section="model"),

@@ -310,7 +310,7 @@ def test_own_intent_reads_h_alone_and_keeps_the_partition(window):
 
 @pytest.mark.parametrize("through", [True, False])
 def test_team_loss_reaches_the_encoder_only_when_allowed(through, window):
-    model = _model("mr-tgn", {"team_grad_to_encoder": through, "team_head_hidden": 6, "intent_loss_weight": 0.0,
+    model = _model("mr-tgn", {"team_grad_scale": 1.0 if through else 0.0, "team_head_hidden": 6, "intent_loss_weight": 0.0,
                               "role_loss_weight": 0.0, "role_balance_weight": 0.0}).train()
     out, _ = model(window, model.initial_state(2, 5))
     model.loss(out, window)[0].backward()

@@ -382,3 +382,19 @@ def test_a_stored_config_without_the_added_fields_loads_with_their_legacy_values
     (tmp_path / "config.toml").write_text("\n".join(kept) + "\n")
     loaded = load_run_config(tmp_path / "config.toml", stored=True).model
     assert loaded == ModelConfig().replace(**LEGACY_MODEL_FIELDS)
+
+
+@pytest.mark.parametrize("line,scale", [("team_grad_to_encoder = false", 0.0), ("team_grad_to_encoder = true", 1.0)])
+def test_a_stored_config_with_the_replaced_boolean_gets_the_gradient_scale_it_meant(tmp_path, line, scale):
+    """Runs of 2026-12-20 before ``team_grad_scale`` stored ``team_grad_to_encoder``: false is
+    scale 0 (the detached head), true without a scale is the full pull they trained with."""
+    from mrtgn.model.runfolder import config_toml, load_run_config
+    from mrtgn.model.trainconfig import TrainConfig
+
+    text = config_toml(ModelConfig(), TrainConfig())
+    kept = [ln for ln in text.splitlines() if ln.split(" = ")[0].strip() != "team_grad_scale"]
+    at = kept.index("[model]") + 1
+    (tmp_path / "config.toml").write_text("\n".join(kept[:at] + [line] + kept[at:]) + "\n")
+    assert load_run_config(tmp_path / "config.toml", stored=True).model.team_grad_scale == scale
+    with pytest.raises(MrtgnError, match="team_grad_to_encoder"):       # a new config may not use it
+        load_run_config(tmp_path / "config.toml")
