@@ -161,33 +161,45 @@ def partition_average_linkage_dense(prob: Tensor, threshold: float) -> Tensor:
     # a component whose pairs all have P >= t is one cluster (every mean distance <= 1 - t)
     chained = ((rep[:, None] == rep[None, :]) & ~adj).any(axis=1)             # (N,) in a non-clique
     if chained.any():
-        dist_all, cut = 1.0 - sym.astype(np.float64), 1.0 - threshold
-        for root in np.unique(rep[chained]):
+        for root in set(rep[chained].tolist()):
             members = np.flatnonzero(rep == root)                             # ascending slots
-            rep[members] = members[_upgma_roots(dist_all[np.ix_(members, members)], cut)]
+            dist = 1.0 - sym[np.ix_(members, members)].astype(np.float64)     # as the batched decoder
+            rep[members] = members[_upgma_roots(dist, 1.0 - threshold)]
     return _labels_from_representatives(rep, prob.device)
 
 
 def _upgma_roots(dist: np.ndarray, cut: float) -> np.ndarray:
     """Average linkage of one small (m, m) distance matrix stopped above ``cut``: the index of
-    each point's cluster representative (its lowest index), as in :func:`average_linkage_cuts`."""
+    each point's cluster representative (its lowest index), as in :func:`average_linkage_cuts`.
+
+    The same merges in the same arithmetic as the batched torch loop (so the same labels, ties
+    included); the merged row is updated in place and the members kept in Python lists, which
+    halves the numpy calls per merge (the loop is call-bound at these sizes)."""
     m = dist.shape[0]
     d = dist.copy()
-    np.fill_diagonal(d, np.inf)
-    size = np.ones(m)
-    rep = np.arange(m)
+    d.flat[:: m + 1] = np.inf
+    size = [1.0] * m
+    members = [[k] for k in range(m)]
     for _ in range(m - 1):
-        k = int(np.argmin(d))
-        a, b = divmod(k, m)
-        if not d[a, b] <= cut:
+        k = int(d.argmin())
+        if not d.item(k) <= cut:
             break
-        lo, hi = min(a, b), max(a, b)
-        row = (size[lo] * d[lo] + size[hi] * d[hi]) / (size[lo] + size[hi])
+        lo, hi = sorted(divmod(k, m))
+        n_lo, n_hi = size[lo], size[hi]
+        row = d[lo]                                                           # a view: row lo in place
+        row *= n_lo
+        row += d[hi] * n_hi
+        row /= n_lo + n_hi                                                    # (n_lo D_lo + n_hi D_hi) / n
         row[lo] = row[hi] = np.inf
-        d[lo], d[:, lo] = row, row
-        d[hi], d[:, hi] = np.inf, np.inf
-        size[lo] += size[hi]
-        rep[rep == hi] = lo
+        d[:, lo] = row
+        d[hi] = np.inf
+        d[:, hi] = np.inf
+        size[lo] = n_lo + n_hi
+        members[lo] += members[hi]
+        members[hi] = []
+    rep = np.empty(m, dtype=np.int64)
+    for root, group in enumerate(members):
+        rep[group] = root                                                     # lo stays the lowest member
     return rep
 
 

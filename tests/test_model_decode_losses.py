@@ -255,3 +255,24 @@ def test_dense_average_linkage_equals_the_batched_one(threshold):
             partition_components(prob, observed, threshold).tolist()
         chained += not torch.equal(partition_components(prob, observed, threshold), want)
     assert chained > 5                                          # the refinement step was exercised
+
+
+def test_dense_average_linkage_equals_the_batched_one_on_one_big_chain_and_ties():
+    """The one-sample UPGMA (in-place rows, members in lists) merges exactly as the batched torch
+    loop: every agent in one chained component (a random model's case), and probabilities on a
+    0.1 grid, where equal distances make the float rounding of the merged rows decide the order
+    of merges (a merged row computed as a weighted sum of weights n_a / n instead of
+    (n_a D_a + n_b D_b) / n fails here)."""
+    from mrtgn.model.decode import DENSE_PARTITIONERS
+
+    gen = torch.Generator().manual_seed(0)
+    observed = torch.ones(30, dtype=torch.bool)
+    merges = 0
+    for k in range(40):
+        chain = 0.45 + 0.3 * torch.rand(30, 30, generator=gen)            # one component, not a clique
+        grid = torch.round(torch.rand(30, 30, generator=gen) * 10) / 10  # ties
+        for prob, threshold in [(chain, 0.5)] + [(grid, t) for t in (0.3, 0.4, 0.5, 0.6)]:
+            want = partition_average_linkage(prob, observed, threshold)
+            assert DENSE_PARTITIONERS["average-linkage"](prob, threshold).tolist() == want.tolist()
+            merges += 30 - int(want.max()) - 1
+    assert merges > 2000                                                  # many merges per sample
