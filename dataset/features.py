@@ -208,11 +208,14 @@ class OnlineFeatures:
     """
 
     _prev_time_s: float | None = None
-    _prev: dict[int, tuple[float, float]] = field(default_factory=dict)  # id -> (heading, speed)
+    # the previous call's agents, in its order, with their heading and speed (n,) each
+    _prev_ids: list[int] = field(default_factory=list)
+    _prev_heading: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    _prev_speed: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def reset(self) -> None:
         self._prev_time_s = None
-        self._prev = {}
+        self._prev_ids, self._prev_heading, self._prev_speed = [], np.zeros(0), np.zeros(0)
 
     def update(
         self, time_s: float, agent_ids: np.ndarray, states: np.ndarray
@@ -232,15 +235,20 @@ class OnlineFeatures:
         yaw = states[:, 6] if states.shape[1] == 7 else None
         speed, heading = speed_heading(states[:, 3:6], yaw)
         id_list = ids.tolist()
-        prev = [self._prev.get(i) for i in id_list]
-        has_prev = np.array([p is not None for p in prev], dtype=bool)
-        prev_hs = np.array([p if p is not None else (0.0, 0.0) for p in prev], dtype=np.float64).reshape(-1, 2)
-        prev_heading, prev_speed = prev_hs[:, 0], prev_hs[:, 1]
+        if id_list == self._prev_ids:  # the usual sample: the same agents in the same order
+            has_prev = np.ones(len(id_list), dtype=bool)
+            prev_heading, prev_speed = self._prev_heading, self._prev_speed
+        else:
+            row_of = {agent: k for k, agent in enumerate(self._prev_ids)}
+            rows = np.array([row_of.get(agent, -1) for agent in id_list], dtype=np.int64)
+            has_prev = rows >= 0
+            prev_heading = np.where(has_prev, self._prev_heading[rows] if len(row_of) else 0.0, 0.0)
+            prev_speed = np.where(has_prev, self._prev_speed[rows] if len(row_of) else 0.0, 0.0)
         dt = time_s - self._prev_time_s if self._prev_time_s is not None else 1.0
         turn_rate, accel = rates(heading, speed, prev_heading, prev_speed, np.float64(dt), has_prev)
         nodes = assemble_nodes(states[:, 0:3], states[:, 3:6], speed, heading, turn_rate, accel)
         edges = edge_features(nodes, np.ones(ids.shape[0], dtype=bool), FEATURE_DTYPE)
         # Only agents present now carry over: one absent for a sample restarts its differences.
-        self._prev = dict(zip(id_list, zip(heading.tolist(), speed.tolist())))
+        self._prev_ids, self._prev_heading, self._prev_speed = id_list, heading, speed
         self._prev_time_s = float(time_s)
         return nodes.astype(FEATURE_DTYPE), edges, ~has_prev

@@ -60,7 +60,7 @@ def partition_components_dense(prob: Tensor, threshold: float) -> Tensor:
     these small matrices is a fraction of torch's."""
     p = prob.detach().cpu().numpy()
     adj = (p + p.T) > 2.0 * threshold
-    np.fill_diagonal(adj, True)
+    adj.flat[:: adj.shape[0] + 1] = True                                      # every agent reaches itself
     return _labels_from_representatives(_representatives_np(adj), prob.device)
 
 
@@ -156,7 +156,7 @@ def partition_average_linkage_dense(prob: Tensor, threshold: float) -> Tensor:
     p = prob.detach().cpu().numpy()
     sym = 0.5 * (p + p.T)
     adj = sym >= threshold
-    np.fill_diagonal(adj, True)
+    adj.flat[:: adj.shape[0] + 1] = True                                      # every agent reaches itself
     rep = _representatives_np(adj)                                            # (N,) lowest slot
     # a component whose pairs all have P >= t is one cluster (every mean distance <= 1 - t)
     chained = ((rep[:, None] == rep[None, :]) & ~adj).any(axis=1)             # (N,) in a non-clique

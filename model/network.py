@@ -249,7 +249,8 @@ class TeamIntentModel(nn.Module):
                 team_prob = team_prob.index_add_(0, team, agent_prob) / counts[:, None]
             else:
                 team_prob = torch.softmax(intent_logits(team_h), dim=-1)      # (M, I)
-            return StreamOutput(team, team_prob.argmax(-1)[team], team_prob[team], role_probs)
+            return StreamOutput(team, team_prob.argmax(-1).index_select(0, team), team_prob.index_select(0, team),
+                                role_probs)
 
         return step
 

@@ -32,6 +32,7 @@ equal up to renaming.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -133,8 +134,10 @@ class WindowEngine(Engine):
 class DenseEngine(Engine):
     """Runs ``model.stream_plan()`` on the agents present only (models with a streaming plan).
 
-    The state holds ``model.stream_specs()``. Each sample gathers the rows of the agents present,
-    steps, and writes the rows back (this engine owns the tensors). The agents are taken in slot
+    The state holds ``model.stream_specs()`` as ``rows`` (slots, ...), without the batch axis.
+    Each sample gathers the rows of the agents present, steps, and writes the rows back (this
+    engine owns the tensors); when every slot is present in order, the plan updates ``rows``
+    itself. The agents are taken in slot
     order, so team labels are numbered exactly as in batch evaluation. The plan holds weights
     composed when the engine was made (:meth:`Predictor.reset` makes a new one).
     """
@@ -142,6 +145,19 @@ class DenseEngine(Engine):
     def __init__(self, model: nn.Module, device: torch.device):
         super().__init__(model, device, RecurrentState.zeros(model.stream_specs(), 1, 0, device))
         self.plan = model.stream_plan()
+        self.rows = {name: v[0] for name, v in self.state.tensors.items()}  # (slots, ...): the state
+        self.state = None  # ``rows`` holds it (a RecurrentState is only built to resize)
+
+    def resize(self, num_slots: int) -> None:
+        self._restate(RecurrentState({name: v[None] for name, v in self.rows.items()}).pad_agents(num_slots))
+
+    def keep(self, index: list[int]) -> None:
+        selected = RecurrentState({name: v[None] for name, v in self.rows.items()})
+        self._restate(selected.select_agents(torch.tensor(index, dtype=torch.long)))
+
+    def _restate(self, state: RecurrentState) -> None:
+        self.rows = {name: v[0] for name, v in state.tensors.items()}
+        self.num_slots = state.num_agents
 
     def step(self, x: np.ndarray, e: np.ndarray, slots: np.ndarray, slot_ids: list[int], sample: int,
              ordered: bool) -> tuple[Tensor, Tensor, Tensor, Tensor | None]:
@@ -157,18 +173,15 @@ class DenseEngine(Engine):
         x_t, e_t = torch.from_numpy(x), torch.from_numpy(e)
         if self.device.type != "cpu":
             x_t, e_t = x_t.to(self.device), e_t.to(self.device)
-        tensors = self.state.tensors
-        if slots[-1] == n - 1 and n == self.num_slots:
-            # every slot present, in order (the steady state): the plan works on the state itself
-            rows = {name: v[0] for name, v in tensors.items()}
-            out = self.plan(x_t, e_t, rows, sample)
-            self.state = RecurrentState({name: v[None] for name, v in rows.items()})
+        if n == self.num_slots and slots[-1] == n - 1:
+            # every slot present, in order (the steady state): the plan works on the rows themselves
+            out = self.plan(x_t, e_t, self.rows, sample)
         else:
             index = torch.from_numpy(slots).to(self.device)
-            rows = {name: v[0].index_select(0, index) for name, v in tensors.items()}
+            rows = {name: v.index_select(0, index) for name, v in self.rows.items()}
             out = self.plan(x_t, e_t, rows, sample)
             for name, value in rows.items():
-                tensors[name][0, index] = value
+                self.rows[name][index] = value
         if order is None:
             return out
         back = torch.from_numpy(np.argsort(order)).to(self.device)  # back to the caller's order
@@ -230,7 +243,7 @@ class Predictor:
         id_list = ids.tolist()
         if len(set(id_list)) != n:
             raise MrtgnError("an agent id appears twice in one sample", field="agent_ids")
-        if not np.isfinite(states).all():
+        if not math.isfinite(states.sum()) and not np.isfinite(states).all():  # a finite sum: all finite
             raise MrtgnError("non-finite agent state", field="states")
         try:
             nodes, edges, _ = self._features.update(float(time_s), ids, states)  # (n, 10), (n, n, 11)
@@ -261,10 +274,9 @@ class Predictor:
             self._last_seen = np.concatenate(
                 [self._last_seen, np.full(len(self._slot_ids) - self._last_seen.shape[0], self._samples)])
             self._engine.resize(self.num_slots)
-        slot_list = [slot_of[a] for a in id_list]
-        slots = np.array(slot_list, dtype=np.int64)
+        slots = np.array([slot_of[a] for a in id_list], dtype=np.int64)
         self._last_seen[slots] = self._samples
-        return slots, all(a < b for a, b in zip(slot_list, slot_list[1:]))
+        return slots, bool((slots[1:] > slots[:-1]).all())
 
     def _release_absent(self) -> None:
         """Drop the slots of agents absent for more than ``max_absence_samples`` samples."""
