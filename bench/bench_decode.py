@@ -102,7 +102,7 @@ def main() -> None:
     print(f"\nstreaming decode of one sample (the Predictor's), median of {20 * args.repeats} samples")
     print(f"{'agents':>6} {'components_ms':>14} {'average_linkage_ms':>19} {'ratio':>6}")
     for agents in (17, 30, 100, 200):
-        samples = block_probabilities((20,), agents, seed=agents)
+        samples = block_probabilities((20,), agents, seed=agents).numpy()  # the Predictor decodes numpy
         rows = {}
         for decoder in ("components", "average-linkage"):
             partition = DENSE_PARTITIONERS[decoder]

@@ -8,8 +8,9 @@ and the streaming Predictor's latency at 30 and 200 agents on both.
    batch 8, window 20) for ``--epochs`` epoch(s) on ``cpu`` with each of ``--threads`` and on
    ``cuda``; the epoch time is metrics.csv's ``time/epoch_s`` (training pass + validation), the
    validation accuracies show the runs agree (GPU floats differ from the CPU's in the last bits).
-3. Predictor: ``Predictor.step`` per sample (features + one model step + decode, dense engine),
-   median and p90 over ``--samples`` samples after 10 warm-up, 1 CPU thread vs the GPU.
+3. Predictor: ``Predictor.step`` per sample (features + one model step + decode), median and
+   p90 over ``--samples`` samples after 10 warm-up: the dense engine on 1 CPU thread (it runs in
+   numpy on the CPU whatever the model's device) against the window engine on the GPU.
 
 It prints a markdown table for ``bench/README.md`` naming the card. Mixed precision is not
 measured (mrtgn has no AMP option; see docs/scale-out.md).
@@ -75,7 +76,9 @@ def epoch(graphs: Path, out: Path, device: str, threads: int, epochs: int) -> di
 def latency(device: str, n: int, samples: int) -> tuple[float, float]:
     torch.manual_seed(0)
     model = build_model("mr-tgn", ModelConfig()).to(device).eval()
-    times = predictor_latencies(model, Normalization.identity(clip=10.0), n, samples, "dense")
+    # the window engine: the dense engine runs in numpy on the CPU whatever the model's device
+    engine = "dense" if device == "cpu" else "window"
+    times = predictor_latencies(model, Normalization.identity(clip=10.0), n, samples, engine)
     return 1e3 * statistics.median(times), 1e3 * times[int(0.9 * len(times))]
 
 
@@ -116,9 +119,9 @@ def main() -> int:
     print("|---|---|---|---|---|")
     for name, r in rows:
         print(f"| {name} | {r['epoch_s']:.1f} s | {r['epoch_s'] / cpu_best:.2f} | {r['val_ip']:.4f} | {r['val_ta']:.4f} |")
-    print("\n| Predictor, dense engine | 30 agents median / p90 | 200 agents median / p90 |")
+    print("\n| Predictor | 30 agents median / p90 | 200 agents median / p90 |")
     print("|---|---|---|")
-    for dev, label in (("cpu", "CPU, 1 thread"), (args.gpu, f"GPU ({card})")):
+    for dev, label in (("cpu", "dense engine, CPU, 1 thread"), (args.gpu, f"window engine, GPU ({card})")):
         print(f"| {label} | {lat[(dev, 30)][0]:.2f} / {lat[(dev, 30)][1]:.2f} ms | "
               f"{lat[(dev, 200)][0]:.2f} / {lat[(dev, 200)][1]:.2f} ms |")
     return 0

@@ -53,15 +53,13 @@ def partition_components(prob: Tensor, observed: Tensor, threshold: float) -> Te
     return _relabel_by_representative(_representatives(adj | torch.diag_embed(obs)), obs)
 
 
-def partition_components_dense(prob: Tensor, threshold: float) -> Tensor:
-    """``partition_components`` of one sample whose N agents are all observed: prob (N, N) ->
-    labels (N,), without masks (0.5 (p + p^T) > t is p + p^T > 2t exactly: halving is exact in
-    binary floating point). The streaming Predictor's decode; in numpy, whose per-call cost on
-    these small matrices is a fraction of torch's."""
-    p = prob.detach().cpu().numpy()
-    adj = (p + p.T) > 2.0 * threshold
+def partition_components_dense(prob: np.ndarray, threshold: float) -> np.ndarray:
+    """``partition_components`` of one sample whose N agents are all observed, in numpy (the
+    streaming plans): prob (N, N) float32 -> labels (N,) int64, without masks (0.5 (p + p^T) > t
+    is p + p^T > 2t exactly: halving is exact in binary floating point)."""
+    adj = (prob + prob.T) > 2.0 * threshold
     adj.flat[:: adj.shape[0] + 1] = True                                      # every agent reaches itself
-    return _labels_from_representatives(_representatives_np(adj), prob.device)
+    return _labels_from_representatives(_representatives_np(adj))
 
 
 def _representatives_np(adj: np.ndarray) -> np.ndarray:
@@ -76,10 +74,10 @@ def _representatives_np(adj: np.ndarray) -> np.ndarray:
     return reach.argmax(axis=1)                                               # the lowest slot
 
 
-def _labels_from_representatives(rep: np.ndarray, device: torch.device) -> Tensor:
-    """(N,) lowest slot of each agent's team -> labels 0..M-1 in slot order, as a tensor."""
+def _labels_from_representatives(rep: np.ndarray) -> np.ndarray:
+    """(N,) lowest slot of each agent's team -> labels 0..M-1 in slot order (int64)."""
     is_root = rep == np.arange(rep.shape[0])
-    return torch.from_numpy((np.cumsum(is_root) - 1)[rep]).to(device)
+    return (np.cumsum(is_root) - 1)[rep]
 
 
 def partition_average_linkage(prob: Tensor, observed: Tensor, threshold: float) -> Tensor:
@@ -143,9 +141,9 @@ PARTITIONERS: dict[str, Callable[[Tensor, Tensor, float], Tensor]] = {
 """``ModelConfig.team_decoder`` -> partition function."""
 
 
-def partition_average_linkage_dense(prob: Tensor, threshold: float) -> Tensor:
-    """``partition_average_linkage`` of one sample whose N agents are all observed: prob (N, N)
-    -> labels (N,). The streaming Predictor's decode (in numpy, as ``partition_components_dense``).
+def partition_average_linkage_dense(prob: np.ndarray, threshold: float) -> np.ndarray:
+    """``partition_average_linkage`` of one sample whose N agents are all observed, in numpy (as
+    ``partition_components_dense``): prob (N, N) float32 -> labels (N,) int64.
 
     Average linkage only merges two clusters whose mean distance is <= 1 - t, so some pair
     between them has P >= t: its clusters refine the connected components of {P >= t}. So the
@@ -153,8 +151,7 @@ def partition_average_linkage_dense(prob: Tensor, threshold: float) -> Tensor:
     distance in it is <= 1 - t), and UPGMA runs only inside the others (usually a team or two
     that a stray pair chained), on their small submatrices.
     """
-    p = prob.detach().cpu().numpy()
-    sym = 0.5 * (p + p.T)
+    sym = 0.5 * (prob + prob.T)
     adj = sym >= threshold
     adj.flat[:: adj.shape[0] + 1] = True                                      # every agent reaches itself
     rep = _representatives_np(adj)                                            # (N,) lowest slot
@@ -165,7 +162,7 @@ def partition_average_linkage_dense(prob: Tensor, threshold: float) -> Tensor:
             members = np.flatnonzero(rep == root)                             # ascending slots
             dist = 1.0 - sym[np.ix_(members, members)].astype(np.float64)     # as the batched decoder
             rep[members] = members[_upgma_roots(dist, 1.0 - threshold)]
-    return _labels_from_representatives(rep, prob.device)
+    return _labels_from_representatives(rep)
 
 
 def _upgma_roots(dist: np.ndarray, cut: float) -> np.ndarray:
@@ -203,11 +200,11 @@ def _upgma_roots(dist: np.ndarray, cut: float) -> np.ndarray:
     return rep
 
 
-DENSE_PARTITIONERS: dict[str, Callable[[Tensor, float], Tensor]] = {
+DENSE_PARTITIONERS: dict[str, Callable[[np.ndarray, float], np.ndarray]] = {
     "components": partition_components_dense,
     "average-linkage": partition_average_linkage_dense,
 }
-"""The same for one sample with every agent observed: prob (N, N) -> labels (N,)."""
+"""The same for one sample with every agent observed, in numpy: prob (N, N) -> labels (N,)."""
 
 
 def same_team_matrix(team_pred: Tensor) -> Tensor:

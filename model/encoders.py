@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from typing import Callable
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
@@ -47,11 +48,12 @@ class Encoder(nn.Module):
         plan, and streaming inference runs ``forward`` on one-sample windows instead."""
         return None
 
-    def stream_plan(self) -> Callable[[Tensor, Tensor, dict[str, Tensor]], Tensor]:
-        """One sample, only the n agents observed at it, as a closure over the weights:
-        (x (n, F), e (n, n, E), rows) -> z (n, D). ``rows`` holds those agents' state (leading
-        axis n), updated in place; the caller gathers and writes back the rows, so an absent
-        agent's state is never touched. Equal to ``forward`` on that sample."""
+    def stream_plan(self) -> Callable[[np.ndarray, np.ndarray, dict[str, np.ndarray]], np.ndarray]:
+        """One sample, only the n agents observed at it, as a numpy closure over host copies of
+        the weights (:mod:`mrtgn.model.hostops`): (x (n, F), e (n, n, E), rows) -> z (n, D).
+        ``rows`` holds those agents' state (leading axis n), updated in place; the caller gathers
+        and writes back the rows, so an absent agent's state is never touched. Equal to
+        ``forward`` on that sample up to float rounding."""
         raise NotImplementedError
 
 
@@ -142,17 +144,17 @@ class TGNEncoder(Encoder):
             return lambda x, e, rows: aggregate(x, e)
         update, message = self.memory.dense_plan(), self.message.dense_plan()
 
-        def encode(x: Tensor, e: Tensor, rows: dict[str, Tensor]) -> Tensor:
+        def encode(x: np.ndarray, e: np.ndarray, rows: dict[str, np.ndarray]) -> np.ndarray:
             # one sample without padding: every pair of the n agents is active, so
             # "interacting" (at least one neighbour) is n >= 2 for everyone
             interacting = x.shape[0] >= 2
             memory = rows["memory"]
             if interacting:
                 memory = update(memory, rows["pending"], rows["pending_mask"])
-            z = aggregate(torch.cat([memory, x], dim=-1), e)                   # (n, D)
+            z = aggregate(np.concatenate([memory, x], axis=-1), e)             # (n, D)
             if interacting:
                 rows["memory"], rows["pending"] = memory, message(z, e)
-                rows["pending_mask"].fill_(True)
+                rows["pending_mask"][:] = True
             return z
 
         return encode

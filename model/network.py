@@ -35,15 +35,18 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Callable, NamedTuple
 
+import numpy as np
 import torch
 from torch import Tensor, nn
 
 from mrtgn.labels import ROLE_NAMES
+from mrtgn.model import hostops as hx
 from mrtgn.model.config import ModelConfig
 from mrtgn.model.decode import DENSE_PARTITIONERS, PARTITIONERS, same_team_matrix
 from mrtgn.model.encoders import Encoder
 from mrtgn.model.losses import label_mask, role_balance_penalty, same_team_targets, total_loss
-from mrtgn.model.parts import ActivityWindow, IntentHead, MetaRoleModule, TeamHead, pooled_dim, spread_from_moments, team_pool
+from mrtgn.model.parts import (ActivityWindow, IntentHead, MetaRoleModule, TeamHead, pooled_dim,
+                               spread_from_moments_np, team_pool)
 from mrtgn.model.state import RecurrentState, StateSpec
 
 
@@ -75,12 +78,12 @@ class ModelOutput:
 
 
 class StreamOutput(NamedTuple):
-    """``TeamIntentModel.stream_plan``'s result for the n agents of one sample."""
+    """``TeamIntentModel.stream_plan``'s result for the n agents of one sample (numpy)."""
 
-    team: Tensor            # (n,) long, 0..M-1 (-1 without a team head)
-    intent: Tensor          # (n,) long, index into the intents
-    intent_prob: Tensor     # (n, I)
-    role_probs: Tensor | None  # (n, K), or None without a role module
+    team: np.ndarray            # (n,) int64, 0..M-1 (-1 without a team head)
+    intent: np.ndarray          # (n,) int64, index into the intents
+    intent_prob: np.ndarray     # (n, I) float32
+    role_probs: np.ndarray | None  # (n, K), or None without a role module
 
 
 def make_role_head(config: ModelConfig) -> nn.Module:
@@ -208,16 +211,19 @@ class TeamIntentModel(nn.Module):
         return specs
 
     @torch.no_grad()
-    def stream_plan(self) -> Callable[[Tensor, Tensor, dict[str, Tensor], int], StreamOutput] | None:
-        """Inference on one sample of a stream as a closure over the current weights (eval mode;
-        build it again after they change), or None without a streaming encoder.
+    def stream_plan(self) -> Callable[[np.ndarray, np.ndarray, dict[str, np.ndarray], int], StreamOutput] | None:
+        """Inference on one sample of a stream as a numpy closure over host copies of the
+        current weights (build it again after they change), or None without a streaming encoder.
+        It runs on the CPU whatever the model's device: one sample is ~130 operations on arrays
+        of a few kB, where the per-call cost decides (:mod:`mrtgn.model.hostops`).
 
-        ``step(x (n, F), e (n, n, E), rows, sample)`` runs the n agents observed at the
-        sample only; ``rows`` is their ``stream_specs`` state (leading axis n), updated in place,
-        and ``sample`` the index of the sample in the stream. It returns what :meth:`forward`
-        followed by :meth:`decode` give for those agents. Without padding there are no masks, and
-        the decode pools h over each predicted team directly (index_add) instead of through an
-        (n, n) team matrix; the soft-pooled intent logits of training are not computed.
+        ``step(x (n, F), e (n, n, E), rows, sample)`` (float32 arrays) runs the n agents observed
+        at the sample only; ``rows`` is their ``stream_specs`` state (numpy, leading axis n),
+        updated in place, and ``sample`` the index of the sample in the stream. It returns what
+        :meth:`forward` followed by :meth:`decode` give for those agents (eval mode, up to float
+        rounding). Without padding there are no masks, and the decode pools h over each predicted
+        team directly (a one-hot product) instead of through an (n, n) team matrix; the
+        soft-pooled intent logits of training are not computed.
         """
         encode = self.encoder.stream_plan()
         roles = self.roles.stream_plan() if self.roles is not None else None
@@ -229,28 +235,26 @@ class TeamIntentModel(nn.Module):
         own_intent = self.config.intent_input == "agent"
         activity = self.activity.stream_step if self.activity is not None else None
 
-        def step(x: Tensor, e: Tensor, rows: dict[str, Tensor], sample: int) -> StreamOutput:
+        def step(x: np.ndarray, e: np.ndarray, rows: dict[str, np.ndarray], sample: int) -> StreamOutput:
             z = encode(activity(x, rows, sample) if activity is not None else x, e, rows)  # (n, D)
             h, role_probs = roles(z, x, rows, sample) if roles is not None else (z, None)
             if pair_logits is None or own_intent:
-                prob = torch.softmax(intent_logits(h), dim=-1)
-                team = (partition(torch.sigmoid(pair_logits(z, e)), threshold) if own_intent
-                        else torch.full(prob.shape[:1], -1, dtype=torch.long, device=prob.device))
+                prob = hx.softmax(intent_logits(h))
+                team = (partition(hx.expit(pair_logits(z, e)), threshold) if own_intent
+                        else np.full(prob.shape[:1], -1, dtype=np.int64))
                 return StreamOutput(team, prob.argmax(-1), prob, role_probs)
-            team = partition(torch.sigmoid(pair_logits(z, e)), threshold)     # (n,)
-            counts = torch.bincount(team)                                     # (M,)
-            team_h = h.new_zeros((counts.shape[0], h.shape[1])).index_add_(0, team, h) / counts[:, None]
-            if with_spread:                                                   # (M, 2D)
-                team_sq = h.new_zeros(team_h.shape).index_add_(0, team, h * h) / counts[:, None]
-                team_h = torch.cat([team_h, spread_from_moments(team_h, team_sq)], dim=-1)
-            if with_agent:                                                    # members' mean posterior
-                agent_prob = torch.softmax(intent_logits(torch.cat([h, team_h[team]], dim=-1)), dim=-1)
-                team_prob = agent_prob.new_zeros((counts.shape[0], agent_prob.shape[1]))
-                team_prob = team_prob.index_add_(0, team, agent_prob) / counts[:, None]
+            team = partition(hx.expit(pair_logits(z, e)), threshold)        # (n,)
+            counts = np.bincount(team).astype(h.dtype)[:, None]              # (M, 1)
+            members = (team[None, :] == np.arange(counts.shape[0])[:, None]).astype(h.dtype)  # (M, n)
+            team_h = members @ h / counts                                    # (M, D)
+            if with_spread:                                                  # (M, 2D)
+                team_h = np.concatenate([team_h, spread_from_moments_np(team_h, members @ (h * h) / counts)], -1)
+            if with_agent:                                                   # members' mean posterior
+                agent_prob = hx.softmax(intent_logits(np.concatenate([h, team_h[team]], axis=-1)))
+                team_prob = members @ agent_prob / counts
             else:
-                team_prob = torch.softmax(intent_logits(team_h), dim=-1)      # (M, I)
-            return StreamOutput(team, team_prob.argmax(-1).index_select(0, team), team_prob.index_select(0, team),
-                                role_probs)
+                team_prob = hx.softmax(intent_logits(team_h))                # (M, I)
+            return StreamOutput(team, team_prob.argmax(-1)[team], team_prob[team], role_probs)
 
         return step
 

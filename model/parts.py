@@ -16,10 +16,12 @@ import functools
 import math
 from typing import Callable, NamedTuple
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from mrtgn.model import hostops as hx
 from mrtgn.model.state import RecurrentState, StateSpec
 
 NEG_INF = -1e9
@@ -37,20 +39,6 @@ def _eye(n: int, dtype: torch.dtype, device: torch.device) -> Tensor:
 def _off_diagonal(n: int, device: torch.device) -> Tensor:
     with torch.inference_mode(False):
         return ~torch.eye(n, dtype=torch.bool, device=device)
-
-
-@functools.lru_cache(maxsize=64)
-def _diagonal_bias(n: int, device: torch.device) -> Tensor:
-    """(n, 1, n): NEG_INF at [i, 0, i], else 0 (added to attention scores of shape (n, H, n))."""
-    with torch.inference_mode(False):
-        return (torch.eye(n, device=device) * NEG_INF)[:, None, :]
-
-
-@functools.lru_cache(maxsize=64)
-def _uniform_neighbours(n: int, device: torch.device) -> Tensor:
-    """(n, 1, n): 1 / (n - 1) off the diagonal (the mean over every other agent)."""
-    with torch.inference_mode(False):
-        return ((1.0 - torch.eye(n, device=device)) / max(n - 1, 1))[:, None, :]
 
 
 def pair_mask(observed: Tensor) -> Tensor:
@@ -82,6 +70,13 @@ class EdgeEncoder(nn.Module):
     def features(self, e: Tensor) -> Tensor:
         """What attention contracts against: e itself (linear) or g (mlp). (..., feature_dim)"""
         return e if self.kind == "linear" else self.net(e)
+
+    def features_plan(self) -> Callable[[np.ndarray], np.ndarray]:
+        """:meth:`features` as a numpy closure over host copies of the weights (streaming plans)."""
+        if self.kind == "linear":
+            return lambda e: e
+        (w1, b1), (w2, b2) = hx.linear_weights(self.net[0]), hx.linear_weights(self.net[2])
+        return lambda e: hx.relu_(hx.linear(hx.relu_(hx.linear(e, w1, b1)), w2, b2))
 
     def compose(self, weight: Tensor) -> tuple[Tensor, Tensor | None]:
         """For a map y = weight @ g, return (W, b) with y = W @ features(e) + b."""
@@ -153,30 +148,31 @@ class NeighbourAggregator(nn.Module):
         return (torch.cat([weight[:, :-d], extra_w, weight[:, -d:]], dim=1).contiguous(),
                 torch.cat([bias[:-d], extra_b, bias[-d:]]))
 
-    def dense_alpha(self, node: Tensor, g: Tensor) -> Tensor:
+    def dense_alpha(self, node: np.ndarray, g: np.ndarray) -> np.ndarray:
         """(n, H, n) weights of :meth:`dense_plan` from its node projections and edge features."""
         raise NotImplementedError
 
-    def dense_plan(self) -> Callable[[Tensor, Tensor], Tensor]:
+    def dense_plan(self) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
         """``forward`` for one sample whose n agents are all observed (every pair active), as a
-        closure over weights composed once (:meth:`dense_weights`): (c (n, Dc), e (n, n, E))
-        -> z (n, D), with no padding and no masks. For the streaming Predictor: build it under
-        ``no_grad`` and again whenever the weights change."""
+        numpy closure over weights composed once (:meth:`dense_weights`): (c (n, Dc),
+        e (n, n, E)) -> z (n, D), with no padding and no masks. For the streaming Predictor
+        (see :mod:`mrtgn.model.hostops`): build it again whenever the weights change."""
         h, dk, d = self.num_heads, self.head_dim, self.embed_dim
-        weight, bias, value_w = self.dense_weights()
-        features, alpha_of = self.edge_encoder.features, self.dense_alpha
+        weight, bias, value_w = (hx.host(t) for t in self.dense_weights())
+        features, alpha_of = self.edge_encoder.features_plan(), self.dense_alpha
 
-        def aggregate(c: Tensor, e: Tensor) -> Tensor:
+        def aggregate(c: np.ndarray, e: np.ndarray) -> np.ndarray:
             n = c.shape[0]
-            node = torch.addmm(bias, c, weight)                                # (n, maps * D [+ H * G] + D)
+            node = c @ weight                                                  # (n, maps * D [+ H * G] + D)
+            node += bias
             if n == 1:  # no neighbour: z = q
                 return node[:, :d]
             g = features(e)                                                    # (n, n, G)
             alpha = alpha_of(node, g)                                          # (n, H, n)
-            vc = node[:, d:2 * d].view(n, h, dk).transpose(0, 1)               # (H, n, dk)
-            agg = torch.baddbmm(torch.bmm(alpha.transpose(0, 1), vc),          # (H, n, dk)
-                                torch.bmm(alpha, g).transpose(0, 1), value_w)
-            return agg.transpose(0, 1).reshape(n, d) + node[:, -d:]            # + q + b_V
+            vc = node[:, d:2 * d].reshape(n, h, dk).transpose(1, 0, 2)         # (H, n, dk)
+            agg = np.matmul(alpha.transpose(1, 0, 2), vc)                      # (H, n, dk)
+            agg += np.matmul(np.matmul(alpha, g).transpose(1, 0, 2), value_w)  # edge part, per head
+            return agg.transpose(1, 0, 2).reshape(n, d) + node[:, -d:]         # + q + b_V
 
         return aggregate
 
@@ -247,14 +243,15 @@ class TemporalAttention(NeighbourAggregator):
         bias = torch.cat([bias[:2 * d], scale * bias[2 * d:3 * d], bias[3 * d:]])
         return (*self._extend_node_map(weight, bias, scale * qg_w, scale * qg_b), value_w)
 
-    def dense_alpha(self, node: Tensor, g: Tensor) -> Tensor:
+    def dense_alpha(self, node: np.ndarray, g: np.ndarray) -> np.ndarray:
         n, h, dk, d = node.shape[0], self.num_heads, self.head_dim, self.embed_dim
-        q = node[:, :d].view(n, h, dk).transpose(0, 1)                         # (H, n, dk)
-        kc = node[:, 2 * d:3 * d].view(n, h, dk).permute(1, 2, 0)              # (H, dk, n)
-        qg = node[:, 3 * d:-d].view(n, h, -1)                                  # (n, H, G), scaled
-        score = torch.baddbmm(_diagonal_bias(n, node.device), qg, g.transpose(1, 2))  # (n, H, n)
-        score += torch.bmm(q, kc).transpose(0, 1)
-        return torch.softmax(score, dim=-1)
+        q = node[:, :d].reshape(n, h, dk).transpose(1, 0, 2)                   # (H, n, dk)
+        kc = node[:, 2 * d:3 * d].reshape(n, h, dk).transpose(1, 2, 0)         # (H, dk, n)
+        qg = node[:, 3 * d:-d].reshape(n, h, -1)                               # (n, H, G), scaled
+        score = np.matmul(qg, g.transpose(0, 2, 1))                            # (n, H, n)
+        score += hx.diagonal_bias(n, NEG_INF)
+        score += np.matmul(q, kc).transpose(1, 0, 2)
+        return hx.softmax(score)
 
 
 class MeanAggregation(NeighbourAggregator):
@@ -266,9 +263,9 @@ class MeanAggregation(NeighbourAggregator):
         w = m / m.sum(2, keepdim=True).clamp(min=1.0)
         return w[:, :, None, :].expand(-1, -1, q.shape[2], -1)
 
-    def dense_alpha(self, node: Tensor, g: Tensor) -> Tensor:
+    def dense_alpha(self, node: np.ndarray, g: np.ndarray) -> np.ndarray:
         n = node.shape[0]
-        return _uniform_neighbours(n, node.device).expand(n, self.num_heads, n)
+        return np.broadcast_to(hx.uniform_neighbours(n), (n, self.num_heads, n))
 
 
 AGGREGATORS: dict[bool, type[NeighbourAggregator]] = {True: TemporalAttention, False: MeanAggregation}
@@ -317,25 +314,28 @@ class MessageFunction(nn.Module):
         mean_hidden = torch.bmm(w, hidden.reshape(b * n, n, -1)).view(b, n, -1)  # (B, I, Dm)
         return self.out(mean_hidden), has_message
 
-    def dense_plan(self) -> Callable[[Tensor, Tensor], Tensor]:
-        """m_bar for one sample whose n >= 2 agents are all observed, as a closure over the
+    def dense_plan(self) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+        """m_bar for one sample whose n >= 2 agents are all observed, as a numpy closure over the
         transposed weights: (z (n, D), e (n, n, E)) -> (n, Dm), the mean over the n - 1 other
         agents (no padding, no masks; see ``NeighbourAggregator.dense_plan``)."""
         dm = self.message_dim
-        nodes_w, nodes_b = self.nodes.weight.T.contiguous(), self.nodes.bias
-        edge_w, out_w, out_b = self.edge.weight.T.contiguous(), self.out.weight.T.contiguous(), self.out.bias
+        (nodes_w, nodes_b), (edge_w, _), (out_w, out_b) = (hx.linear_weights(layer) for layer in
+                                                           (self.nodes, self.edge, self.out))
 
-        def message(z: Tensor, e: Tensor) -> Tensor:
+        def message(z: np.ndarray, e: np.ndarray) -> np.ndarray:
             n = z.shape[0]
-            sender_receiver = torch.addmm(nodes_b, z, nodes_w)                # (n, 2 Dm)
+            sender_receiver = hx.linear(z, nodes_w, nodes_b)                  # (n, 2 Dm)
             # sender-major [u, i] (e's own layout, no transposed copy); the mean over u != i
             # is the sum over u minus the diagonal term
-            hidden = torch.mm(e.reshape(n * n, -1), edge_w).view(n, n, dm)    # (U, I, Dm)
+            hidden = hx.linear(e, edge_w, None)                               # (U, I, Dm)
             hidden += sender_receiver[:, None, :dm]
             hidden += sender_receiver[None, :, dm:]
-            hidden = torch.relu_(hidden)
-            total = hidden.sum(0) - hidden.diagonal(dim1=0, dim2=1).T         # (I, Dm)
-            return torch.addmm(out_b, total, out_w, alpha=1.0 / (n - 1))
+            hx.relu_(hidden)
+            total = hidden.sum(0) - hidden.diagonal(axis1=0, axis2=1).T       # (I, Dm)
+            total = total @ out_w
+            total *= 1.0 / (n - 1)
+            total += out_b
+            return total
 
         return message
 
@@ -355,13 +355,24 @@ class NodeMemory(nn.Module):
         updated = self.gru(pending.reshape(b * n, -1), memory.reshape(b * n, d)).view(b, n, d)
         return torch.where((pending_mask & interacting)[..., None], updated, memory)
 
-    def dense_plan(self) -> Callable[[Tensor, Tensor, Tensor], Tensor]:
-        """``forward`` for n agents that all interact now, as a closure:
-        (memory (n, M), pending (n, Dm), pending_mask (n,)) -> memory (n, M)."""
-        weights = (self.gru.weight_ih, self.gru.weight_hh, self.gru.bias_ih, self.gru.bias_hh)
+    def dense_plan(self) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
+        """``forward`` for n agents that all interact now, as a numpy closure:
+        (memory (n, M), pending (n, Dm), pending_mask (n,)) -> memory (n, M). The GRU cell of
+        ``nn.GRUCell``: r, z = sigmoid(W_i{r,z} x + W_h{r,z} s + b), c = tanh(W_in x + b_in +
+        r (W_hn s + b_hn)), s' = (1 - z) c + z s."""
+        m = self.gru.hidden_size
+        w_ih, w_hh = hx.host(self.gru.weight_ih.T), hx.host(self.gru.weight_hh.T)   # (Dm, 3M), (M, 3M)
+        b_ih, b_hh = hx.host(self.gru.bias_ih), hx.host(self.gru.bias_hh)
 
-        def update(memory: Tensor, pending: Tensor, pending_mask: Tensor) -> Tensor:
-            return torch.where(pending_mask[:, None], torch.gru_cell(pending, memory, *weights), memory)
+        def update(memory: np.ndarray, pending: np.ndarray, pending_mask: np.ndarray) -> np.ndarray:
+            gi = pending @ w_ih
+            gi += b_ih
+            gh = memory @ w_hh
+            gh += b_hh
+            rz = hx.expit(gi[:, :2 * m] + gh[:, :2 * m])                     # (n, 2M): r, z
+            c = np.tanh(gi[:, 2 * m:] + rz[:, :m] * gh[:, 2 * m:])
+            new = c + rz[:, m:] * (memory - c)
+            return new if pending_mask.all() else np.where(pending_mask[:, None], new, memory)
 
         return update
 
@@ -381,6 +392,19 @@ def behaviour_descriptor(diffs: Tensor, valid: Tensor, kind: str) -> Tensor:
     if kind in ("mean-abs-diff", "both"):
         parts.append((w @ diffs.abs())[..., 0, :] / count)
     return parts[0] if len(parts) == 1 else torch.cat(parts, dim=-1)
+
+
+def behaviour_descriptor_np(diffs: np.ndarray, valid: np.ndarray, kind: str) -> np.ndarray:
+    """:func:`behaviour_descriptor` of one sample in numpy (the streaming plans): diffs (n, L, F),
+    valid (n, L) -> (n, Fd)."""
+    w = valid.astype(diffs.dtype)[:, None, :]                                 # (n, 1, L)
+    count = np.maximum(w.sum(-1), 1.0)                                        # (n, 1)
+    parts = []
+    if kind in ("mean-diff", "both"):
+        parts.append(np.matmul(w, diffs)[:, 0, :] / count)
+    if kind in ("mean-abs-diff", "both"):
+        parts.append(np.matmul(w, np.abs(diffs))[:, 0, :] / count)
+    return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=-1)
 
 
 def sliding_sums(vals: Tensor, window: int) -> Tensor:
@@ -464,20 +488,21 @@ class ActivityWindow(nn.Module):
             return out, state
         return out, state.replace(act_hist=seq[:, :, -w:], act_hist_valid=seq_valid[:, :, -w:])
 
-    def stream_step(self, x: Tensor, rows: dict[str, Tensor], sample: int) -> Tensor:
-        """One sample whose n agents are all observed: x (n, F) -> x' (n, 3F); ``rows`` (the
-        :meth:`stream_specs` state of those agents) is updated in place."""
+    def stream_step(self, x: np.ndarray, rows: dict[str, np.ndarray], sample: int) -> np.ndarray:
+        """One sample whose n agents are all observed, in numpy (the streaming plans): x (n, F)
+        -> x' (n, 3F); ``rows`` (the :meth:`stream_specs` state of those agents) is updated in
+        place."""
         pos = sample % self.window
         rows["act_ring"][:, pos] = x
         rows["act_ring_stamp"][:, pos] = sample + 1
         stamp = rows["act_ring_stamp"]
         valid = (stamp > 0) & (stamp > sample + 1 - self.window)               # (n, W)
-        w = valid[..., None].to(x.dtype)                                       # (n, W, 1)
+        w = valid[..., None].astype(x.dtype)                                   # (n, W, 1)
         count = w.sum(1)                                                       # (n, 1), >= 1
         mean = (rows["act_ring"] * w).sum(1) / count
         # two passes: E[x^2] - mean^2 in float32 would cancel, and the sqrt amplifies that
-        var = (((rows["act_ring"] - mean[:, None]) * w) ** 2).sum(1) / count
-        return torch.cat([x, mean, var.sqrt()], dim=-1)
+        var = np.square((rows["act_ring"] - mean[:, None]) * w).sum(1) / count
+        return np.concatenate([x, mean, np.sqrt(var)], axis=-1)
 
 
 def bounded_softmax(logits: Tensor, bound: float) -> Tensor:
@@ -518,6 +543,26 @@ class Fuse(nn.Module):
             w_z, w_r = self.linear.weight.split(prototypes.shape[-1], dim=1)
             out.update(w_z=w_z.T, role_w=prototypes @ w_r.T)
         return out
+
+    def soft_plan(self, prototypes: Tensor) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+        """:meth:`soft` as a numpy closure (the streaming plans): (z (n, D), alpha (n, K)) -> h."""
+        protos = hx.host(prototypes)
+        if self.kind == "sum":
+            return lambda z, alpha: z + alpha @ protos
+        consts = self.constants(prototypes)
+        w_z, role_w, bias = hx.host(consts["w_z"]), hx.host(consts["role_w"]), hx.host(self.linear.bias)
+        concat = self.kind == "concat"
+
+        def soft(z: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+            y = z @ w_z
+            y += bias
+            y += alpha @ role_w
+            if concat:
+                return hx.relu_(y)
+            a = hx.expit(y)
+            return a * z + (1.0 - a) * (alpha @ protos)
+
+        return soft
 
     def soft(self, z: Tensor, alpha: Tensor, constants: dict[str, Tensor]) -> Tensor:
         """``forward(z, alpha @ prototypes)`` without building [z || r]: W [z || r] =
@@ -591,32 +636,56 @@ class MetaRoleModule(nn.Module):
         return {"beh_ring": StateSpec((window, node_dim)), "beh_ring_sample": StateSpec((window,), torch.long),
                 "beh_last_x": StateSpec((node_dim,)), "beh_seen_next": StateSpec((), torch.long)}
 
-    def stream_plan(self) -> Callable[[Tensor, Tensor, dict[str, Tensor], int], tuple[Tensor, Tensor]]:
-        """:meth:`run` for one sample whose agents are all observed, as a closure over
-        :meth:`constants`: (z (n, D), x (n, F), rows, sample) -> (h, alpha). ``rows`` holds the
-        agents' ``stream_specs`` state (leading axis n) and is updated in place; ``sample`` is the
-        stream's sample index.
+    def stream_plan(self) -> Callable[[np.ndarray, np.ndarray, dict[str, np.ndarray], int],
+                                      tuple[np.ndarray, np.ndarray]]:
+        """:meth:`run` for one sample whose agents are all observed, as a numpy closure over
+        host copies of :meth:`constants`: (z (n, D), x (n, F), rows, sample) -> (h, alpha).
+        ``rows`` holds the agents' ``stream_specs`` state (leading axis n) and is updated in
+        place; ``sample`` is the stream's sample index.
 
         Equal to the window state of :meth:`descriptors`, but nothing has to change for the
         agents absent at this sample: the difference written at sample s sits in ring slot
         s mod W, and a slot counts only if it was written inside the last W samples by a pair
         of consecutive observations. A valid difference is never written at sample 0, so the
         zero start and the -1 of an invalid one both fall outside (max(sample - W, 0), sample]."""
-        w, kind, constants, assign = self.window, self.descriptor, self.constants(), self.forward
+        w, kind, assign = self.window, self.descriptor, self.assign_plan()
 
-        def roles(z: Tensor, x: Tensor, rows: dict[str, Tensor], sample: int) -> tuple[Tensor, Tensor]:
+        def roles(z: np.ndarray, x: np.ndarray, rows: dict[str, np.ndarray], sample: int
+                  ) -> tuple[np.ndarray, np.ndarray]:
             seen_next = rows["beh_seen_next"]
             consecutive = seen_next == sample if sample > 0 else seen_next < 0  # (n,) seen at sample - 1
             pos = sample % w
             rows["beh_ring"][:, pos] = (x - rows["beh_last_x"]) * consecutive[:, None]
-            rows["beh_ring_sample"][:, pos] = torch.where(consecutive, sample, -1)
+            rows["beh_ring_sample"][:, pos] = np.where(consecutive, sample, -1)
             valid = rows["beh_ring_sample"] > max(sample - w, 0)               # (n, W)
-            d = behaviour_descriptor(rows["beh_ring"], valid, kind)            # (n, Fd)
+            d = behaviour_descriptor_np(rows["beh_ring"], valid, kind)         # (n, Fd)
             rows["beh_last_x"] = x
-            seen_next.fill_(sample + 1)
-            return assign(z, d, constants)
+            seen_next[:] = sample + 1
+            return assign(z, d)
 
         return roles
+
+    def assign_plan(self) -> Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+        """:meth:`forward` as a numpy closure over host copies of :meth:`constants`:
+        (z (n, D), d (n, Fd)) -> (h, alpha)."""
+        consts = self.constants()
+        keys = hx.host(consts["keys"])                                         # (D, K)
+        (phi_w, phi_b), (gate_w, gate_b) = hx.linear_weights(self.phi_beh[0]), hx.linear_weights(self.gate)
+        fuse, cosine, bound = self.fuse.soft_plan(self.prototypes), self.similarity == "cosine", 1.0 / self.temperature
+
+        def assign(z: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            gate = hx.expit(hx.linear(hx.relu_(hx.linear(d, phi_w, phi_b)), gate_w, gate_b))
+            b = z * gate
+            logits = b @ keys                                                  # (n, K)
+            if cosine:
+                norm = np.sqrt(np.einsum("ij,ij->i", b, b))[:, None]
+                logits /= np.maximum(norm, 1e-12)
+                alpha = hx.bounded_softmax(logits, bound)
+            else:
+                alpha = hx.softmax(logits)
+            return fuse(z, alpha), alpha
+
+        return assign
 
     def run(self, z: Tensor, x: Tensor, observed: Tensor, state: RecurrentState
             ) -> tuple[Tensor, Tensor, RecurrentState]:
@@ -682,19 +751,29 @@ class TeamHead(nn.Module):
         logits = pair_logits(self.proj(z), self.beta, self.kind)
         return logits if self.edge is None else logits + symmetric_edge_score(self.edge(e))
 
-    def plan(self) -> Callable[[Tensor, Tensor], Tensor]:
-        """``forward`` as a closure over the weights (the streaming Predictor): (z, e) -> logits."""
-        beta, kind = self.beta, self.kind
+    def plan(self) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+        """``forward`` as a numpy closure over host copies of the weights (the streaming
+        Predictor): (z (n, D), e (n, n, E)) -> logits (n, n)."""
+        beta, kind = float(self.beta.detach()), self.kind
         if isinstance(self.proj, nn.Linear):
-            weight, bias = self.proj.weight, self.proj.bias
-            node = lambda z: pair_logits(F.linear(z, weight, bias), beta, kind)  # noqa: E731
+            weight, bias = hx.linear_weights(self.proj)
+            project = lambda z: hx.linear(z, weight, bias)  # noqa: E731
         else:
-            (w1, b1), (w2, b2) = [(layer.weight, layer.bias) for layer in (self.proj[0], self.proj[2])]
-            node = lambda z: pair_logits(F.linear(torch.relu(F.linear(z, w1, b1)), w2, b2), beta, kind)  # noqa: E731
+            (w1, b1), (w2, b2) = hx.linear_weights(self.proj[0]), hx.linear_weights(self.proj[2])
+            project = lambda z: hx.linear(hx.relu_(hx.linear(z, w1, b1)), w2, b2)  # noqa: E731
         if self.edge is None:
-            return lambda z, e: node(z)
-        (v1, c1), (v2, c2) = [(layer.weight, layer.bias) for layer in (self.edge[0], self.edge[2])]
-        return lambda z, e: node(z) + symmetric_edge_score(F.linear(torch.relu(F.linear(e, v1, c1)), v2, c2))
+            return lambda z, e: pair_logits_np(project(z), beta, kind)
+        (v1, c1), (v2, c2) = hx.linear_weights(self.edge[0]), hx.linear_weights(self.edge[2])
+
+        def logits(z: np.ndarray, e: np.ndarray) -> np.ndarray:
+            out = pair_logits_np(project(z), beta, kind)
+            score = hx.linear(hx.relu_(hx.linear(e, v1, c1)), v2, c2)[..., 0]   # (n, n) g(e_ij)
+            score += score.T
+            score *= 0.5
+            out += score
+            return out
+
+        return logits
 
 
 def symmetric_edge_score(score: Tensor) -> Tensor:
@@ -710,6 +789,17 @@ def pair_logits(a: Tensor, beta: Tensor, kind: str) -> Tensor:
         return gram / math.sqrt(a.shape[-1]) + beta
     sq = (a * a).sum(-1)
     return beta - (sq[..., :, None] + sq[..., None, :] - 2.0 * gram) / a.shape[-1]
+
+
+def pair_logits_np(a: np.ndarray, beta: float, kind: str) -> np.ndarray:
+    """:func:`pair_logits` of one sample in numpy: a (n, d) -> (n, n)."""
+    gram = a @ a.T
+    if kind == "bilinear":
+        gram /= math.sqrt(a.shape[-1])
+        gram += beta
+        return gram
+    sq = np.einsum("ij,ij->i", a, a)
+    return beta - (sq[:, None] + sq[None, :] - 2.0 * gram) / a.shape[-1]
 
 
 def team_pool(h: Tensor, weights: Tensor, observed: Tensor, stats: str = "mean") -> Tensor:
@@ -737,6 +827,11 @@ def spread_from_moments(mean: Tensor, mean_sq: Tensor) -> Tensor:
     return torch.sqrt((mean_sq - mean * mean).clamp(min=0.0) + POOL_STD_EPS)
 
 
+def spread_from_moments_np(mean: np.ndarray, mean_sq: np.ndarray) -> np.ndarray:
+    """:func:`spread_from_moments` in numpy (the streaming plans)."""
+    return np.sqrt(np.maximum(mean_sq - mean * mean, 0.0) + np.float32(POOL_STD_EPS))
+
+
 def pooled_dim(embed_dim: int, stats: str) -> int:
     """Width of ``team_pool``'s output for ``stats``."""
     return embed_dim * (2 if stats == "mean-std" else 1)
@@ -752,10 +847,10 @@ class IntentHead(nn.Module):
     def forward(self, u: Tensor) -> Tensor:
         return self.net(u)
 
-    def plan(self) -> Callable[[Tensor], Tensor]:
-        """``forward`` as a closure over the weights (the streaming Predictor)."""
-        (w1, b1), (w2, b2) = [(layer.weight, layer.bias) for layer in (self.net[0], self.net[2])]
-        return lambda u: F.linear(torch.relu(F.linear(u, w1, b1)), w2, b2)
+    def plan(self) -> Callable[[np.ndarray], np.ndarray]:
+        """``forward`` as a numpy closure over host copies of the weights (the streaming Predictor)."""
+        (w1, b1), (w2, b2) = hx.linear_weights(self.net[0]), hx.linear_weights(self.net[2])
+        return lambda u: hx.linear(hx.relu_(hx.linear(u, w1, b1)), w2, b2)
 
 
 def band_mask(num_queries: int, seq_len: int, window: int, device: torch.device | str) -> Tensor:

@@ -19,11 +19,14 @@ sample. Agents may appear and disappear at any sample:
 
   - ``DenseEngine``, for models with a streaming plan (``model.stream_plan()``: the TGN
     encoder, hence MR-TGN, TGN and their ablations). It runs only the agents present, on
-    (n, ...) tensors without padding or masks. It gathers their state rows, steps, and writes
-    them back, so an absent agent's state is never touched. This is the fast path: about 130
-    torch calls per sample, against more than 900 aten operators for a padded window.
+    (n, ...) numpy arrays without padding or masks, on the CPU whatever the model's device
+    (one sample is ~130 small operations, where numpy's per-call cost is about half of
+    torch's; :mod:`mrtgn.model.hostops`). It gathers their state rows, steps, and writes them
+    back, so an absent agent's state is never touched. This is the fast path, against more
+    than 900 aten operators for a padded window.
   - ``WindowEngine``, for every other model and as the reference. It runs ``model.forward``
-    on a B = 1, L = 1 WindowBatch over every slot, and only the agents present are observed.
+    on a B = 1, L = 1 WindowBatch over every slot, on the model's device, and only the agents
+    present are observed.
 
 Because the models are causal, padding-invariant and permutation-equivariant, the outputs equal
 ``Run.predict_scenario`` on the same scenario up to float rounding (tested), with team labels
@@ -37,14 +40,13 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-from torch import Tensor, nn
+from torch import nn
 
 from mrtgn.dataset.features import OnlineFeatures
 from mrtgn.dataset.loader import WindowBatch
 from mrtgn.dataset.normalization import Normalization
 from mrtgn.errors import MrtgnError
 from mrtgn.labels import INTENT_NAMES
-from mrtgn.model.state import RecurrentState
 
 
 @dataclass(frozen=True)
@@ -78,12 +80,14 @@ class PredictorOutput:
                 for a, k, p in zip(self.agent_ids, self.intent, self.intent_prob)}
 
 
-class Engine:
-    """An engine's per-slot state: a (1, slots, ...) ``RecurrentState`` that grows with new
-    agents (zero state) and keeps the slots that are not released."""
+class WindowEngine:
+    """Runs ``model.forward`` on one-sample windows over every slot (any model), on the model's
+    device. Its state is a (1, slots, ...) ``RecurrentState`` that grows with new agents (zero
+    state) and keeps the slots that are not released."""
 
-    def __init__(self, model: nn.Module, device: torch.device, state: RecurrentState):
-        self.model, self.device, self.state = model, device, state
+    def __init__(self, model: nn.Module, device: torch.device):
+        self.model, self.device = model, device
+        self.state = model.initial_state(1, 0, device)
         self.num_slots = 0
 
     def resize(self, num_slots: int) -> None:
@@ -94,15 +98,8 @@ class Engine:
         self.state = self.state.select_agents(torch.tensor(index, dtype=torch.long))
         self.num_slots = len(index)
 
-
-class WindowEngine(Engine):
-    """Runs ``model.forward`` on one-sample windows over every slot (any model)."""
-
-    def __init__(self, model: nn.Module, device: torch.device):
-        super().__init__(model, device, model.initial_state(1, 0, device))
-
     def step(self, x: np.ndarray, e: np.ndarray, slots: np.ndarray, slot_ids: list[int], sample: int,
-             ordered: bool) -> tuple[Tensor, Tensor, Tensor, Tensor | None]:
+             ordered: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
         """x (n, F), e (n, n, E) normalised, in the order of ``slots`` (n,; ``ordered`` when they
         increase) -> team, intent, intent_prob, role_probs over those agents, in that order."""
         s = len(slot_ids)
@@ -127,64 +124,62 @@ class WindowEngine(Engine):
         out, self.state = self.model(window, self.state)
         team, intent, prob = self.model.decode(out, window.observed)
         index = torch.from_numpy(slots).to(self.device)
-        role = out.role_probs[0, 0, index] if out.role_probs is not None else None
-        return team[0, 0, index], intent[0, 0, index], prob[0, 0, index], role
+        role = out.role_probs[0, 0, index].cpu().numpy() if out.role_probs is not None else None
+        return team[0, 0, index].cpu().numpy(), intent[0, 0, index].cpu().numpy(), \
+            prob[0, 0, index].cpu().numpy(), role
 
 
-class DenseEngine(Engine):
-    """Runs ``model.stream_plan()`` on the agents present only (models with a streaming plan).
+class DenseEngine:
+    """Runs ``model.stream_plan()`` on the agents present only (models with a streaming plan),
+    in numpy on the CPU whatever the model's device (the plan copies the weights to the host
+    once; :mod:`mrtgn.model.hostops` says why).
 
-    The state holds ``model.stream_specs()`` as ``rows`` (slots, ...), without the batch axis.
-    Each sample gathers the rows of the agents present, steps, and writes the rows back (this
-    engine owns the tensors); when every slot is present in order, the plan updates ``rows``
-    itself. The agents are taken in slot
-    order, so team labels are numbered exactly as in batch evaluation. The plan holds weights
-    composed when the engine was made (:meth:`Predictor.reset` makes a new one).
+    The state holds ``model.stream_specs()`` as numpy ``rows`` (slots, ...). Each sample gathers
+    the rows of the agents present, steps, and writes the rows back (this engine owns the
+    arrays); when every slot is present in order, the plan updates ``rows`` itself. The agents
+    are taken in slot order, so team labels are numbered exactly as in batch evaluation. The
+    plan holds the weights of the moment the engine was made (:meth:`Predictor.reset` makes a
+    new one).
     """
 
     def __init__(self, model: nn.Module, device: torch.device):
-        super().__init__(model, device, RecurrentState.zeros(model.stream_specs(), 1, 0, device))
-        self.plan = model.stream_plan()
-        self.rows = {name: v[0] for name, v in self.state.tensors.items()}  # (slots, ...): the state
-        self.state = None  # ``rows`` holds it (a RecurrentState is only built to resize)
+        self.model, self.plan = model, model.stream_plan()
+        self.rows = {name: np.zeros((0, *spec.shape), dtype=torch.empty((), dtype=spec.dtype).numpy().dtype)
+                     for name, spec in model.stream_specs().items()}
+        self.num_slots = 0
 
     def resize(self, num_slots: int) -> None:
-        self._restate(RecurrentState({name: v[None] for name, v in self.rows.items()}).pad_agents(num_slots))
+        """New slots start from the zero state."""
+        self.rows = {name: np.concatenate([v, np.zeros((num_slots - v.shape[0], *v.shape[1:]), dtype=v.dtype)])
+                     for name, v in self.rows.items()}
+        self.num_slots = num_slots
 
     def keep(self, index: list[int]) -> None:
-        selected = RecurrentState({name: v[None] for name, v in self.rows.items()})
-        self._restate(selected.select_agents(torch.tensor(index, dtype=torch.long)))
-
-    def _restate(self, state: RecurrentState) -> None:
-        self.rows = {name: v[0] for name, v in state.tensors.items()}
-        self.num_slots = state.num_agents
+        self.rows = {name: v[index] for name, v in self.rows.items()}
+        self.num_slots = len(index)
 
     def step(self, x: np.ndarray, e: np.ndarray, slots: np.ndarray, slot_ids: list[int], sample: int,
-             ordered: bool) -> tuple[Tensor, Tensor, Tensor, Tensor | None]:
+             ordered: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
         n = len(slots)
         if n == 0:
-            empty = torch.zeros((0,), dtype=torch.long)
-            role = torch.zeros((0, self.model.config.num_prototypes)) if self.model.roles is not None else None
-            return empty, empty, torch.zeros((0, self.model.num_intents)), role
+            empty = np.zeros((0,), dtype=np.int64)
+            role = np.zeros((0, self.model.config.num_prototypes), np.float32) if self.model.roles is not None else None
+            return empty, empty, np.zeros((0, self.model.num_intents), np.float32), role
         order = None
         if n > 1 and not ordered:
             order = np.argsort(slots)
             slots, x, e = slots[order], x[order], e[order][:, order]
-        x_t, e_t = torch.from_numpy(x), torch.from_numpy(e)
-        if self.device.type != "cpu":
-            x_t, e_t = x_t.to(self.device), e_t.to(self.device)
         if n == self.num_slots and slots[-1] == n - 1:
             # every slot present, in order (the steady state): the plan works on the rows themselves
-            out = self.plan(x_t, e_t, self.rows, sample)
+            out = self.plan(x, e, self.rows, sample)
         else:
-            index = torch.from_numpy(slots).to(self.device)
-            rows = {name: v.index_select(0, index) for name, v in self.rows.items()}
-            out = self.plan(x_t, e_t, rows, sample)
+            rows = {name: v[slots] for name, v in self.rows.items()}
+            out = self.plan(x, e, rows, sample)
             for name, value in rows.items():
-                self.rows[name][index] = value
+                self.rows[name][slots] = value
         if order is None:
             return out
-        back = torch.from_numpy(np.argsort(order)).to(self.device)  # back to the caller's order
+        back = np.argsort(order)  # back to the caller's order
         return out.team[back], out.intent[back], out.intent_prob[back], \
             out.role_probs[back] if out.role_probs is not None else None
 
@@ -192,8 +187,8 @@ class DenseEngine(Engine):
 class Predictor:
     """Stateful, sample-by-sample inference with a trained model (see the module docstring).
 
-    ``device``: where the model runs (default: where its weights are); outputs are numpy on
-    the CPU either way.
+    ``device``: where the window engine runs the model (default: where its weights are); the
+    dense engine runs on the CPU in numpy either way, and outputs are numpy on the CPU.
 
     ``engine``: ``"auto"`` (the dense engine where the model has a streaming step, else the
     window engine), ``"dense"`` or ``"window"``. The model's weights must not change while a
@@ -254,13 +249,8 @@ class Predictor:
         e.reshape(n * n, e.shape[-1])[:: n + 1] = 0.0  # no self-edges, as in the graph files
         team, intent, prob, role = self._engine.step(x, e, slots, self._slot_ids, self._samples, ordered)
         self._samples += 1
-        if self.device.type != "cpu":
-            team, intent, prob = team.cpu(), intent.cpu(), prob.cpu()
-            role = role.cpu() if role is not None else None
-        return PredictorOutput(
-            time_s=float(time_s), agent_ids=ids, team=team.numpy(), intent=intent.numpy(),
-            intent_prob=prob.numpy(), role_probs=role.numpy() if role is not None else None,
-        )
+        return PredictorOutput(time_s=float(time_s), agent_ids=ids, team=team, intent=intent,
+                               intent_prob=prob, role_probs=role)
 
     def _assign_slots(self, id_list: list[int]) -> tuple[np.ndarray, bool]:
         if self.max_absence_samples is not None:

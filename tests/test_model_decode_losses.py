@@ -250,8 +250,8 @@ def test_dense_average_linkage_equals_the_batched_one(threshold):
         prob[stray[0], stray[1]] = 0.7 + 0.3 * torch.rand(4, generator=gen)
         observed = torch.ones(n, dtype=torch.bool)
         want = partition_average_linkage(prob, observed, threshold)
-        assert DENSE_PARTITIONERS["average-linkage"](prob, threshold).tolist() == want.tolist()
-        assert DENSE_PARTITIONERS["components"](prob, threshold).tolist() == \
+        assert DENSE_PARTITIONERS["average-linkage"](prob.numpy(), threshold).tolist() == want.tolist()
+        assert DENSE_PARTITIONERS["components"](prob.numpy(), threshold).tolist() == \
             partition_components(prob, observed, threshold).tolist()
         chained += not torch.equal(partition_components(prob, observed, threshold), want)
     assert chained > 5                                          # the refinement step was exercised
@@ -273,6 +273,6 @@ def test_dense_average_linkage_equals_the_batched_one_on_one_big_chain_and_ties(
         grid = torch.round(torch.rand(30, 30, generator=gen) * 10) / 10  # ties
         for prob, threshold in [(chain, 0.5)] + [(grid, t) for t in (0.3, 0.4, 0.5, 0.6)]:
             want = partition_average_linkage(prob, observed, threshold)
-            assert DENSE_PARTITIONERS["average-linkage"](prob, threshold).tolist() == want.tolist()
+            assert DENSE_PARTITIONERS["average-linkage"](prob.numpy(), threshold).tolist() == want.tolist()
             merges += 30 - int(want.max()) - 1
     assert merges > 2000                                                  # many merges per sample

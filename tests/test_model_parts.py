@@ -3,6 +3,7 @@
 import math
 
 import pytest
+import numpy as np
 import torch
 
 from mrtgn.errors import MrtgnError
@@ -210,9 +211,11 @@ def test_team_head_edge_term_hand_values():
     base = pair_logits(head.proj(z), head.beta, "distance")
     added = head(z, e) - base
     assert torch.allclose(added, torch.tensor([[0.0, 1.0, 0.0], [1.0, 0.0, 2.0], [0.0, 2.0, 0.0]]), atol=1e-6)
-    assert torch.allclose(head.plan()(z, e), head(z, e), atol=1e-6)     # the streaming closure agrees
-    plain = TeamHead(3, 2, "distance")                                 # no edge term: e is not read
-    assert plain.edge is None and torch.equal(plain(z, e), plain(z)) and torch.equal(plain.plan()(z, e), plain(z))
+    with torch.no_grad():                                              # the streaming (numpy) closure agrees
+        np.testing.assert_allclose(head.plan()(z.numpy(), e.numpy()), head(z, e).numpy(), atol=1e-6)
+        plain = TeamHead(3, 2, "distance")                             # no edge term: e is not read
+        assert plain.edge is None and torch.equal(plain(z, e), plain(z))
+        np.testing.assert_allclose(plain.plan()(z.numpy(), e.numpy()), plain(z).numpy(), atol=1e-6)
 
 
 def test_team_pool_hand_values():
@@ -330,9 +333,9 @@ def test_activity_window_hand_values_with_a_gap_and_across_windows():
     first, state = act.run(x[:, :4], observed[:, :4], state)
     second, _ = act.run(x[:, 4:], observed[:, 4:], state)
     assert torch.equal(torch.cat([first, second], dim=1), whole)
-    rows = {k: torch.zeros((1, *s.shape), dtype=s.dtype) for k, s in act.stream_specs().items()}
-    for t in (0, 2, 3, 5):  # the streaming ring gives the same, sample by sample
-        assert torch.allclose(act.stream_step(x[0, t, :], rows, t), whole[0, t], atol=1e-6)
+    rows = {k: torch.zeros((1, *s.shape), dtype=s.dtype).numpy() for k, s in act.stream_specs().items()}
+    for t in (0, 2, 3, 5):  # the streaming (numpy) ring gives the same, sample by sample
+        np.testing.assert_allclose(act.stream_step(x[0, t, :].numpy(), rows, t), whole[0, t].numpy(), atol=1e-6)
 
 
 def test_activity_window_is_off_by_default_and_validated():
