@@ -189,6 +189,35 @@ def bench_trained_predictor(run_dir: str, agent_counts: list[int], samples: int)
         model.config = base
 
 
+def bench_pair_hidden(agent_counts: list[int]) -> None:
+    """The streaming plans' (n, n, 32) hidden layer (``hostops.pair_hidden``, the message
+    function's shape) in numpy against torch on zero-copy views, in the same run: where the
+    crossover ``PAIR_TORCH_MIN_ELEMENTS`` comes from."""
+    import timeit
+
+    from mrtgn.model import hostops
+
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(0)
+    weight = rng.normal(size=(11, 32)).astype(np.float32)
+    default = hostops.PAIR_TORCH_MIN_ELEMENTS
+    print(f"pair_hidden (n, n, 32) + sum over senders, 1 thread (torch from {default} elements)")
+    print(f"{'agents':>6} {'elements':>9} {'numpy_us':>9} {'torch_us':>9} {'torch/numpy':>12}")
+    try:
+        for n in agent_counts:
+            e = rng.normal(size=(n, n, 11)).astype(np.float32)
+            rows = rng.normal(size=(n, 32)).astype(np.float32)
+            number = max(5, 100_000 // (n * n))
+            times = []
+            for threshold in (np.iinfo(np.int64).max, 0):  # numpy, then torch
+                hostops.PAIR_TORCH_MIN_ELEMENTS = threshold
+                times.append(min(timeit.repeat(lambda: hostops.pair_hidden(e, weight, None, rows, rows).sum(0),
+                                               number=number, repeat=5)) / number)
+            print(f"{n:>6} {n * n * 32:>9} {1e6 * times[0]:>9.1f} {1e6 * times[1]:>9.1f} {times[1] / times[0]:>12.2f}")
+    finally:
+        hostops.PAIR_TORCH_MIN_ELEMENTS = default
+
+
 def profile_step(batch_size: int) -> None:
     """Top operators of one MR-TGN training step (forward + backward + Adam)."""
     from torch.profiler import ProfilerActivity, profile
@@ -227,6 +256,7 @@ def main() -> None:
     parser.add_argument("--run", default=None, help="also time the Predictor of this trained run folder")
     args = parser.parse_args()
     bench_training(args.batch_size, [int(x) for x in args.threads.split(",")], args.repeats, args.groups)
+    bench_pair_hidden([20, 30, 40, 64, 100, 200])
     bench_predictor([17, 30, 100, 200], args.latency_samples)
     if args.run is not None:
         bench_trained_predictor(args.run, [17, 30, 100, 200], args.latency_samples)

@@ -2,10 +2,15 @@
 ``plan``), which run one sample of n agents on the CPU.
 
 Why numpy and not torch: one sample is ~130 small operations on (n, d) and (n, n, E) arrays, so
-the per-call cost decides the latency, and a numpy call on arrays this small costs about half a
-torch call (measured in ``bench/README.md``: the whole default step 0.64x of the torch plan at
-30 agents, the same labels and probabilities to ~3e-6). The plans copy the weights to host
-arrays once, when they are made; every array here is float32 unless named otherwise.
+at tens of agents the per-call cost decides the latency, and a numpy call on arrays this small
+costs about half a torch call (``bench/README.md``: the default step about 0.64x of the torch
+plan at 30 agents, the same labels and probabilities to ~3e-6). The exception is
+:func:`pair_hidden`, the (n, n, d) hidden layers of the message function and of the team head's
+edge MLP: from a few tens of agents on they are large enough (10^6 elements at 200 agents) that
+torch's kernels, about 2.4x numpy's there, win over the per-call cost, so from
+:data:`PAIR_TORCH_MIN_ELEMENTS` they run in torch on zero-copy views (``torch.from_numpy``).
+The plans copy the weights to host arrays once, when they are made; every array here is float32
+unless named otherwise.
 """
 
 from __future__ import annotations
@@ -13,10 +18,12 @@ from __future__ import annotations
 import functools
 
 import numpy as np
+import torch
 from scipy.special import expit
 from torch import Tensor
 
-__all__ = ["expit", "host", "linear", "relu_", "softmax", "bounded_softmax", "diagonal_bias", "uniform_neighbours"]
+__all__ = ["expit", "host", "linear", "linear_weights", "pair_hidden", "relu_", "softmax", "bounded_softmax",
+           "diagonal_bias", "uniform_neighbours"]
 
 
 def host(t: Tensor) -> np.ndarray:
@@ -35,6 +42,32 @@ def linear(x: np.ndarray, weight_t: np.ndarray, bias: np.ndarray | None) -> np.n
     if bias is not None:
         y += bias
     return y.reshape(*x.shape[:-1], weight_t.shape[1])
+
+
+PAIR_TORCH_MIN_ELEMENTS = 32_768
+"""Size of an (n, n, d) hidden layer from which :func:`pair_hidden` runs in torch: 32 agents at
+d = 32 (the message function), 46 at d = 16 (the team head's edge MLP). The measured crossover
+lies between 20 and 30 agents at d = 32 (``bench.bench_train.bench_pair_hidden``)."""
+
+
+def pair_hidden(e: np.ndarray, weight_t: np.ndarray, bias: np.ndarray | None = None,
+                rows: np.ndarray | None = None, cols: np.ndarray | None = None) -> np.ndarray:
+    """ReLU(e_ij W^T + b + rows_i + cols_j) for every pair: e (n, n, E), W^T (E, d), b (d,),
+    rows / cols (n, d) -> (n, n, d). In numpy below :data:`PAIR_TORCH_MIN_ELEMENTS`, in torch on
+    zero-copy views above (the same values to float rounding)."""
+    n, d = e.shape[0], weight_t.shape[1]
+    if n * n * d < PAIR_TORCH_MIN_ELEMENTS:
+        hidden = linear(e, weight_t, bias)
+        if rows is not None:
+            hidden += rows[:, None]
+        if cols is not None:
+            hidden += cols[None, :]
+        return relu_(hidden)
+    hidden = torch.mm(torch.from_numpy(e).reshape(n * n, -1), torch.from_numpy(weight_t)).view(n, n, d)
+    for extra in (bias, None if rows is None else rows[:, None], None if cols is None else cols[None, :]):
+        if extra is not None:
+            hidden += torch.from_numpy(np.ascontiguousarray(extra))
+    return torch.relu_(hidden).numpy()
 
 
 def relu_(x: np.ndarray) -> np.ndarray:

@@ -327,10 +327,7 @@ class MessageFunction(nn.Module):
             sender_receiver = hx.linear(z, nodes_w, nodes_b)                  # (n, 2 Dm)
             # sender-major [u, i] (e's own layout, no transposed copy); the mean over u != i
             # is the sum over u minus the diagonal term
-            hidden = hx.linear(e, edge_w, None)                               # (U, I, Dm)
-            hidden += sender_receiver[:, None, :dm]
-            hidden += sender_receiver[None, :, dm:]
-            hx.relu_(hidden)
+            hidden = hx.pair_hidden(e, edge_w, None, sender_receiver[:, :dm], sender_receiver[:, dm:])  # (U, I, Dm)
             total = hidden.sum(0) - hidden.diagonal(axis1=0, axis2=1).T       # (I, Dm)
             total = total @ out_w
             total *= 1.0 / (n - 1)
@@ -767,7 +764,7 @@ class TeamHead(nn.Module):
 
         def logits(z: np.ndarray, e: np.ndarray) -> np.ndarray:
             out = pair_logits_np(project(z), beta, kind)
-            score = hx.linear(hx.relu_(hx.linear(e, v1, c1)), v2, c2)[..., 0]   # (n, n) g(e_ij)
+            score = hx.linear(hx.pair_hidden(e, v1, c1), v2, c2)[..., 0]      # (n, n) g(e_ij)
             score += score.T
             score *= 0.5
             out += score

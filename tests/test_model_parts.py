@@ -401,3 +401,26 @@ def test_a_stored_config_with_the_replaced_boolean_gets_the_gradient_scale_it_me
     assert load_run_config(tmp_path / "config.toml", stored=True).model.team_grad_scale == scale
     with pytest.raises(MrtgnError, match="team_grad_to_encoder"):       # a new config may not use it
         load_run_config(tmp_path / "config.toml")
+
+
+@pytest.mark.parametrize("n", [3, 40])
+def test_pair_hidden_is_the_same_in_numpy_and_in_torch(n, monkeypatch):
+    """The streaming plans' pair layer relu(e W^T + b + rows_i + cols_j): hand values on a tiny
+    case, and the torch branch (large layers) equal to the numpy one (small layers)."""
+    from mrtgn.model import hostops
+
+    rng = np.random.default_rng(n)
+    e = rng.normal(size=(n, n, 3)).astype(np.float32)
+    weight, bias = rng.normal(size=(3, 4)).astype(np.float32), rng.normal(size=4).astype(np.float32)
+    rows, cols = rng.normal(size=(n, 4)).astype(np.float32), rng.normal(size=(n, 4)).astype(np.float32)
+    want = np.maximum(np.einsum("ijk,kd->ijd", e, weight) + bias + rows[:, None] + cols[None, :], 0.0)
+    outs = []
+    for threshold in (np.iinfo(np.int64).max, 0):                     # numpy branch, then torch
+        monkeypatch.setattr(hostops, "PAIR_TORCH_MIN_ELEMENTS", threshold)
+        outs.append(hostops.pair_hidden(e, weight, bias, rows, cols))
+        np.testing.assert_allclose(outs[-1], want, rtol=1e-5, atol=1e-5)
+        assert outs[-1].dtype == np.float32 and outs[-1].shape == (n, n, 4)
+    assert (outs[0] == 0).any() and (outs[0] > 0).any()               # the ReLU cut something
+    monkeypatch.setattr(hostops, "PAIR_TORCH_MIN_ELEMENTS", 0)
+    np.testing.assert_allclose(hostops.pair_hidden(e, weight), np.maximum(np.einsum("ijk,kd->ijd", e, weight), 0.0),
+                               rtol=1e-5, atol=1e-5)                  # no bias, rows or cols

@@ -141,6 +141,20 @@ def test_dense_and_window_engines_equal_batch(toy, variant):
         assert _assert_stream_equals_batch(run, scenario, edited, engine) == int(scenario.active.sum())
 
 
+@pytest.mark.parametrize("variant", ["mr-tgn", "edge-team-head"])
+def test_dense_engine_with_the_torch_pair_layers_equals_batch(toy, variant, monkeypatch):
+    """The same with the (n, n, d) pair layers in torch (what large samples use;
+    ``hostops.PAIR_TORCH_MIN_ELEMENTS``), which the toy's few agents would otherwise not reach."""
+    from mrtgn.model import hostops
+
+    monkeypatch.setattr(hostops, "PAIR_TORCH_MIN_ELEMENTS", 0)
+    _, dataset, scenario, edited = toy
+    torch.manual_seed(0)
+    model = build_model("mr-tgn", SMALL.replace(**DENSE_VARIANTS[variant])).eval()
+    run = Run(None, "mr-tgn", model, RunConfig(model.config, TrainConfig()), _norm(dataset, model), {}, 0)
+    assert _assert_stream_equals_batch(run, scenario, edited, "dense") == int(scenario.active.sum())
+
+
 def test_engine_choice_is_checked(toy):
     _, dataset, _, _ = toy
     gat = build_model("gat", SMALL)
