@@ -3,7 +3,7 @@
 
 Why numpy and not torch: one sample is ~130 small operations on (n, d) and (n, n, E) arrays, so
 at tens of agents the per-call cost decides the latency, and a numpy call on arrays this small
-costs about half a torch call (``bench/README.md``: the whole Predictor step 0.55-0.57x of the
+costs about half a torch call (``bench/README.md``: the whole Predictor step 0.55-0.72x of the
 torch plan at 30 agents in the same run, the same labels and probabilities to ~3e-6). The exception is
 :func:`pair_hidden`, the (n, n, d) hidden layers of the message function and of the team head's
 edge MLP: from a few tens of agents on they are large enough (10^6 elements at 200 agents) that
