@@ -6,9 +6,9 @@ reverse: on the shared VMs a fixed order biased the second process by ~20 %), an
 the median over rounds of the per-round ratio. The base revision is checked out into a
 temporary git worktree (removed at the end) and imported through ``PYTHONPATH``.
 
-Each child times ``Predictor.step`` (dense engine, 1 thread) on ``bench_train.random_flight``
-flights: a trained run (``--run``, its normalisation and calibrated threshold, with average
-linkage and components) and ``ModelConfig()`` random weights (threshold 0.5, both decoders).
+Each child times ``Predictor.step`` (dense engine, 1 thread) on :func:`random_flight` flights:
+a trained run (``--run``, its normalisation and calibrated threshold, with average linkage and
+components) and ``ModelConfig()`` random weights (threshold 0.5, both decoders).
 
     .venv/bin/python -m bench.bench_predictor_ab --base 3189303 --run RUN_DIR [--agents 30]
         [--rounds 10] [--samples 200]
@@ -66,8 +66,9 @@ def measure(run_dir: str | None, n: int, samples: int) -> dict[str, float]:
 
 
 def random_flight(n: int, samples: int, seed: int):
-    """``bench_train.random_flight``, repeated here so that the child needs nothing from the
-    checkout under test but the package API (the base revision's bench may differ)."""
+    """(samples, n, 7) plausible states: 150-250 m/s, gentle random turns, 10 Hz (every Predictor
+    bench flies these). Defined here, numpy only, so that a child process needs nothing from the
+    revision under test but the package API."""
     import numpy as np
 
     rng = np.random.default_rng(seed)

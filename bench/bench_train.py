@@ -29,6 +29,7 @@ import time
 import numpy as np
 import torch
 
+from bench.bench_predictor_ab import random_flight
 from mrtgn.dataset.features import OnlineFeatures
 from mrtgn.dataset.normalization import Normalization
 from mrtgn.model.config import ModelConfig
@@ -91,21 +92,6 @@ def bench_training(batch_size: int, threads: list[int], repeats: int, groups: in
             print(f"{n:>7} {name:>7} {steps:>6} {seconds:>8.2f} {SCENARIOS * SAMPLES / seconds:>10.0f} "
                   f"{seconds / EPOCH_GOAL_S:>7.2f}x")
         print(f"{n:>7} ratio mr-tgn / tgn = {best['mr-tgn'] / best['tgn']:.3f} (goal <= {RATIO_GOAL})")
-
-
-def random_flight(n: int, samples: int, seed: int) -> np.ndarray:
-    """(samples, n, 7) plausible states: 150-250 m/s, gentle random turns, 10 Hz."""
-    rng = np.random.default_rng(seed)
-    heading = rng.uniform(-np.pi, np.pi, n)
-    speed = rng.uniform(150, 250, n)
-    pos = np.column_stack([rng.uniform(-2e4, 2e4, (n, 2)), rng.uniform(1e3, 8e3, n)])
-    out = np.zeros((samples, n, 7))
-    for t in range(samples):
-        heading = heading + rng.normal(0, 0.01, n)
-        vel = np.column_stack([speed * np.sin(heading), speed * np.cos(heading), rng.normal(0, 1, n)])
-        pos = pos + 0.1 * vel
-        out[t] = np.column_stack([pos, vel, heading])
-    return out
 
 
 def predictor_latencies(model, norm, n: int, samples: int, engine: str) -> list[float]:

@@ -6,8 +6,8 @@ sample. Agents may appear and disappear at any sample:
 
 - every agent id gets a *slot* the first time it is seen and keeps it for the rest of the
   stream, so its memory survives a gap exactly as in batch evaluation (an absent agent is simply
-  not observed at that sample); the model state grows by zero-initialised slots
-  (``RecurrentState.pad_agents``) when a new agent appears. A long-running stream may bound
+  not observed at that sample); the model state grows by zero-initialised slots when a new
+  agent appears. A long-running stream may bound
   its slots with ``max_absence_samples``: the slot (and memory) of an agent absent for more
   samples than that is released, and the agent starts afresh if it comes back (unobserved slots
   never influence the others, so this changes nothing for the agents present);
@@ -143,6 +143,7 @@ class DenseEngine:
     """
 
     def __init__(self, model: nn.Module, device: torch.device):
+        # ``device`` is not read: the engines share one constructor, and this one runs on the CPU
         self.model, self.plan = model, model.stream_plan()
         self.rows = {name: np.zeros((0, *spec.shape), dtype=torch.empty((), dtype=spec.dtype).numpy().dtype)
                      for name, spec in model.stream_specs().items()}
