@@ -226,9 +226,9 @@ def predictions_table(results: Sequence[ScenarioResult], active: Sequence[np.nda
 # --- scoring ---------------------------------------------------------------------------------------
 
 
-METRICS_VERSION = 2
+METRICS_VERSION = 3
 """Bumped when metrics.json gains or changes scores (2: same-team pair precision / recall / F1,
-ARI, mission-only IP and the reference rows); a study re-runs its evaluations (never its
+ARI, mission-only IP and the reference rows; 3: unambiguous IP); a study re-runs its evaluations (never its
 trainings) when it changes, so every REPORT.md row has the new scores."""
 
 
@@ -240,6 +240,7 @@ def score(results: Sequence[ScenarioResult], k: int = EARLY_K, reference: Refere
     ta = metrics.team_assignment(results)
     ip = metrics.intent_prediction(results)
     mission = metrics.mission_only(results)
+    clear = metrics.unambiguous(results)
     early_all = early.early_metrics(results, k=k, accuracy=ip["accuracy"])
     n_agents = sum(int(r.ip_mask.any(axis=0).sum()) for r in results)
     ref = reference or Reference(None, "evaluated split")
@@ -258,11 +259,13 @@ def score(results: Sequence[ScenarioResult], k: int = EARLY_K, reference: Refere
         "ip_macro_f1": ip["macro_f1"],
         "ip_mission_accuracy": mission["accuracy"],
         "ip_mission_macro_f1": mission["macro_f1"],
+        "ip_unambiguous_accuracy": clear["accuracy"],
         "confusion": ip["confusion"],
         "confusion_labels": list(INTENT_NAMES),
         "ta": ta,
         "ip": {key: v for key, v in ip.items() if key != "confusion"},
         "ip_mission": mission,
+        "ip_unambiguous": {key: v for key, v in clear.items() if key != "confusion"},
         "reference": metrics.reference_scores(results, ref.counts, ref.source),
         "by_phase": metrics.by_phase(results),
         "early": early_all,
@@ -303,6 +306,7 @@ def summary_markdown(m: dict, title: str) -> str:
              f"| TA accuracy (pairwise, pooled) | {_pct(m['ta_accuracy'])} |",
              f"| IP accuracy | {_pct(m['ip_accuracy'])} |",
              f"| IP mission-only (true intent not NM) | {_pct(m.get('ip_mission_accuracy'))} |",
+             f"| IP without phase-1 SSS / EPS (ambiguous by design) | {_pct(m.get('ip_unambiguous_accuracy'))} |",
              f"| IP macro-F1 | {_pct(m['ip_macro_f1'])} |"]
     if m["ta"] is not None:
         lines += [f"| TA same-team pair precision | {_pct(m['ta']['precision'])} |",
@@ -398,7 +402,9 @@ def evaluate_run(
     head), ``ta_pair_precision`` / ``ta_pair_recall`` / ``ta_pair_f1`` (the same-team relation
     over the same pooled pairs), ``ta_ari`` (mean ARI of each eligible sample's partition),
     ``ip_accuracy``, ``ip_macro_f1``, ``ip_mission_accuracy`` / ``ip_mission_macro_f1`` (IP over
-    agent-samples whose true intent is not NM; detail in ``ip_mission``), ``confusion`` (5 x 5,
+    agent-samples whose true intent is not NM; detail in ``ip_mission``),
+    ``ip_unambiguous_accuracy`` (IP without the phase-1 SSS / EPS agent-samples, indistinguishable
+    by design; detail in ``ip_unambiguous``), ``confusion`` (5 x 5,
     rows true, columns predicted, ``confusion_labels`` order), ``by_phase`` {"1", "2", "3", "NM"}
     (with ``ta_pair_precision`` / ``ta_pair_recall`` / ``ta_pair_f1`` per phase), ``reference``
     (label-only floors: ``every_agent_alone`` for TA, ``majority_class`` and
@@ -482,6 +488,7 @@ COMPARISON_COLUMNS: tuple[tuple[str, tuple[str, ...], str], ...] = (
     ("IP", ("ip_accuracy",), "pct"),
     ("IP F1", ("ip_macro_f1",), "pct"),
     ("IP mission", ("ip_mission_accuracy",), "pct"),
+    ("IP unamb.", ("ip_unambiguous_accuracy",), "pct"),
     ("pair F1", ("ta", "f1"), "pct"),
     ("ARI", ("ta", "ari"), "frac"),
     *((f"TA p{p}", ("by_phase", p, "ta_accuracy"), "pct") for p in ("1", "2", "3")),
@@ -521,6 +528,7 @@ def reference_rows(ref: dict | None) -> dict[str, dict]:
         r, what = ref[key], what_of[key]
         out[f"{what} {r['intent'] or '--'} (reference, IP floor)"] = {
             "ip_accuracy": r["ip_accuracy"], "ip_mission_accuracy": r["ip_mission_accuracy"],
+            "ip_unambiguous_accuracy": r.get("ip_unambiguous_accuracy"),
             "by_phase": {p: {"ip_accuracy": v["ip_accuracy"]} for p, v in r["by_phase"].items()}}
     return out
 

@@ -933,6 +933,7 @@ RESULT_COLUMNS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("ta_pair_f1", ("ta", "f1")),
     ("ta_ari", ("ta", "ari")),
     ("ip_mission_accuracy", ("ip_mission_accuracy",)),
+    ("ip_unambiguous_accuracy", ("ip_unambiguous_accuracy",)),
     *((f"{p}/{m}", ("by_phase", p, m)) for p in ("1", "2", "3", "NM")
       for m in ("ta_accuracy", "ip_accuracy", "ta_pair_f1")),
     *((f"{e}/{c}", ("early", e, c)) for e in ("ecs", "ttss@3")

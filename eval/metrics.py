@@ -31,6 +31,10 @@ agent-samples and trivially their own teams):
   end), overall and per phase; ARI of each sample's partition (mean over eligible samples);
 - mission-only IP (:func:`mission_only`): IP over agent-samples whose true intent is not NM. The
   phase-wise IP of phases 1-3 is mission-only by construction (NM aircraft have phase 0);
+- unambiguous IP (:func:`unambiguous`): IP without the phase-1 agent-samples whose true intent
+  is SSS or EPS, which the simulator makes indistinguishable by design (identical formations and
+  ingress; ~11 % of the default test split, a coin flip on them): the figure that separates two
+  models whose full-history IP differs by a point or two;
 - :func:`reference_scores`: the scores of two label-only predictors, "every agent alone" (the TA
   floor) and "always the majority intent" (the IP floor), on the same agent-samples.
 
@@ -59,6 +63,8 @@ PHASE_KEYS: dict[str, int] = {**{str(p): p for p in PHASES}, "NM": PHASE_NONE}
 
 NM_INDEX = INTENT_INDEX["NM"]
 MISSION_INDICES: tuple[int, ...] = tuple(INTENT_INDEX[name] for name in MISSION_INTENTS)
+AMBIGUOUS_PHASE1_INDICES: tuple[int, ...] = (INTENT_INDEX["SSS"], INTENT_INDEX["EPS"])
+"""Intents that phase 1 does not tell apart (the same formation and ingress by design)."""
 
 
 @dataclass(frozen=True)
@@ -381,6 +387,17 @@ def mission_only(results: Sequence[ScenarioResult]) -> dict:
     return intent_prediction(results, select=is_mission, classes=MISSION_INDICES)
 
 
+def is_unambiguous(r: ScenarioResult) -> np.ndarray:
+    """(T, N): every agent-sample but the phase-1 ones whose true intent is SSS or EPS."""
+    return ~((r.phase == 1) & np.isin(r.intent, AMBIGUOUS_PHASE1_INDICES))
+
+
+def unambiguous(results: Sequence[ScenarioResult]) -> dict:
+    """:func:`intent_prediction` without the phase-1 SSS / EPS agent-samples (see the module
+    docstring)."""
+    return intent_prediction(results, select=is_unambiguous)
+
+
 def intent_prediction_by_phase(results: Sequence[ScenarioResult]) -> dict[str, dict]:
     """:func:`intent_prediction` pooled per phase key ("1", "2", "3", "NM")."""
     return {
@@ -456,6 +473,7 @@ def _constant_intent(results: Sequence[ScenarioResult], intent: int | None) -> d
         "intent": None if intent is None else INTENT_NAMES[intent],
         "ip_accuracy": acc(None),
         "ip_mission_accuracy": acc(is_mission),
+        "ip_unambiguous_accuracy": acc(is_unambiguous),
         "by_phase": {key: {"ip_accuracy": acc(lambda r, p=label: r.phase == p)} for key, label in PHASE_KEYS.items()},
     }
 
@@ -474,8 +492,8 @@ def reference_scores(results: Sequence[ScenarioResult], counts: np.ndarray | Non
     - ``majority_class``: always the most frequent intent in ``counts`` (the IP floor);
       ``majority_mission_class``: always the most frequent mission intent (the floor of
       mission-only IP, where the majority class NM scores 0). Each gives ``intent`` (its name),
-      ``source`` (where ``counts`` come from), ``ip_accuracy``, ``ip_mission_accuracy`` and
-      ``by_phase`` {key: ``ip_accuracy``}.
+      ``source`` (where ``counts`` come from), ``ip_accuracy``, ``ip_mission_accuracy``,
+      ``ip_unambiguous_accuracy`` and ``by_phase`` {key: ``ip_accuracy``}.
 
     ``counts`` (5,) are the intent counts the majority is taken from (e.g. the training split's,
     :func:`intent_counts`); None takes them from ``results`` themselves (the evaluated split),

@@ -6,7 +6,7 @@ cell is the bare value (a standard deviation needs two). The paper's own figure 
 parentheses where the paper reports one (copied from its tables; "Results and Discussion").
 Tables: the targets of the evaluation issue, stated plainly with the numbers; the headline scores
 per protocol (TA with the same-team pair precision / recall / F1 and the ARI beside it, IP with
-mission-only IP beside it); phase-wise TA / IP accuracy under full history and from phase 2; the
+mission-only IP and IP without the ambiguous phase-1 SSS / EPS samples beside it); phase-wise TA / IP accuracy under full history and from phase 2; the
 same-team pair F1 per phase; the ablation, the K sensitivity, early-prediction counts; then the
 figures. The headline, phase and pair-F1 tables end with labelled *reference rows*: label-only
 predictors computed on the same split and protocol (no model), "every agent alone" (the TA
@@ -272,6 +272,7 @@ HEADLINE_COLUMNS: tuple[tuple[str, tuple[str, ...], float, int], ...] = (
     ("ARI", ("ta", "ari"), 1.0, 3),
     ("IP (%)", ("ip_accuracy",), 100.0, 1),
     ("Mission-only IP (%)", ("ip_mission_accuracy",), 100.0, 1),
+    ("IP w/o phase-1 SSS/EPS (%)", ("ip_unambiguous_accuracy",), 100.0, 1),
     ("IP macro-F1 (%)", ("ip_macro_f1",), 100.0, 1),
 )
 """(header, path into metrics.json, scale, digits) of the headline table."""
@@ -287,7 +288,8 @@ def _reference_headline(ref: Mapping[str, Any]) -> list[list[str]]:
                                  for h, _, scale, d in HEADLINE_COLUMNS]]
     for key in majority_keys(dict(ref)):
         r = ref.get(key) or {}
-        ip_cells = {"IP (%)": r.get("ip_accuracy"), "Mission-only IP (%)": r.get("ip_mission_accuracy")}
+        ip_cells = {"IP (%)": r.get("ip_accuracy"), "Mission-only IP (%)": r.get("ip_mission_accuracy"),
+                    "IP w/o phase-1 SSS/EPS (%)": r.get("ip_unambiguous_accuracy")}
         rows.append([majority_label(ref, key)] + [fmt_value(ip_cells.get(h), scale, d) if h in ip_cells else "--"
                                                   for h, _, scale, d in HEADLINE_COLUMNS])
     return rows
@@ -359,7 +361,7 @@ def pair_f1_table(table: ResultTable, observe: str, columns: Sequence[tuple[str,
 
 def ablation_table(table: ResultTable, observe: str) -> str:
     header = ["Variant", "Intent accuracy (%)", "Paper (%)", "TA accuracy (%)", "Intent macro-F1 (%)",
-              "Pair F1 (%)", "Mission-only IP (%)"]
+              "Pair F1 (%)", "Mission-only IP (%)", "IP w/o phase-1 SSS/EPS (%)"]
     body = []
     for rep in table.variants("ablations"):
         rows = table.select(observe=observe, variant=rep.variant)
@@ -373,6 +375,7 @@ def ablation_table(table: ResultTable, observe: str) -> str:
             fmt_stat(table.stat(rows, ("ip_macro_f1",), 100.0), 2),
             fmt_stat(table.stat(rows, ("ta", "f1"), 100.0), 2),
             fmt_stat(table.stat(rows, ("ip_mission_accuracy",), 100.0), 2),
+            fmt_stat(table.stat(rows, ("ip_unambiguous_accuracy",), 100.0), 2),
         ])
     return md_table(header, body)
 
@@ -634,7 +637,10 @@ def render_report(rows: Sequence[ResultRow], ctx: ReportContext) -> str:
         out += ["TA is pairwise accuracy over all agent pairs, dominated by cross-team pairs: read it next to "
                 "the same-team pair precision / recall / F1 (pairs truly on one team, pooled like TA), the ARI "
                 "(mean over samples of the adjusted Rand index of the predicted partition) and the reference "
-                "row *every agent alone*. Mission-only IP leaves out the agent-samples whose true intent is NM. "
+                "row *every agent alone*. Mission-only IP leaves out the agent-samples whose true intent is NM; "
+                "IP w/o phase-1 SSS/EPS leaves out the phase-1 agent-samples whose true intent is SSS or EPS, "
+                "which the simulator makes indistinguishable (a coin flip on them moves IP by points between "
+                "seeds). "
                 "Reference rows are label-only predictors on the same split and protocol (no model, the same "
                 "for every seed).", ""]
         for observe, _, paper in protocols:

@@ -145,6 +145,7 @@ def test_new_scores_and_reference_rows(graphs, scripted):
     assert m["metrics_version"] == ev.METRICS_VERSION
     assert m["ta_pair_precision"] == m["ta_pair_recall"] == m["ta_pair_f1"] == m["ta_ari"] == 1.0
     assert m["ip_mission_accuracy"] == 1.0 and m["ip_mission"]["scored"] < m["counts"]["agent_samples"]
+    assert m["ip_unambiguous_accuracy"] == 1.0 and m["ip_unambiguous"]["scored"] <= m["counts"]["agent_samples"]
     assert all(m["by_phase"][p]["ta_pair_f1"] == 1.0 for p in ("1", "2", "3"))
     ds = load_graphs(graphs)
     test = ds.split("test")

@@ -248,8 +248,10 @@ def test_toy_study_end_to_end(toy_study):
     assert f"| *Reference: every agent alone* (TA floor) | {100 * alone['ta_accuracy']:.1f} | -- | 0.0 | 0.0 |" in headline
     maj = ref["majority_class"]
     assert f"| *Reference: majority class ({maj['intent']}, training split)* (IP floor) |" in headline
-    assert f"| {100 * maj['ip_accuracy']:.1f} | {100 * maj['ip_mission_accuracy']:.1f} | -- |" in headline
-    assert all(r["ta_pair_f1"] != "" and r["ip_mission_accuracy"] != "" for r in rows)
+    assert (f"| {100 * maj['ip_accuracy']:.1f} | {100 * maj['ip_mission_accuracy']:.1f} | "
+            f"{100 * maj['ip_unambiguous_accuracy']:.1f} | -- |") in headline
+    assert all(r["ta_pair_f1"] != "" and r["ip_mission_accuracy"] != "" and r["ip_unambiguous_accuracy"] != ""
+               for r in rows)
     for png in ("validation_accuracy", "accuracy_vs_samples", "cumulative_ecs", "ttss3_heatmap", "role_usage",
                 "k_sweep_ecs_ttss"):
         path = out / "plots" / f"{png}.png"
@@ -381,10 +383,11 @@ FAKE_REFERENCE = {
                                        "3": {"ta_accuracy": 0.72, "ta_pair_f1": 0.0},
                                        "NM": {"ta_accuracy": 1.0, "ta_pair_f1": None}}},
     "majority_class": {"intent": "NM", "source": "training split", "ip_accuracy": 0.35, "ip_mission_accuracy": 0.0,
+                       "ip_unambiguous_accuracy": 0.39,
                        "by_phase": {"1": {"ip_accuracy": 0.0}, "2": {"ip_accuracy": 0.0}, "3": {"ip_accuracy": 0.0},
                                     "NM": {"ip_accuracy": 1.0}}},
     "majority_mission_class": {"intent": "SSS", "source": "training split", "ip_accuracy": 0.20,
-                               "ip_mission_accuracy": 0.31,
+                               "ip_mission_accuracy": 0.31, "ip_unambiguous_accuracy": 0.15,
                                "by_phase": {"1": {"ip_accuracy": 0.40}, "2": {"ip_accuracy": 0.30},
                                             "3": {"ip_accuracy": 0.25}, "NM": {"ip_accuracy": 0.0}}},
 }
@@ -399,6 +402,7 @@ def fake_metrics(ip: float, ta: float | None, ecs_within_5: int, f1: float | Non
     pairs = None if ta is None else {"accuracy": ta, "precision": f1, "recall": f1, "f1": f1,
                                      "ari": None if f1 is None else f1 - 0.1}
     return {"ta_accuracy": ta, "ip_accuracy": ip, "ip_macro_f1": ip - 0.1, "ip_mission_accuracy": ip - 0.02,
+            "ip_unambiguous_accuracy": ip + 0.04,
             "ta": pairs, "by_phase": phase, "early": early, "reference": FAKE_REFERENCE}
 
 
@@ -453,19 +457,19 @@ def test_report_cells_are_mean_and_std_over_seeds_by_hand(tmp_path, toy_graphs):
     assert nm[1:] == ["--", "0.0", "--", "0.0", "--", "0.0", "--", "100.0", "--", "35.0"]
     head = row("## Headline scores, full history", "MR-TGN")
     assert head[1:] == ["99.0 ± 1.4 (96.7)", "91.0 ± 4.2", "91.0 ± 4.2", "91.0 ± 4.2", "0.810 ± 0.042",
-                        "92.0 ± 2.8 (92.7)", "90.0 ± 2.8", "82.0 ± 2.8"]
+                        "92.0 ± 2.8 (92.7)", "90.0 ± 2.8", "96.0 ± 2.8", "82.0 ± 2.8"]
     assert row("## Headline scores, full history", "*Reference: every agent alone* (TA floor)")[1:] == [
-        "88.6", "--", "0.0", "0.0", "0.125", "--", "--", "--"]
+        "88.6", "--", "0.0", "0.0", "0.125", "--", "--", "--", "--"]
     assert row("## Headline scores, full history",
                "*Reference: majority mission intent (SSS, training split)* (mission-only IP floor)")[1:] == [
-        "--", "--", "--", "--", "--", "20.0", "31.0", "--"]
+        "--", "--", "--", "--", "--", "20.0", "31.0", "15.0", "--"]
     assert row("## Headline scores, observation from phase 2", "TGN")[6] == "75.5 ± 0.7 (90.8)"
     f1_rows = row("## Same-team pair F1 by phase (%), full history", "MR-TGN")
     assert f1_rows[1:] == ["91.0 ± 4.2"] * 4  # phases 1-3 and overall, no NM column
     assert row("## Same-team pair F1 by phase (%), full history", "*Reference: every agent alone* (TA floor)")[1:] == [
         "0.0"] * 4
     ablation = row("## Ablation (full history)", "w/o Team Assignment Head")
-    assert ablation[1:] == ["94.00 ± 1.41", "89.43 ± 0.56", "--", "84.00 ± 1.41", "--", "92.00 ± 1.41"]
+    assert ablation[1:] == ["94.00 ± 1.41", "89.43 ± 0.56", "--", "84.00 ± 1.41", "--", "92.00 ± 1.41", "98.00 ± 1.41"]
     assert row("## Ablation (full history)", "MR-TGN (Full)")[1:3] == ["92.00 ± 2.83", "92.73 ± 0.37"]
     ecs = row("### ECS", "MR-TGN")
     assert ecs[1] == "9.5 ± 2.1 (8/13)" and ecs[7] == "13"

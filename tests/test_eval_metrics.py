@@ -299,6 +299,22 @@ def test_reference_majority_class_by_hand():
     assert train["majority_class"]["intent"] == "EPS" and train["majority_class"]["source"] == "training split"
     assert train["majority_class"]["ip_accuracy"] == pytest.approx(2 / 12)
     assert train["majority_class"]["ip_mission_accuracy"] == pytest.approx(2 / 6)
+    # without the 4 phase-1 SSS / EPS samples: 8 left (SSS in phase 2 x 2, NM x 6)
+    assert maj["ip_unambiguous_accuracy"] == pytest.approx(6 / 8)
+    assert mis["ip_unambiguous_accuracy"] == pytest.approx(2 / 8)
+    assert train["majority_class"]["ip_unambiguous_accuracy"] == 0.0
+
+
+def test_unambiguous_ip_leaves_out_only_phase1_sss_and_eps_by_hand():
+    """Agents 0, 1 SSS (phase 1, then 2), agent 2 EPS (phase 1, then 3), agent 3 NM. At t0 the
+    three phase-1 SSS / EPS samples are all swapped (left out: ambiguous by design); at t1 an
+    SSS agent predicted EPS in phase 2 still counts as wrong."""
+    r = make(team=[[0, 0, 1, 2]] * 2, team_pred=[[0, 0, 1, 2]] * 2, intent=[[SSS, SSS, EPS, NM]] * 2,
+             intent_pred=[[EPS, EPS, SSS, NM], [SSS, EPS, EPS, NM]], phase=[[1, 1, 1, 0], [2, 2, 3, 0]], sid="u")
+    full, clear = metrics.intent_prediction([r]), metrics.unambiguous([r])
+    assert full["scored"] == 8 and full["accuracy"] == pytest.approx(4 / 8)
+    assert clear["scored"] == 5 and clear["accuracy"] == pytest.approx(4 / 5)
+    assert metrics.is_unambiguous(r).tolist() == [[False, False, False, True], [True, True, True, True]]
 
 
 def test_intent_counts_and_majority_ties():
