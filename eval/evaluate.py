@@ -228,8 +228,8 @@ def predictions_table(results: Sequence[ScenarioResult], active: Sequence[np.nda
 
 METRICS_VERSION = 3
 """Bumped when metrics.json gains or changes scores (2: same-team pair precision / recall / F1,
-ARI, mission-only IP and the reference rows; 3: unambiguous IP); a study re-runs its evaluations (never its
-trainings) when it changes, so every REPORT.md row has the new scores."""
+ARI, mission-only IP and the reference rows; 3: unambiguous IP); a study re-runs its
+evaluations (never its trainings) when it changes, so every REPORT.md row has the new scores."""
 
 
 def score(results: Sequence[ScenarioResult], k: int = EARLY_K, reference: Reference | None = None) -> dict:
