@@ -4,11 +4,11 @@
 Why numpy and not torch: one sample is ~130 small operations on (n, d) and (n, n, E) arrays, so
 at tens of agents the per-call cost decides the latency, and a numpy call on arrays this small
 costs about half a torch call (``bench/README.md``: the whole Predictor step 0.55-0.72x of the
-torch plan at 30 agents in the same run, the same labels and probabilities to ~3e-6). The exception is
-:func:`pair_hidden`, the (n, n, d) hidden layers of the message function and of the team head's
-edge MLP: from a few tens of agents on they are large enough (10^6 elements at 200 agents) that
-torch's kernels, about 2.4x numpy's there, win over the per-call cost, so from
-:data:`PAIR_TORCH_MIN_ELEMENTS` they run in torch on zero-copy views (``torch.from_numpy``).
+torch plan at 30 agents in the same run, the same labels and probabilities to ~3e-6). The
+exception is :func:`pair_hidden`, the (n, n, d) hidden layers of the message function and of the
+team head's edge MLP: from a few tens of agents on they are large enough (10^6 elements at 200
+agents) that torch's kernels, 1.3-2.4x faster than numpy's there, win over the per-call cost, so
+from :data:`PAIR_TORCH_MIN_ELEMENTS` they run in torch on zero-copy views (``torch.from_numpy``).
 The plans copy the weights to host arrays once, when they are made; every array here is float32
 unless named otherwise.
 """
