@@ -28,7 +28,7 @@ __all__ = ["expit", "host", "linear", "linear_weights", "pair_hidden", "relu_", 
 
 def host(t: Tensor) -> np.ndarray:
     """A contiguous host copy of a weight (or a composed weight) for a numpy plan."""
-    return np.ascontiguousarray(t.detach().cpu().numpy()).copy()
+    return np.array(t.detach().cpu().numpy(), dtype=None, order="C", copy=True)
 
 
 def linear_weights(layer) -> tuple[np.ndarray, np.ndarray | None]:
