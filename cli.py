@@ -188,7 +188,7 @@ def export_acmi(
         n = run_export(file, out)
         typer.echo(f"{out}: {n} aircraft")
         return
-    from mrtgn.eval.replay import export_acmi_predictions
+    from mrtgn.eval.replay_acmi import export_acmi_predictions
 
     res = export_acmi_predictions(file, out, predictions, eval_name=eval_name)
     typer.echo(f"{out}: {res.aircraft} aircraft, predictions from {res.predictions} "
@@ -274,7 +274,7 @@ def evaluate_command(
 ) -> None:
     """Score runs: TA/IP accuracy overall and by phase, ECS / TTSS@3, roles; writes metrics.json,
     predictions.parquet, plots and summary.md (plus one comparison table for several runs)."""
-    from mrtgn.eval.evaluate import evaluate_runs
+    from mrtgn.eval.compare import evaluate_runs
 
     with progress_bar() as bar:
         result = evaluate_runs(run_dirs, data, split=split, observe=observe, out_dir=out, progress=bar,

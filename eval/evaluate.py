@@ -5,7 +5,7 @@
 ScenarioGraph labels (:class:`~mrtgn.eval.metrics.ScenarioResult`) and writes into ``out_dir``
 (default ``RUN_DIR/eval/<split>-<observe>/``)::
 
-    metrics.json          every score (keys listed in evaluate_run)
+    metrics.json          every score, each once (layout: mrtgn.eval.columns)
     predictions.parquet   one row per scenario x sample x active agent
     summary.md            the headline, phase and early tables in markdown
     confusion.png, accuracy_vs_samples.png, ecs_cumulative.png, ttss_heatmap.png,
@@ -17,8 +17,7 @@ the checkpoint's hash, the graph file's hash and the protocol; a rerun reuses ma
 rest, so nothing is lost or counted twice. The final files are written only after every scenario
 is scored, each atomically.
 
-:func:`compare_runs` evaluates several runs the same way and writes one comparison table
-(``comparison.md`` / ``comparison.json``) plus the per-model plots side by side.
+Several runs and the ``mrtgn evaluate`` entry point: :mod:`mrtgn.eval.compare`.
 """
 
 from __future__ import annotations
@@ -32,10 +31,11 @@ import pandas as pd
 
 from mrtgn.errors import MrtgnError
 from mrtgn.eval import early, metrics, plots, roles
+from mrtgn.eval import columns
+from mrtgn.eval.columns import METRICS_VERSION
 from mrtgn.eval.metrics import ScenarioResult
 from mrtgn.io import atomic_path, atomic_write_json, atomic_write_text, file_hash
 from mrtgn.labels import INTENT_NAMES, ROLE_NAMES
-from mrtgn.model.device import torch_threads
 from mrtgn.model.runfolder import code_version
 from mrtgn.progress import NullProgress, Progress
 
@@ -226,14 +226,9 @@ def predictions_table(results: Sequence[ScenarioResult], active: Sequence[np.nda
 # --- scoring ---------------------------------------------------------------------------------------
 
 
-METRICS_VERSION = 3
-"""Bumped when metrics.json gains or changes scores (2: same-team pair precision / recall / F1,
-ARI, mission-only IP and the reference rows; 3: unambiguous IP); a study re-runs its
-evaluations (never its trainings) when it changes, so every REPORT.md row has the new scores."""
-
-
 def score(results: Sequence[ScenarioResult], k: int = EARLY_K, reference: Reference | None = None) -> dict:
-    """Every metric over a list of scenario results (the body of ``metrics.json``).
+    """Every metric over a list of scenario results (the body of ``metrics.json``, layout in
+    :mod:`mrtgn.eval.columns`; each figure once).
 
     ``reference``: the intent counts of the majority-class reference row (default: the scored
     samples' own, "evaluated split")."""
@@ -244,26 +239,10 @@ def score(results: Sequence[ScenarioResult], k: int = EARLY_K, reference: Refere
     early_all = early.early_metrics(results, k=k, accuracy=ip["accuracy"])
     n_agents = sum(int(r.ip_mask.any(axis=0).sum()) for r in results)
     ref = reference or Reference(None, "evaluated split")
-
-    def ta_key(key: str) -> float | None:
-        return None if ta is None else ta[key]
-
     return {
         "metrics_version": METRICS_VERSION,
-        "ta_accuracy": ta_key("accuracy"),
-        "ta_pair_precision": ta_key("precision"),
-        "ta_pair_recall": ta_key("recall"),
-        "ta_pair_f1": ta_key("f1"),
-        "ta_ari": ta_key("ari"),
-        "ip_accuracy": ip["accuracy"],
-        "ip_macro_f1": ip["macro_f1"],
-        "ip_mission_accuracy": mission["accuracy"],
-        "ip_mission_macro_f1": mission["macro_f1"],
-        "ip_unambiguous_accuracy": clear["accuracy"],
-        "confusion": ip["confusion"],
-        "confusion_labels": list(INTENT_NAMES),
         "ta": ta,
-        "ip": {key: v for key, v in ip.items() if key != "confusion"},
+        "ip": {**ip, "confusion_labels": list(INTENT_NAMES)},
         "ip_mission": mission,
         "ip_unambiguous": {key: v for key, v in clear.items() if key != "confusion"},
         "reference": metrics.reference_scores(results, ref.counts, ref.source),
@@ -275,9 +254,8 @@ def score(results: Sequence[ScenarioResult], k: int = EARLY_K, reference: Refere
             "scenarios": len(results),
             "agents": n_agents,
             "agent_samples": int(sum(r.ip_mask.sum() for r in results)),
-            "eligible_samples": None if ta is None else ta["samples"],
-            "pairs": None if ta is None else ta["pairs"],
         },
+        "per_scenario": metrics.per_scenario(results),
     }
 
 
@@ -296,6 +274,11 @@ def _frac(v: float | None) -> str:
     return _num(v, 2)
 
 
+def agents_cell(count: int, agents: int) -> str:
+    """An ECS / TTSS count of agents with its percentage of the agents scored: ``169 (84.5 %)``."""
+    return f"{count} ({100 * count / agents:.1f} %)" if agents else f"{count}"
+
+
 def summary_markdown(m: dict, title: str) -> str:
     """A short human-readable summary of one evaluation (percentages)."""
     k = m["early"]["k"]
@@ -303,11 +286,12 @@ def summary_markdown(m: dict, title: str) -> str:
              f"{m['counts']['scenarios']} scenarios, {m['counts']['agents']} agents, "
              f"{m['counts']['agent_samples']} agent-samples", "",
              "| metric | value |", "|---|---|",
-             f"| TA accuracy (pairwise, pooled) | {_pct(m['ta_accuracy'])} |",
-             f"| IP accuracy | {_pct(m['ip_accuracy'])} |",
-             f"| IP mission-only (true intent not NM) | {_pct(m.get('ip_mission_accuracy'))} |",
-             f"| IP without phase-1 SSS / EPS (ambiguous by design) | {_pct(m.get('ip_unambiguous_accuracy'))} |",
-             f"| IP macro-F1 | {_pct(m['ip_macro_f1'])} |"]
+             f"| TA accuracy (pairwise, pooled) | {_pct(columns.value(m, 'ta_accuracy'))} |",
+             f"| IP accuracy | {_pct(columns.value(m, 'ip_accuracy'))} |",
+             f"| IP mission-only (true intent not NM) | {_pct(columns.value(m, 'ip_mission_accuracy'))} |",
+             f"| IP without phase-1 SSS / EPS (ambiguous by design) | "
+             f"{_pct(columns.value(m, 'ip_unambiguous_accuracy'))} |",
+             f"| IP macro-F1 | {_pct(columns.value(m, 'ip_macro_f1'))} |"]
     if m["ta"] is not None:
         lines += [f"| TA same-team pair precision | {_pct(m['ta']['precision'])} |",
                   f"| TA same-team pair recall | {_pct(m['ta']['recall'])} |",
@@ -330,12 +314,13 @@ def summary_markdown(m: dict, title: str) -> str:
               "|---|---|---|---|---|---|---|---|---|"]
     for key in ("ecs", f"ttss@{k}"):
         e = m["early"][key]
-        lines.append(f"| {key.upper()} | {e['within_5']} | {e['within_10']} | {e['within_15']} | {e['within_20']} | "
-                     f"{_num(e['median'])} | {e['never']} | {e['agents']} | {_frac(e['earliness'])} |")
+        counts = [agents_cell(e[c], e["agents"]) for c in ("within_5", "within_10", "within_15", "within_20")]
+        lines.append(f"| {key.upper()} | " + " | ".join(counts) + f" | {_num(e['median'])} | "
+                     f"{agents_cell(e['never'], e['agents'])} | {e['agents']} | {_frac(e['earliness'])} |")
     d = m["early"]["decision"]
     lines += ["", "`<k`: agents whose ECS / TTSS@3 index is below k (reached within the first k observed "
-              "samples; 0 = at first sight); median over the agents that get there; never: agents that "
-              "do not (kept in `agents`).", "",
+              "samples; 0 = at first sight), with their percentage of `agents`; median over the agents that "
+              "get there; never: agents that do not (kept in `agents`).", "",
               f"Truth-free early decision (first sample where the last {k} predictions agree): accuracy "
               f"{_pct(d['accuracy'])}, earliness {_frac(d['earliness'])}, harmonic mean {_frac(d['harmonic_mean'])}."]
     if m["roles"] is not None:
@@ -365,7 +350,7 @@ def _write_plots(m: dict, out_dir: Path, label: str) -> list[str]:
     k = m["early"]["k"]
     per = m["early"]["per_agent"]
     written = [
-        plots.plot_confusion(m["confusion"], out_dir / "confusion.png", title=f"Intent confusion: {label}"),
+        plots.plot_confusion(m["ip"]["confusion"], out_dir / "confusion.png", title=f"Intent confusion: {label}"),
         plots.plot_accuracy_vs_samples({label: m["accuracy_by_observed_index"]}, out_dir / "accuracy_vs_samples.png"),
         plots.plot_cumulative_ecs({label: [a["ecs"] for a in per]}, out_dir / "ecs_cumulative.png"),
         plots.plot_ttss_heatmap({label: _ttss_by_agent(per, k)}, out_dir / "ttss_heatmap.png", k=k),
@@ -398,20 +383,19 @@ def evaluate_run(
     ``device``: where the model predicts (``cuda`` for a GPU; the CPU's predictions are the
     reference, and a prediction cached on one device is not reused on another).
 
-    Top-level keys: ``ta_accuracy`` (pooled pairwise same-team accuracy; null without a team
-    head), ``ta_pair_precision`` / ``ta_pair_recall`` / ``ta_pair_f1`` (the same-team relation
-    over the same pooled pairs), ``ta_ari`` (mean ARI of each eligible sample's partition),
-    ``ip_accuracy``, ``ip_macro_f1``, ``ip_mission_accuracy`` / ``ip_mission_macro_f1`` (IP over
-    agent-samples whose true intent is not NM; detail in ``ip_mission``),
-    ``ip_unambiguous_accuracy`` (IP without the phase-1 SSS / EPS agent-samples, indistinguishable
-    by design; detail in ``ip_unambiguous``), ``confusion`` (5 x 5,
-    rows true, columns predicted, ``confusion_labels`` order), ``by_phase`` {"1", "2", "3", "NM"}
-    (with ``ta_pair_precision`` / ``ta_pair_recall`` / ``ta_pair_f1`` per phase), ``reference``
-    (label-only floors: ``every_agent_alone`` for TA, ``majority_class`` and
-    ``majority_mission_class`` for IP, the majority taken from the training split; see
-    :func:`mrtgn.eval.metrics.reference_scores`), ``early`` {"ecs", "ttss@3",
-    "decision", "per_agent"}, ``ta`` / ``ip`` / ``roles`` detail, ``accuracy_by_observed_index``,
-    ``counts``, ``metrics_version``, ``run``, ``data``, ``split``, ``observe``, ``team_decoder`` (the one used;
+    Keys (layout and column names: :mod:`mrtgn.eval.columns`): ``ta`` (pooled pairwise
+    same-team ``accuracy``, the same-team pair ``precision`` / ``recall`` / ``f1``, mean ``ari``
+    of each eligible sample's partition, ``exact_match``, ``pairs``; null without a team head),
+    ``ip`` (``accuracy``, ``macro_f1``, per-class ``f1``, ``scored``, ``confusion`` 5 x 5 rows true,
+    columns predicted, in ``confusion_labels`` order), ``ip_mission`` (IP over agent-samples whose
+    true intent is not NM), ``ip_unambiguous`` (IP without the phase-1 SSS / EPS agent-samples,
+    indistinguishable by design), ``by_phase`` {"1", "2", "3", "NM"}, ``reference`` (label-only
+    floors: ``every_agent_alone`` for TA, ``majority_class`` and ``majority_mission_class`` for
+    IP, the majority taken from the training split; see
+    :func:`mrtgn.eval.metrics.reference_scores`), ``early`` {"ecs", "ttss@3", "decision",
+    "per_agent"}, ``roles``, ``accuracy_by_observed_index``, ``counts``, ``per_scenario`` (the
+    counts behind TA / IP per scenario, :func:`mrtgn.eval.metrics.per_scenario`),
+    ``metrics_version``, ``run``, ``data``, ``split``, ``observe``, ``team_decoder`` (the one used;
     ``team_decoder`` replaces the run's own, e.g. ``average-linkage`` for a run trained with
     ``components``). Accuracies are fractions in [0, 1]. Metric definitions:
     :mod:`mrtgn.eval.metrics`, :mod:`mrtgn.eval.early`, :mod:`mrtgn.eval.roles`.
@@ -477,151 +461,6 @@ def run_info(run: "Run", run_dir: Path, checkpoint_hash: str) -> dict:
     return info
 
 
-def run_labels(run_dirs: Sequence[Path]) -> list[str]:
-    """Short unique labels: the folder name, or parent/name where names repeat."""
-    names = [p.name for p in run_dirs]
-    return [f"{p.parent.name}/{p.name}" if names.count(p.name) > 1 else p.name for p in run_dirs]
-
-
-COMPARISON_COLUMNS: tuple[tuple[str, tuple[str, ...], str], ...] = (
-    ("TA", ("ta_accuracy",), "pct"),
-    ("IP", ("ip_accuracy",), "pct"),
-    ("IP F1", ("ip_macro_f1",), "pct"),
-    ("IP mission", ("ip_mission_accuracy",), "pct"),
-    ("IP unamb.", ("ip_unambiguous_accuracy",), "pct"),
-    ("pair F1", ("ta", "f1"), "pct"),
-    ("ARI", ("ta", "ari"), "frac"),
-    *((f"TA p{p}", ("by_phase", p, "ta_accuracy"), "pct") for p in ("1", "2", "3")),
-    *((f"IP p{p}", ("by_phase", p, "ip_accuracy"), "pct") for p in ("1", "2", "3", "NM")),
-    *((f"ECS<{t}", ("early", "ecs", f"within_{t}"), "int") for t in (5, 10, 15, 20)),
-    ("ECS never", ("early", "ecs", "never"), "int"),
-    *((f"TTSS@3<{t}", ("early", "ttss@3", f"within_{t}"), "int") for t in (5, 10, 20)),
-    ("TTSS@3 never", ("early", "ttss@3", "never"), "int"),
-    ("agents", ("early", "ecs", "agents"), "int"),
-)
-"""(header, path into metrics.json, format) of the comparison table's columns."""
-
-
-def _lookup(m: dict, path: tuple[str, ...]) -> Any:
-    for key in path:
-        if not isinstance(m, dict) or m.get(key) is None:
-            return None
-        m = m[key]
-    return m
-
-
-def comparison_rows(results: dict[str, dict]) -> list[dict[str, Any]]:
-    return [{"run": name, **{h: _lookup(m, path) for h, path, _ in COMPARISON_COLUMNS}} for name, m in results.items()]
-
-
-def reference_rows(ref: dict | None) -> dict[str, dict]:
-    """The label-only reference predictors of a metrics.json ``reference`` entry, each shaped
-    like a metrics.json (only the keys it has a value for), labelled for a results table."""
-    if not ref:
-        return {}
-    alone = ref["every_agent_alone"]
-    out = {"every agent alone (reference, TA floor)": {
-        "ta_accuracy": alone["ta_accuracy"], "ta": {"f1": alone["ta_pair_f1"], "ari": alone["ta_ari"]},
-        "by_phase": {key: {"ta_accuracy": v["ta_accuracy"]} for key, v in alone["by_phase"].items()}}}
-    what_of = {"majority_class": "majority class", "majority_mission_class": "majority mission intent"}
-    for key in metrics.majority_keys(ref):
-        r, what = ref[key], what_of[key]
-        out[f"{what} {r['intent'] or '--'} (reference, IP floor)"] = {
-            "ip_accuracy": r["ip_accuracy"], "ip_mission_accuracy": r["ip_mission_accuracy"],
-            "ip_unambiguous_accuracy": r.get("ip_unambiguous_accuracy"),
-            "by_phase": {p: {"ip_accuracy": v["ip_accuracy"]} for p, v in r["by_phase"].items()}}
-    return out
-
-
-def comparison_markdown(results: dict[str, dict], references: bool = True) -> str:
-    """One markdown table, one row per run; accuracies in percent, counts as numbers. With
-    ``references`` the label-only reference rows of the first run's evaluation follow (the same
-    split and protocol for every run)."""
-    fmt = {"pct": _pct, "int": _num, "frac": _frac}
-    head = ["run", *(h for h, _, _ in COMPARISON_COLUMNS)]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    rows = dict(results)
-    if references and results:
-        rows.update(reference_rows(next(iter(results.values())).get("reference")))
-    for name, m in rows.items():
-        cells = [fmt[f](_lookup(m, path)) for _, path, f in COMPARISON_COLUMNS]
-        lines.append("| " + " | ".join([name, *cells]) + " |")
-    return "\n".join(lines) + "\n"
-
-
-def compare_runs(
-    run_dirs: Sequence[str | Path],
-    graph_dir: str | Path,
-    split: str = "test",
-    observe: str = "full",
-    out_dir: str | Path | None = None,
-    progress: Progress = NullProgress(),
-    team_decoder: str | None = None,
-    device: str = "cpu",
-) -> dict:
-    """Evaluate several runs (each as :func:`evaluate_run`) and compare them.
-
-    With ``out_dir`` each run's results go to ``out_dir/<label>/`` and the comparison to
-    ``out_dir``; without it each run keeps its default folder and the comparison goes to
-    ``<common parent of the runs>/comparison/<split>-<observe>/``. Writes ``comparison.md``,
-    ``comparison.json`` (rows of the table plus each run's metrics.json path) and the plots
-    ``ecs_cumulative.png``, ``ttss_heatmap.png``, ``accuracy_vs_samples.png`` with one
-    series per run. Returns ``{"table": markdown, "rows": [...], "runs": {label: metrics},
-    "out_dir": comparison folder, "run_out_dirs": {label: folder}}``.
-    """
-    target = EvalTarget(split=split, observe=observe, team_decoder=team_decoder)
-    dirs = [Path(p) for p in run_dirs]
-    if not dirs:
-        raise MrtgnError("no run folders given", field="RUN_DIR")
-    labels = run_labels(dirs)
-    if out_dir is not None:
-        cmp_dir = Path(out_dir)
-        run_out = {lab: cmp_dir / lab.replace("/", "_") for lab in labels}
-    else:
-        common = _common_parts([d.resolve() for d in dirs])
-        if len(common) <= 1:  # only the filesystem root in common: no sensible default
-            raise MrtgnError("the run folders share no parent folder: pass --out for the comparison", field="out")
-        cmp_dir = Path(*common) / "comparison" / target.name
-        run_out = {lab: default_out_dir(d, target) for lab, d in zip(labels, dirs)}
-    for d in dirs:  # fail before any work on a bad folder
-        if not (d / "checkpoints" / "best.pt").is_file():
-            raise MrtgnError("no checkpoint (checkpoints/best.pt missing): train the run first", path=d,
-                             field="checkpoints/best.pt")
-    results = {}
-    for lab, d in zip(labels, dirs):
-        results[lab] = evaluate_run(d, graph_dir, split=split, observe=observe, out_dir=run_out[lab], progress=progress,
-                                    team_decoder=team_decoder, device=device)
-    table = comparison_markdown(results)
-    rows = comparison_rows(results)
-    k = EARLY_K
-    plots.plot_cumulative_ecs({lab: [a["ecs"] for a in m["early"]["per_agent"]] for lab, m in results.items()},
-                              cmp_dir / "ecs_cumulative.png")
-    plots.plot_ttss_heatmap({lab: _ttss_by_agent(m["early"]["per_agent"], k) for lab, m in results.items()},
-                            cmp_dir / "ttss_heatmap.png", k=k)
-    plots.plot_accuracy_vs_samples({lab: m["accuracy_by_observed_index"] for lab, m in results.items()},
-                                   cmp_dir / "accuracy_vs_samples.png")
-    decoder = "" if target.team_decoder is None else f", team decoder `{target.team_decoder}`"
-    header = f"# Comparison: split `{target.split}`, observation `{target.observe}`{decoder}\n\n"
-    atomic_write_text(cmp_dir / "comparison.md", header + table)
-    atomic_write_json(cmp_dir / "comparison.json", {
-        "split": target.split, "observe": target.observe, "team_decoder": target.team_decoder, "rows": rows,
-        "reference": next(iter(results.values())).get("reference"),
-        "metrics": {lab: str(run_out[lab] / "metrics.json") for lab in labels},
-    })
-    return {"table": table, "rows": rows, "runs": results, "out_dir": str(cmp_dir),
-            "run_out_dirs": {lab: str(run_out[lab]) for lab in labels}}
-
-
-def _common_parts(paths: Sequence[Path]) -> tuple[str, ...]:
-    """Path parts of the deepest folder containing every path's parent."""
-    common: list[str] = []
-    for items in zip(*(p.parent.parts for p in paths)):
-        if len(set(items)) != 1:
-            break
-        common.append(items[0])
-    return tuple(common)
-
-
 def validation_curve(run_dir: str | Path, column: str = "val/ip_accuracy") -> tuple[list[float], list[float]]:
     """(epochs, values) of one ``metrics.csv`` column of a run (default the validation intent
     accuracy, ``val/ta_accuracy`` for TA), for :func:`mrtgn.eval.plots.plot_validation_curves`;
@@ -638,49 +477,3 @@ def validation_curve(run_dir: str | Path, column: str = "val/ip_accuracy") -> tu
         raise MrtgnError(f"no column {column!r} (have: {', '.join(rows[0])})", path=path, field=column)
     pts = [(r.get("epoch", i + 1), r[column]) for i, r in enumerate(rows) if not math.isnan(r[column])]
     return [p[0] for p in pts], [p[1] for p in pts]
-
-
-@dataclass(frozen=True)
-class EvaluateResult:
-    """What ``mrtgn evaluate`` prints: a table and where everything was written."""
-
-    table: str
-    out_dirs: tuple[str, ...]
-    comparison_dir: str | None
-
-
-def headline_markdown(label: str, m: dict) -> str:
-    """The comparison table with one row (what a single-run evaluate prints)."""
-    return comparison_markdown({label: m})
-
-
-def evaluate_runs(
-    run_dirs: Sequence[str | Path],
-    graph_dir: str | Path,
-    split: str = "test",
-    observe: str = "full",
-    out_dir: str | Path | None = None,
-    progress: Progress = NullProgress(),
-    team_decoder: str | None = None,
-    device: str = "cpu",
-    threads: int = 0,
-) -> EvaluateResult:
-    """``mrtgn evaluate``: one run -> :func:`evaluate_run` into ``out_dir`` (or its default
-    folder); several -> :func:`compare_runs`. Returns the table to print and the folders.
-
-    ``threads``: torch intra-op threads while predicting (0 keeps torch's default, one per core).
-    Several evaluations side by side on few cores need 1 each: at the default they oversubscribe
-    the cores and each runs many times slower."""
-    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 0:
-        raise MrtgnError(f"must be an integer >= 0, got {threads!r}", field="threads")
-    dirs = [Path(p) for p in run_dirs]
-    with torch_threads(threads):
-        if len(dirs) == 1:
-            target = EvalTarget(split=split, observe=observe, team_decoder=team_decoder)
-            out = Path(out_dir) if out_dir is not None else default_out_dir(dirs[0], target)
-            m = evaluate_run(dirs[0], graph_dir, split=split, observe=observe, out_dir=out, progress=progress,
-                             team_decoder=team_decoder, device=device)
-            return EvaluateResult(headline_markdown(dirs[0].name, m), (str(out),), None)
-        res = compare_runs(dirs, graph_dir, split=split, observe=observe, out_dir=out_dir, progress=progress,
-                           team_decoder=team_decoder, device=device)
-    return EvaluateResult(res["table"], tuple(res["run_out_dirs"].values()), res["out_dir"])

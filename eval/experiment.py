@@ -924,33 +924,23 @@ def _spec_to_json(spec: ExperimentSpec) -> dict[str, Any]:
 # results and report
 
 
-RESULT_COLUMNS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("ta_accuracy", ("ta_accuracy",)),
-    ("ip_accuracy", ("ip_accuracy",)),
-    ("ip_macro_f1", ("ip_macro_f1",)),
-    ("ta_pair_precision", ("ta", "precision")),
-    ("ta_pair_recall", ("ta", "recall")),
-    ("ta_pair_f1", ("ta", "f1")),
-    ("ta_ari", ("ta", "ari")),
-    ("ip_mission_accuracy", ("ip_mission_accuracy",)),
-    ("ip_unambiguous_accuracy", ("ip_unambiguous_accuracy",)),
-    *((f"{p}/{m}", ("by_phase", p, m)) for p in ("1", "2", "3", "NM")
-      for m in ("ta_accuracy", "ip_accuracy", "ta_pair_f1")),
-    *((f"{e}/{c}", ("early", e, c)) for e in ("ecs", "ttss@3")
-      for c in ("within_5", "within_10", "within_15", "within_20", "median", "never", "agents")),
-)
-"""Flattened metrics.json columns of ``results.csv`` (one row per finished evaluation job)."""
+from mrtgn.eval import columns  # noqa: E402  (the results schema; kept beside its three users)
+
+RESULT_COLUMNS: tuple[str, ...] = columns.RESULTS_CSV
+"""The metric columns of ``results.csv`` (one row per finished evaluation job): the registry's
+(:data:`mrtgn.eval.columns.RESULTS_CSV`)."""
 
 
 def collect_results(plan: StudyPlan, study_dir: Path, journal: Journal) -> list[ResultRow]:
-    """One row per *finished* evaluation job, read from its metrics.json (so re-running a study
-    never duplicates or loses a row: the set of rows is a function of the journal)."""
+    """One row per *finished* evaluation job, read from its metrics.json in today's layout
+    (:func:`mrtgn.eval.columns.read_metrics`; so re-running a study never duplicates or loses a
+    row: the set of rows is a function of the journal)."""
     by_name = {v.name: v for v in plan.variants}
     rows = []
     for job in plan.eval_jobs():
         if not journal.is_done(job):
             continue
-        metrics = _read_json(study_dir / job.folder / "metrics.json")
+        metrics = columns.read_metrics(study_dir / job.folder / "metrics.json")
         v = by_name[job.variant]
         rows.append(ResultRow(variant=v.name, model=v.model, seed=job.params["seed"], split=job.params["split"],
                               observe=job.params["observe"], metrics=metrics, tables=v.tables,
@@ -959,14 +949,13 @@ def collect_results(plan: StudyPlan, study_dir: Path, journal: Journal) -> list[
 
 
 def results_csv_text(rows: Sequence[ResultRow]) -> str:
+    """``results.csv``: the job's columns, then :data:`RESULT_COLUMNS` (``repr`` of each float)."""
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(["variant", "model", "ablation", "k", "seed", "split", "observe",
-                     *(name for name, _ in RESULT_COLUMNS)])
+    writer.writerow(columns.results_csv_header())
     for r in rows:
-        values = [metric_value(r.metrics, path) for _, path in RESULT_COLUMNS]
         writer.writerow([r.variant, r.model, r.ablation or "", "" if r.k is None else r.k, r.seed, r.split,
-                         r.observe, *("" if v is None else repr(v) for v in values)])
+                         r.observe, *columns.results_csv_cells(r.metrics)])
     return buf.getvalue()
 
 

@@ -246,6 +246,27 @@ def team_assignment(results: Iterable[ScenarioResult]) -> dict | None:
     return scores.to_dict()
 
 
+def per_scenario(results: Iterable[ScenarioResult]) -> list[dict]:
+    """The counts behind the pooled TA / IP of each scenario (what a per-scenario bootstrap
+    resamples): ``ip_correct`` / ``ip_total`` scored agent-samples, ``ta_correct`` (tp + tn) /
+    ``ta_total`` pairs and the same-team ``pair_tp`` / ``pair_fp`` / ``pair_fn``, over the masks
+    and pairs of :func:`intent_prediction` and :func:`team_assignment` (their sums over the
+    scenarios are the pooled counts); the TA counts are None without a team head."""
+    out = []
+    for r in results:
+        mask = r.ip_mask
+        row: dict = {"scenario_id": r.scenario_id, "ip_correct": int((r.intent[mask] == r.intent_pred[mask]).sum()),
+                     "ip_total": int(mask.sum())}
+        if r.team_pred is None:
+            row.update(ta_correct=None, ta_total=None, pair_tp=None, pair_fp=None, pair_fn=None)
+        else:
+            c = pair_counts(r.team, r.team_pred, r.ta_mask)
+            tp, fp, fn, tn = (int(x.sum()) for x in (c.tp, c.fp, c.fn, c.tn))
+            row.update(ta_correct=tp + tn, ta_total=tp + fp + fn + tn, pair_tp=tp, pair_fp=fp, pair_fn=fn)
+        out.append(row)
+    return out
+
+
 def phase_pair_masks(phase: np.ndarray, label: int) -> tuple[np.ndarray, np.ndarray]:
     """(T, N, N) masks of pairs whose both agents / either agent are in phase ``label``."""
     inp = phase == label  # (T, N)

@@ -12,7 +12,7 @@ torch needed. Where the predictions come from (:func:`resolve_predictions`):
   told otherwise (what ``mrtgn evaluate RUN_DIR --data G`` writes; ``--split all --observe
   from-phase-2`` writes ``all-from-phase-2``).
 
-The predictions are checked against what they are drawn on (the graph folder's scenario, or the
+The ACMI export lives in :mod:`mrtgn.eval.replay_acmi`. The predictions are checked against what they are drawn on (the graph folder's scenario, or the
 recorded trajectory): the same sample times, the same aircraft active at each sample, and the
 same true team, intent and phase on every row. A file from another graph folder, recording or
 scenario fails with one line naming the file and the field.
@@ -40,11 +40,10 @@ import pandas as pd
 from mrtgn.errors import MrtgnError
 from mrtgn.eval import early
 from mrtgn.eval.metrics import ScenarioResult
-from mrtgn.labels import INTENT_INDEX, INTENT_NAMES, ROLE_INDEX, ROLE_NAMES
+from mrtgn.labels import INTENT_INDEX, INTENT_NAMES, ROLE_INDEX
 
 if TYPE_CHECKING:
     from mrtgn.dataset.graphs import ScenarioGraph
-    from mrtgn.sim.scenario import Scenario
 
 PREDICTIONS_FILE = "predictions.parquet"
 DEFAULT_EVAL = "test-full"
@@ -137,27 +136,25 @@ def truth_from_graph(graph: "ScenarioGraph") -> Truth:
                  f"graph file {graph.path}" if graph.path is not None else f"graph {graph.scenario_id}")
 
 
-def truth_from_trajectory(df: pd.DataFrame, where: str) -> Truth:
-    """The grid of a raw trajectory table (docs/architecture.md section 1)."""
-    time = np.unique(df["time"].to_numpy(dtype=np.float64))
-    agents = np.unique(df["agent_id"].to_numpy(dtype=np.int64))
-    t = np.searchsorted(time, df["time"].to_numpy(dtype=np.float64))
-    n = np.searchsorted(agents, df["agent_id"].to_numpy(dtype=np.int64))
-    shape = (time.size, agents.size)
+def truth_from_trajectory(df: pd.DataFrame, path: str | Path) -> Truth:
+    """The grid of a raw trajectory table read from ``path`` (docs/architecture.md section 1),
+    built and checked by :func:`mrtgn.dataset.raw.densify` (one sampling step, no duplicate
+    row, at least two agents; label names known), each error one line naming file and field."""
+    from mrtgn.dataset.raw import densify, encode_names
 
-    def grid(values, fill=-1, dtype=np.int64):
-        out = np.full(shape, fill, dtype=dtype)
-        out[t, n] = values
-        return out
-
-    active = grid(True, False, bool)
-    position = np.zeros(shape + (3,))
-    position[t, n] = df[["x", "y", "z"]].to_numpy(dtype=np.float64)
-    intent = df["intent"].map(INTENT_INDEX).fillna(-1).to_numpy(dtype=np.int64)
-    role = df["role"].map(ROLE_INDEX).fillna(-1).to_numpy(dtype=np.int64)
-    sid = str(df["scenario_id"].iloc[0]) if len(df) else ""
-    return Truth(sid, time, agents, active, grid(df["team_id"].to_numpy(dtype=np.int64)), grid(intent),
-                 grid(df["phase"].to_numpy(dtype=np.int64)), grid(role), position, where)
+    path = Path(path)
+    columns = {
+        "team": df["team_id"].to_numpy(dtype=np.int64),
+        "intent": encode_names(df["intent"].to_numpy(), INTENT_INDEX, path, "intent"),
+        "phase": df["phase"].to_numpy(dtype=np.int64),
+        "role": encode_names(df["role"].to_numpy(), ROLE_INDEX, path, "role"),
+        "position": df[["x", "y", "z"]].to_numpy(dtype=np.float64),
+    }
+    time, agents, active, _, dense = densify(path, df["time"].to_numpy(dtype=np.float64),
+                                             df["agent_id"].to_numpy(dtype=np.int64), columns)
+    sid = str(df["scenario_id"].iloc[0])
+    return Truth(sid, time, agents, active, dense["team"], dense["intent"], dense["phase"], dense["role"],
+                 dense["position"], f"trajectory file {path}")
 
 
 # --- the replay ---------------------------------------------------------------------------------
@@ -508,95 +505,6 @@ def snapshot_samples(num_samples: int, count: int) -> np.ndarray:
     if num_samples == 0:
         return np.zeros(0, dtype=np.int64)
     return np.unique(np.round(np.linspace(0, num_samples - 1, min(count, num_samples))).astype(np.int64))
-
-
-# --- ACMI with predictions -------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class AcmiExport:
-    out: Path
-    aircraft: int
-    predictions: Path
-    wrong_samples: int  # observed agent-samples with a wrong intent or team
-
-
-def export_acmi_predictions(trajectory_file: str | Path, out_file: str | Path, predictions: str | Path,
-                            eval_name: str = DEFAULT_EVAL) -> AcmiExport:
-    """``mrtgn export-acmi FILE --predictions P``: the Tacview export with, for every aircraft and
-    sample, the predicted team and intent beside the true ones.
-
-    Per aircraft line (properties written when they change): ``Name`` gains ``| <intent> <p>%``
-    and ``| WRONG intent (true X)`` / ``| WRONG team`` / ``| WRONG team+intent``, or ``| not
-    observed``; ``Color`` is the predicted team's colour (a group matched to a true team takes
-    that team's colour, unmatched groups a colour no mission team uses); the true team stays in
-    ``Coalition`` and ``Group``. Custom properties (Tacview's raw telemetry window):
-    ``PredTeam``, ``PredIntent``, ``PredProb``, ``PredCorrect`` (1 / 0).
-    """
-    from mrtgn.io import atomic_write_text
-    from mrtgn.sim.acmi import acmi_text, read_recording
-
-    df, scenario = read_recording(trajectory_file)
-    pred_path = resolve_predictions(predictions, eval_name)
-    truth = truth_from_trajectory(df, f"trajectory file {trajectory_file}")
-    rows = read_predictions(pred_path, truth.scenario_id)
-    replay = build_replay(truth, rows, pred_path)
-    overlay = _AcmiOverlay(replay, df, scenario)
-    text, count = acmi_text(df, scenario, overlay=overlay,
-                            comments=f"mrtgn predictions from {pred_path}. Color = predicted team; "
-                                     "Name = predicted intent and probability; WRONG = wrong team or intent")
-    atomic_write_text(out_file, text)
-    wrong = int((replay.observed & ~(replay.team_ok & replay.intent_ok)).sum())
-    return AcmiExport(Path(out_file), count, pred_path, wrong)
-
-
-class _AcmiOverlay:
-    """The per-frame properties of :func:`export_acmi_predictions`."""
-
-    def __init__(self, replay: Replay, df: pd.DataFrame, scenario: "Scenario"):
-        from mrtgn.sim.acmi import NM_COLOUR, TEAM_COLOURS
-
-        self.replay = replay
-        self.prob = replay.pred_prob
-        self.column = {int(a): i for i, a in enumerate(replay.truth.agent_ids)}
-        first = df.drop_duplicates("agent_id")
-        self.base = {int(r.agent_id): f"{r.airframe} {r.role} #{int(r.agent_id)}" for r in first.itertuples(index=False)}
-        mission = [t.id for t in scenario.teams if t.mission != "NM"]
-        self.colour = {tid: TEAM_COLOURS[k % len(TEAM_COLOURS)] for k, tid in enumerate(mission)}
-        self.nm_colour = NM_COLOUR
-        spare = [c for c in TEAM_COLOURS if c not in self.colour.values()] or list(TEAM_COLOURS)
-        extras = sorted({int(v) for v in np.unique(replay.shown_team) if v >= EXTRA_GROUP_BASE})
-        self.extra_colour = {v: spare[k % len(spare)] for k, v in enumerate(extras)}
-
-    def team_name(self, shown: int) -> str:
-        return f"group of #{shown - EXTRA_GROUP_BASE}" if shown >= EXTRA_GROUP_BASE else f"Team {shown}"
-
-    def team_colour(self, shown: int) -> str:
-        if shown >= EXTRA_GROUP_BASE:
-            return self.extra_colour[shown]
-        return self.colour.get(shown, self.nm_colour)
-
-    def __call__(self, frame: int, agent_id: int) -> dict[str, str]:
-        r, n = self.replay, self.column[agent_id]
-        base = self.base[agent_id]
-        if not r.observed[frame, n]:
-            return {"Name": f"{base} | not observed", "PredIntent": "", "PredProb": "", "PredCorrect": ""}
-        intent = INTENT_NAMES[int(r.intent_pred[frame, n])]
-        intent_ok, team_ok = bool(r.intent_ok[frame, n]), bool(r.team_ok[frame, n])
-        name = f"{base} | {intent} {100 * self.prob[frame, n]:.0f}%"
-        if not intent_ok and not team_ok:
-            name += " | WRONG team+intent"
-        elif not intent_ok:
-            name += f" | WRONG intent (true {INTENT_NAMES[int(r.truth.intent[frame, n])]})"
-        elif not team_ok:
-            name += " | WRONG team"
-        props = {"Name": name}
-        if r.has_team_head:
-            shown = int(r.shown_team[frame, n])
-            props.update(Color=self.team_colour(shown), PredTeam=self.team_name(shown))
-        props.update(PredIntent=intent, PredProb=f"{self.prob[frame, n]:.2f}",
-                     PredCorrect="1" if intent_ok and team_ok else "0")
-        return props
 
 
 # --- plot-predictions ---------------------------------------------------------------------------------

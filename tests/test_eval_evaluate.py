@@ -20,6 +20,7 @@ import mrtgn.model.run as model_run
 from mrtgn.cli import app
 from mrtgn.dataset import EDGE_FEATURE_NAMES, NODE_FEATURE_NAMES, load_graphs, observation_mask, write_toy_dataset
 from mrtgn.errors import MrtgnError
+from mrtgn.eval import compare
 from mrtgn.eval import evaluate as ev
 from mrtgn.labels import INTENT_NAMES, ROLE_NAMES
 from mrtgn.model.config import ModelConfig
@@ -93,7 +94,7 @@ def test_oracle_scores_one_everywhere(graphs, scripted, tmp_path):
     run = scripted("oracle", "oracle")
     m = ev.evaluate_run(run, graphs, split="all")
     out = run / "eval" / "all-full"
-    assert m["ta_accuracy"] == 1.0 and m["ip_accuracy"] == 1.0 and m["ip_macro_f1"] == 1.0
+    assert m["ta"]["accuracy"] == 1.0 and m["ip"]["accuracy"] == 1.0 and m["ip"]["macro_f1"] == 1.0
     assert m["ta"]["exact_match"] == 1.0 and m["ta"]["ari"] == 1.0 and m["ta"]["f1"] == 1.0
     for key in ("1", "2", "3", "NM"):
         assert m["by_phase"][key]["ip_accuracy"] == 1.0
@@ -101,7 +102,7 @@ def test_oracle_scores_one_everywhere(graphs, scripted, tmp_path):
     for key in ("ecs", "ttss@3"):
         e = m["early"][key]
         assert e["within_5"] == e["agents"] == m["counts"]["agents"] and e["never"] == 0 and e["median"] == 0
-    conf = np.array(m["confusion"])
+    conf = np.array(m["ip"]["confusion"])
     assert conf.trace() == conf.sum() == m["counts"]["agent_samples"]
     assert m["roles"]["purity"] == 1.0 and m["roles"]["nmi"] == pytest.approx(1.0)
     ds = load_graphs(graphs)
@@ -109,7 +110,7 @@ def test_oracle_scores_one_everywhere(graphs, scripted, tmp_path):
     assert m["counts"]["agent_samples"] == sum(int(sc.active.sum()) for sc in ds)
 
     saved = json.loads((out / "metrics.json").read_text())
-    for key in ("ta_accuracy", "ip_accuracy", "ip_macro_f1", "by_phase", "early", "confusion", "split", "observe"):
+    for key in ("ta", "ip", "ip_mission", "ip_unambiguous", "by_phase", "early", "per_scenario", "split", "observe"):
         assert key in saved
     assert saved["split"] == "all" and saved["run"]["model"] == "scripted-oracle"
     table = pd.read_parquet(out / "predictions.parquet")
@@ -143,9 +144,9 @@ def _cross_team_fraction(scenarios, observe="full"):
 def test_new_scores_and_reference_rows(graphs, scripted):
     m = ev.evaluate_run(scripted("honest", "oracle"), graphs, split="test")
     assert m["metrics_version"] == ev.METRICS_VERSION
-    assert m["ta_pair_precision"] == m["ta_pair_recall"] == m["ta_pair_f1"] == m["ta_ari"] == 1.0
-    assert m["ip_mission_accuracy"] == 1.0 and m["ip_mission"]["scored"] < m["counts"]["agent_samples"]
-    assert m["ip_unambiguous_accuracy"] == 1.0 and m["ip_unambiguous"]["scored"] <= m["counts"]["agent_samples"]
+    assert m["ta"]["precision"] == m["ta"]["recall"] == m["ta"]["f1"] == m["ta"]["ari"] == 1.0
+    assert m["ip_mission"]["accuracy"] == 1.0 and m["ip_mission"]["scored"] < m["counts"]["agent_samples"]
+    assert m["ip_unambiguous"]["accuracy"] == 1.0 and m["ip_unambiguous"]["scored"] <= m["counts"]["agent_samples"]
     assert all(m["by_phase"][p]["ta_pair_f1"] == 1.0 for p in ("1", "2", "3"))
     ds = load_graphs(graphs)
     test = ds.split("test")
@@ -168,18 +169,18 @@ def test_new_scores_and_reference_rows(graphs, scripted):
     mission[nm] = -1
     assert ref["majority_mission_class"]["intent"] == INTENT_NAMES[int(np.argmax(mission))]
     # the one-row table that evaluate prints ends with the reference rows
-    table = ev.headline_markdown("honest", m)
+    table = compare.headline_markdown("honest", m)
     assert "| every agent alone (reference, TA floor) | " + f"{100 * alone['ta_accuracy']:.1f} |" in table
     assert f"| majority class {maj['intent']} (reference, IP floor) | -- | {100 * maj['ip_accuracy']:.1f} |" in table
 
 
 def test_always_wrong_is_never_correct(graphs, scripted):
     m = ev.evaluate_run(scripted("wrong", "wrong"), graphs, split="test")
-    assert m["ip_accuracy"] == 0.0 and m["ta_accuracy"] == 1.0
+    assert m["ip"]["accuracy"] == 0.0 and m["ta"]["accuracy"] == 1.0
     assert m["early"]["ecs"]["never"] == m["early"]["ecs"]["agents"] > 0
     assert m["early"]["ecs"]["within_20"] == 0 and m["early"]["ecs"]["median"] is None
     assert m["early"]["ecs"]["earliness"] == 1.0
-    assert np.trace(np.array(m["confusion"])) == 0
+    assert np.trace(np.array(m["ip"]["confusion"])) == 0
 
 
 def test_from_phase_2_counts_from_first_observed_sample(graphs, scripted):
@@ -197,9 +198,9 @@ def test_from_phase_2_counts_from_first_observed_sample(graphs, scripted):
 
 def test_model_without_team_head_has_null_ta(graphs, scripted):
     m = ev.evaluate_run(scripted("nt", "no-team"), graphs, split="val")
-    assert m["ta_accuracy"] is None and m["ta"] is None
+    assert m["ta"] is None
     assert all(row["ta_accuracy"] is None for row in m["by_phase"].values())
-    assert m["ip_accuracy"] == 1.0
+    assert m["ip"]["accuracy"] == 1.0
 
 
 def test_resume_reuses_cached_predictions(graphs, scripted, tmp_path, monkeypatch):
@@ -214,13 +215,13 @@ def test_resume_reuses_cached_predictions(graphs, scripted, tmp_path, monkeypatc
     cached[0].unlink()  # ... and before the last scenarios were cached
     again = ev.evaluate_run(run, graphs, split="all", out_dir=tmp_path / "o")
     assert fake.calls == first["counts"]["scenarios"] + 1  # only the missing scenario was predicted
-    assert again["ip_accuracy"] == first["ip_accuracy"] and again["counts"] == first["counts"]
+    assert again["ip"]["accuracy"] == first["ip"]["accuracy"] and again["counts"] == first["counts"]
     # every evaluate scores the cached predictions afresh: scores added to eval later appear in
     # metrics.json without predicting (let alone training) again
     (tmp_path / "o" / "metrics.json").unlink()
     rescored = ev.evaluate_run(run, graphs, split="all", out_dir=tmp_path / "o")
     assert fake.calls == first["counts"]["scenarios"] + 1
-    assert rescored["ta_pair_f1"] == 1.0 and rescored["reference"] == first["reference"]
+    assert rescored["ta"]["f1"] == 1.0 and rescored["reference"] == first["reference"]
     # a new checkpoint invalidates the cache
     (run / "checkpoints" / "best.pt").write_bytes(b"retrained")
     ev.evaluate_run(run, graphs, split="all", out_dir=tmp_path / "o")
@@ -243,10 +244,10 @@ def test_compare_runs_writes_one_table(graphs, scripted, tmp_path):
 
 def test_default_comparison_folder_and_labels(tmp_path):
     dirs = [tmp_path / "x" / "seed-0", tmp_path / "y" / "seed-0", tmp_path / "y" / "other"]
-    assert ev.run_labels(dirs) == ["x/seed-0", "y/seed-0", "other"]
-    assert Path(*ev._common_parts(dirs)) == tmp_path
+    assert compare.run_labels(dirs) == ["x/seed-0", "y/seed-0", "other"]
+    assert Path(*compare._common_parts(dirs)) == tmp_path
     with pytest.raises(MrtgnError, match="--out"):
-        ev.compare_runs([Path("/a/r1"), Path("/b/r2")], tmp_path)  # nothing in common but "/"
+        compare.compare_runs([Path("/a/r1"), Path("/b/r2")], tmp_path)  # nothing in common but "/"
 
 
 # --- bad input ---------------------------------------------------------------------------------
@@ -279,8 +280,8 @@ def test_threads_option_same_scores_and_restored(graphs, scripted, tmp_path):
     res = runner.invoke(app, ["evaluate", str(run), "--data", str(graphs), "--out", str(tmp_path / "t0")])
     assert res.exit_code == 0, res.output
     one, default = (json.loads((tmp_path / d / "metrics.json").read_text()) for d in ("t1", "t0"))
-    assert (one["ip_accuracy"], one["ta_accuracy"], one["confusion"]) == \
-        (default["ip_accuracy"], default["ta_accuracy"], default["confusion"])
+    assert (one["ip"]["accuracy"], one["ta"]["accuracy"], one["ip"]["confusion"]) == \
+        (default["ip"]["accuracy"], default["ta"]["accuracy"], default["ip"]["confusion"])
     out = _one_line_exit_2(runner.invoke(app, ["evaluate", str(run), "--data", str(graphs), "--threads", "-1",
                                                "--out", str(tmp_path / "bad")]))
     assert "threads" in out and not (tmp_path / "bad").exists()

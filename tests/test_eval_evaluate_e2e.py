@@ -54,7 +54,7 @@ def test_evaluate_two_runs_end_to_end(trained):
     for name in ("mr-tgn", "attn-lstm"):
         out = runs / name / "eval" / "test-full"
         m = json.loads((out / "metrics.json").read_text())
-        for key in ("ta_accuracy", "ip_accuracy", "ip_macro_f1", "by_phase", "early", "confusion"):
+        for key in ("ta", "ip", "by_phase", "early", "per_scenario"):
             assert key in m
         assert set(m["by_phase"]) == {"1", "2", "3", "NM"}
         for e in ("ecs", "ttss@3"):
@@ -66,8 +66,8 @@ def test_evaluate_two_runs_end_to_end(trained):
         table = pd.read_parquet(out / "predictions.parquet")
         assert len(table) == active_rows and set(table["scenario_id"]) == test_ids
         obs = table[table["observed"]]
-        assert int(np.array(m["confusion"]).sum()) == len(obs) == m["counts"]["agent_samples"]
-        assert m["ip_accuracy"] == pytest.approx((obs["intent"] == obs["intent_pred"]).mean())
+        assert int(np.array(m["ip"]["confusion"]).sum()) == len(obs) == m["counts"]["agent_samples"]
+        assert m["ip"]["accuracy"] == pytest.approx((obs["intent"] == obs["intent_pred"]).mean())
         for key, phase in (("1", 1), ("2", 2), ("3", 3), ("NM", 0)):
             part = obs[obs["phase"] == phase]
             want = (part["intent"] == part["intent_pred"]).mean() if len(part) else None
@@ -80,8 +80,8 @@ def test_evaluate_two_runs_end_to_end(trained):
 
     mr = json.loads((runs / "mr-tgn" / "eval" / "test-full" / "metrics.json").read_text())
     lstm = json.loads((runs / "attn-lstm" / "eval" / "test-full" / "metrics.json").read_text())
-    assert mr["ta_accuracy"] is not None and 0.0 <= mr["ta_accuracy"] <= 1.0
-    assert lstm["ta_accuracy"] is None and lstm["ta"] is None
+    assert mr["ta"]["accuracy"] is not None and 0.0 <= mr["ta"]["accuracy"] <= 1.0
+    assert lstm["ta"] is None
     assert mr["roles"]["k"] == 3 and sum(mr["roles"]["usage"]) == pytest.approx(1.0)
     assert (runs / "mr-tgn" / "eval" / "test-full" / "role_usage.png").stat().st_size > 1000
     # TA recomputed from the table: pooled unordered pairs of observed agents per (scenario, t)
@@ -93,7 +93,7 @@ def test_evaluate_two_runs_end_to_end(trained):
         agree = (team[:, None] == team[None, :]) == (pred[:, None] == pred[None, :])
         right += int(agree[iu].sum())
         pairs += len(iu[0])
-    assert mr["ta"]["pairs"] == pairs and mr["ta_accuracy"] == pytest.approx(right / pairs)
+    assert mr["ta"]["pairs"] == pairs and mr["ta"]["accuracy"] == pytest.approx(right / pairs)
 
 
 def test_evaluate_is_deterministic_and_protocol_aware(trained, tmp_path):
@@ -104,10 +104,11 @@ def test_evaluate_is_deterministic_and_protocol_aware(trained, tmp_path):
                                   "--observe", observe, "--out", str(tmp_path / name)])
         assert res.exit_code == 0, res.output
     a, b, c = (json.loads((tmp_path / n / "metrics.json").read_text()) for n in "abc")
-    assert a["ip_accuracy"] == b["ip_accuracy"] and a["early"] == b["early"] and a["confusion"] == b["confusion"]
+    assert a["ip"]["accuracy"] == b["ip"]["accuracy"] and a["early"] == b["early"]
+    assert a["ip"]["confusion"] == b["ip"]["confusion"]
     assert c["observe"] == "from-phase-2" and c["by_phase"]["1"]["ip_scored"] == 0
     assert c["counts"]["agent_samples"] < a["counts"]["agent_samples"]
-    assert not math.isnan(c["ip_accuracy"])
+    assert not math.isnan(c["ip"]["accuracy"])
 
 
 def test_evaluate_with_another_team_decoder(trained, tmp_path):
@@ -133,13 +134,13 @@ def test_evaluate_with_another_team_decoder(trained, tmp_path):
         p = run.predict_scenario(sc)
         pred = {f: getattr(p, f) for f in ("team_pred", "intent_pred", "intent_prob", "role_probs", "observed")}
         results.append(ev.scenario_result(sc, pred, True))
-    assert ev.score(results)["ta_accuracy"] == pytest.approx(m["ta_accuracy"])
+    assert ev.score(results)["ta"]["accuracy"] == pytest.approx(m["ta"]["accuracy"])
 
     out = tmp_path / "same"
     own = ev.evaluate_run(run_dir, graphs, split="all", out_dir=out)
     assert own["team_decoder"] == "average-linkage"
     switched = ev.evaluate_run(run_dir, graphs, split="all", out_dir=out, team_decoder="components")
-    assert switched["ta_accuracy"] == pytest.approx(m["ta_accuracy"])
+    assert switched["ta"]["accuracy"] == pytest.approx(m["ta"]["accuracy"])
     keys = {str(np.load(f)["key"]).rsplit(":", 2)[1] for f in (out / "cache").glob("*.npz")}
     assert keys == {"components"}
 

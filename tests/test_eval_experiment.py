@@ -228,7 +228,7 @@ def test_toy_study_end_to_end(toy_study):
         assert 0.0 <= float(r["ip_accuracy"]) <= 1.0
         metrics = json.loads((out / "runs" / r["variant"] / "seed-0" / "eval" / f"test-{r['observe']}"
                               / "metrics.json").read_text())
-        assert float(r["ip_accuracy"]) == metrics["ip_accuracy"]
+        assert float(r["ip_accuracy"]) == metrics["ip"]["accuracy"]
     journal = json.loads((out / "journal.json").read_text())["jobs"]
     assert len(journal) == 9 and all(e["status"] == "done" for e in journal.values())
     report = (out / "REPORT.md").read_text()
@@ -472,7 +472,9 @@ def test_report_cells_are_mean_and_std_over_seeds_by_hand(tmp_path, toy_graphs):
     assert ablation[1:] == ["94.00 ± 1.41", "89.43 ± 0.56", "--", "84.00 ± 1.41", "--", "92.00 ± 1.41", "98.00 ± 1.41"]
     assert row("## Ablation (full history)", "MR-TGN (Full)")[1:3] == ["92.00 ± 2.83", "92.73 ± 0.37"]
     ecs = row("### ECS", "MR-TGN")
-    assert ecs[1] == "9.5 ± 2.1 (8/13)" and ecs[7] == "13"
+    # counts of agents with their share of the 13 agents (8/13 = 61.5 %, 11/13 = 84.6 % -> 73.1 +- 16.3)
+    assert ecs[1] == "9.5 ± 2.1 (73.1 ± 16.3 %); paper 8/13 (61.5 %)" and ecs[7] == "13"
+    assert ecs[2] == "10 (76.9 %); paper 11/13 (84.6 %)" and ecs[6] == "0 (0.0 %)"
     k8 = row("## Sensitivity to the number of role prototypes K (full history)", "8 (paper's choice)")
     assert k8[1] == "92.0 ± 2.8"
     assert row("## Latent roles (full history)", "MR-TGN")[1:] == ["8", "3.0 ± 0.0", "60.0 ± 14.1", "0.300 ± 0.141"]
