@@ -28,7 +28,11 @@ FIGURES = (("IP", "ip_accuracy"), ("mission-only IP", "ip_mission_accuracy"), ("
 
 
 def _figures(metrics: dict) -> dict[str, float]:
-    return {**{key: metrics[key] for _, key in FIGURES[:4]}, "phase3_ip": metrics["by_phase"]["3"]["ip_accuracy"]}
+    from mrtgn.eval import columns
+
+    metrics = columns.upgrade_metrics(metrics)  # any metrics.json version
+    return {**{key: columns.value(metrics, key) for _, key in FIGURES[:4]},
+            "phase3_ip": columns.value(metrics, "3/ip_accuracy")}
 
 
 def main() -> None:

@@ -115,11 +115,14 @@ def _second_val(job: tuple[str, str, str | None]) -> dict[str, float]:
     else:
         with torch_threads(1):
             m = evaluate_run(run, graphs, split="val", out_dir=out, team_decoder=decoder)
-    labels, confusion = m["confusion_labels"], np.asarray(m["confusion"], dtype=float)
+    from mrtgn.eval import columns
+
+    m = columns.upgrade_metrics(m)  # any metrics.json version in today's layout
+    labels, confusion = m["ip"]["confusion_labels"], np.asarray(m["ip"]["confusion"], dtype=float)
     recall = {name: confusion[i, i] / max(confusion[i].sum(), 1.0) for i, name in enumerate(labels)}
-    return {"ip": m["ip_accuracy"], "ip_mission": m["ip_mission_accuracy"], "sss": recall["SSS"],
+    return {"ip": m["ip"]["accuracy"], "ip_mission": m["ip_mission"]["accuracy"], "sss": recall["SSS"],
             "eps": recall["EPS"], "ph2": m["by_phase"]["2"]["ip_accuracy"], "ph3": m["by_phase"]["3"]["ip_accuracy"],
-            "f1": m["ta_pair_f1"]}
+            "f1": columns.value(m, "ta_pair_f1")}
 
 
 if __name__ == "__main__":

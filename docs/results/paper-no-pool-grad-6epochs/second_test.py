@@ -12,7 +12,6 @@ not touched. Rows: IP, IP from phase 2, mission-only IP, phase-1 / phase-3 IP, T
 from __future__ import annotations
 
 import argparse
-import json
 import statistics as st
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -30,7 +29,11 @@ def _evaluate(job: tuple[str, str, str, str]) -> dict:
 
         torch.set_num_threads(1)
         evaluate_run(run, graphs, split="test", observe=observe, out_dir=out)
-    return json.loads(metrics.read_text())
+    from mrtgn.eval import columns
+
+    m = columns.read_metrics(metrics)  # any metrics.json version, read with the flat names it had
+    return {**m, **{name: columns.value(m, name) for name in ("ip_accuracy", "ip_mission_accuracy", "ta_accuracy",
+                                                                "ta_pair_f1")}}
 
 
 def _cell(values: list[float | None], scale: float = 100.0, digits: int = 1) -> str:
