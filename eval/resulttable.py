@@ -120,7 +120,11 @@ def fmt_share(count: Stat | None, share: Stat | None) -> str:
     """A count of agents with its percentage of the agents scored: ``169 (84.5 %)``, over seeds
     ``9.5 ± 2.1 (73.1 ± 16.3 %)``."""
     text = fmt_count(count)
-    return text if count is None or share is None else f"{text} ({fmt_stat(share)} %)"
+    if count is None or share is None:
+        return text
+    if not share.std:  # every seed agrees: a bare percentage, like the count
+        share = Stat(share.mean, None, share.n, share.of)
+    return f"{text} ({fmt_stat(share)} %)"
 
 
 def fmt_paper(value: float | None) -> str:

@@ -501,7 +501,7 @@ def test_seed_stat_and_formatting():
     two = seed_stat([1.0, None, 3.0])  # a missing value is left out, not counted as 0
     assert two.n == 2 and two.of == 3 and two.mean == 2.0 and abs(two.std - 2 ** 0.5) < 1e-12
     assert fmt_stat(two) == "2.0 ± 1.4 [2/3 seeds]"
-    rows = [ResultRow("gat", "gat", 0, "test", "full", {"ta_accuracy": 0.5, "ip_accuracy": 0.25})]
+    rows = [ResultRow("gat", "gat", 0, "test", "full", {"ta": {"accuracy": 0.5}, "ip": {"accuracy": 0.25}})]
     table = ResultTable(rows, "test")
     assert table.select(observe="full", variant="gat") == rows and table.select(observe="from-phase-2") == []
     from mrtgn.eval.report import ReportContext
@@ -515,7 +515,7 @@ def test_seed_stat_and_formatting():
 
 
 def _rows(values: dict[tuple[str, str], list[float]]) -> ResultTable:
-    rows = [ResultRow(variant, variant, seed, "test", observe, {"ip_accuracy": ip})
+    rows = [ResultRow(variant, variant, seed, "test", observe, {"ip": {"accuracy": ip}})
             for (variant, observe), ips in values.items() for seed, ip in enumerate(ips)]
     return ResultTable(rows, "test")
 
