@@ -344,7 +344,7 @@ def experiment_command(
     every protocol, write results.csv and REPORT.md. Finished jobs are never redone."""
     import shlex
 
-    from mrtgn.eval.experiment import run_experiment
+    from mrtgn.study import run_experiment
 
     command = " ".join(["mrtgn experiment", shlex.quote(str(spec)), "--out", shlex.quote(str(out)),
                         *([] if epochs is None else ["--epochs", str(epochs)]),

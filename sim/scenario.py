@@ -16,13 +16,11 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import tomllib
-import types
-import typing
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar, Mapping
 
+from mrtgn import tomlio
 from mrtgn.errors import MrtgnError
 from mrtgn.labels import MISSION_ROLES
 
@@ -310,33 +308,13 @@ def _drop_none(d: dict[str, Any]) -> dict[str, Any]:
 
 
 def build_dataclass(cls: type, table: Any, path: str | Path, where: str) -> Any:
-    """Build dataclass ``cls`` from a TOML table, checking names and types of every field.
-
-    Unknown keys, missing required fields and wrong types raise MrtgnError naming ``where.key``.
-    ints are accepted for float fields; bools are never numbers.
-    """
-    if not isinstance(table, Mapping):
-        raise MrtgnError(f"expected a table, got {type(table).__name__}", path=path, field=where or None)
-    hints = typing.get_type_hints(cls)
-    names = {f.name: f for f in dataclasses.fields(cls) if f.init}
-    for key in table:
-        if key not in names:
-            raise MrtgnError(
-                f"unknown field (expected one of: {', '.join(names)})", path=path, field=_join(where, key)
-            )
-    values: dict[str, Any] = {}
-    for name, f in names.items():
-        key = _join(where, name)
-        if name not in table:
-            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
-                raise MrtgnError("missing required field", path=path, field=key)
-            continue
-        values[name] = _check_type(table[name], hints[name], path, key)
-    return cls(**values)
+    """Build dataclass ``cls`` from a TOML table with :func:`mrtgn.tomlio.dataclass_from_table`
+    (unknown keys, missing required fields, wrong types name ``where.key``); ranges are
+    ``[low, high]`` pairs and floats must be finite."""
+    return tomlio.dataclass_from_table(cls, table, path=path, section=where, converters=_CONVERTERS)
 
 
-def _join(where: str, key: str) -> str:
-    return f"{where}.{key}" if where else key
+_join = tomlio.join
 
 
 @dataclass(frozen=True)
@@ -350,34 +328,20 @@ class Range:
         return [self.lo, self.hi]
 
 
-def _check_type(value: Any, hint: Any, path: str | Path, key: str) -> Any:
-    options = typing.get_args(hint) if isinstance(hint, types.UnionType) else (hint,)
-    for opt in options:
-        if opt is type(None):
-            continue
-        if opt is Range:
-            ok = (
-                isinstance(value, list)
-                and len(value) == 2
-                and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)
-            )
-            if not ok:
-                raise MrtgnError(f"expected a range [low, high] of two numbers, got {value!r}", path=path, field=key)
-            if value[0] > value[1]:
-                raise MrtgnError(f"range low {value[0]} is above high {value[1]}", path=path, field=key)
-            return Range(float(value[0]), float(value[1]))
-        if opt is float and isinstance(value, (int, float)) and not isinstance(value, bool):
-            if not math.isfinite(value):
-                raise MrtgnError(f"must be a finite number, got {value}", path=path, field=key)
-            return float(value)
-        if opt is int and isinstance(value, int) and not isinstance(value, bool):
-            return value
-        if opt is str and isinstance(value, str):
-            return value
-        if opt is bool and isinstance(value, bool):
-            return value
-    wanted = " or ".join(getattr(o, "__name__", str(o)) for o in options if o is not type(None))
-    raise MrtgnError(f"expected {wanted}, got {type(value).__name__} {value!r}", path=path, field=key)
+def _range(value: Any, path: str | Path | None, key: str) -> Range:
+    ok = (
+        isinstance(value, list)
+        and len(value) == 2
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)
+    )
+    if not ok:
+        raise MrtgnError(f"expected a range [low, high] of two numbers, got {value!r}", path=path, field=key)
+    if value[0] > value[1]:
+        raise MrtgnError(f"range low {value[0]} is above high {value[1]}", path=path, field=key)
+    return Range(float(value[0]), float(value[1]))
+
+
+_CONVERTERS: dict[Any, tomlio.Converter] = {Range: _range, float: tomlio.finite_float}
 
 
 def _array(table: Mapping[str, Any], key: str, path: str | Path, where: str, required: bool = True) -> list:
@@ -396,15 +360,7 @@ def _array(table: Mapping[str, Any], key: str, path: str | Path, where: str, req
 
 def read_toml(path: str | Path) -> dict[str, Any]:
     """Parse a TOML file; an unreadable or malformed file raises MrtgnError naming it."""
-    try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise MrtgnError("file not found", path=path) from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise MrtgnError(f"cannot read file: {err}", path=path) from None
-    except tomllib.TOMLDecodeError as err:
-        raise MrtgnError(f"not valid TOML: {err}", path=path) from None
+    return tomlio.read_toml(path)
 
 
 def load_scenario(path: str | Path) -> Scenario:

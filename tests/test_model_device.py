@@ -20,7 +20,7 @@ from mrtgn.cli import app
 from mrtgn.dataset import load_graphs
 from mrtgn.dataset.synthetic import write_toy_dataset
 from mrtgn.errors import MrtgnError
-from mrtgn.eval import experiment as ex
+from mrtgn import study as ex
 from mrtgn.model.config import ModelConfig
 from mrtgn.model.device import resolve_device
 from mrtgn.model.run import load_run

@@ -284,7 +284,7 @@ def test_toml_config_errors_name_file_and_key(tmp_path):
         "[model]\ndropout = 1.5\n": "cfg.toml: model.dropout: must be in",
         "[optim]\nlr = 1\n": "cfg.toml: optim: unknown key",
         "model = 3\n": "cfg.toml: model: expected a table",
-        "[train\n": "cfg.toml: not a valid TOML file",
+        "[train\n": "cfg.toml: not valid TOML",
     }
     for text, message in cases.items():
         with pytest.raises(MrtgnError) as err:

@@ -27,11 +27,11 @@ ray = pytest.importorskip("ray")
 from mrtgn.cli import app  # noqa: E402
 from mrtgn.dataset.build import BuildConfig, build_graphs  # noqa: E402
 from mrtgn.errors import MrtgnError  # noqa: E402
-from mrtgn.eval import experiment as ex  # noqa: E402
+from mrtgn import study as ex  # noqa: E402
 from mrtgn.executor import ExecutorConfig  # noqa: E402
 from mrtgn.sim import batch  # noqa: E402
 
-from test_eval_experiment import TOY_SPEC  # noqa: E402
+from test_study_run import TOY_SPEC  # noqa: E402
 from test_sim_batch import TINY_RECIPE  # noqa: E402
 
 RAY = ExecutorConfig("ray")

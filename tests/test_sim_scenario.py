@@ -51,7 +51,7 @@ def test_build_dataclass_types_defaults_and_names():
     assert p.separate_range_m == StrikeParams().separate_range_m  # default kept
     with pytest.raises(MrtgnError, match=r"f.toml: teams\[0\].params.wez_range_m: expected float"):
         build_dataclass(StrikeParams, {"wez_range_m": True}, "f.toml", "teams[0].params")
-    with pytest.raises(MrtgnError, match=r"f.toml: teams\[0\].params.wez_rng: unknown field"):
+    with pytest.raises(MrtgnError, match=r"f.toml: teams\[0\].params.wez_rng: unknown key"):
         build_dataclass(StrikeParams, {"wez_rng": 1.0}, "f.toml", "teams[0].params")
     with pytest.raises(MrtgnError, match=r"rates.physics_hz: expected float, got str"):
         build_dataclass(Rates, {"physics_hz": "60"}, "f.toml", "rates")

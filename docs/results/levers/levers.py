@@ -1,4 +1,8 @@
-"""Lever study: train MR-TGN (or another model) variants on one graph folder, same seeds and epoch
+"""A record, not a live tool: how levers rounds 1-26 were run, against the code of those rounds
+(README.md here, "How rounds run now"); new rounds run through ``mrtgn experiment`` with a study
+spec (``splits = ["val"]``, ``[[variants]]``, ``[[eval_sets]]``).
+
+Lever study: train MR-TGN (or another model) variants on one graph folder, same seeds and epoch
 budget, and compare them on the *validation* split (the test split is never looked at here).
 
     python docs/results/levers/levers.py SPEC.json --graphs GRAPH_DIR --out OUT_DIR [--workers 2]

@@ -18,7 +18,8 @@ from typer.testing import CliRunner
 
 from mrtgn.cli import app
 from mrtgn.errors import MrtgnError
-from mrtgn.eval import experiment as ex
+from mrtgn import study as ex
+from mrtgn.study import plan as study_plan
 from mrtgn.eval.report import ResultRow, ResultTable, fmt_stat, render_report, seed_stat
 
 TOY_SPEC = """
@@ -188,7 +189,7 @@ def test_plan_merges_identical_variants_and_orders_jobs(tmp_path, toy_graphs):
 def test_new_metrics_rerun_the_evaluations_not_the_trainings(tmp_path, toy_graphs, monkeypatch):
     spec = ex.load_spec(write_spec(tmp_path, TOY_SPEC.format(graphs=toy_graphs)))
     plan = ex.plan_study(spec)
-    monkeypatch.setattr(ex, "METRICS_VERSION", ex.METRICS_VERSION + 1)
+    monkeypatch.setattr(study_plan, "METRICS_VERSION", study_plan.METRICS_VERSION + 1)
     newer = ex.plan_study(spec)
     for a, b in zip(plan.jobs, newer.jobs):
         assert (a.hash == b.hash) == (a.kind == "train"), a.job_id

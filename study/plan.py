@@ -1,0 +1,241 @@
+"""Planning a study: expand an :class:`~mrtgn.study.spec.ExperimentSpec` into its ordered jobs
+(data -> train -> evaluate), each with its own folder and a content hash.
+
+A job's hash covers its parameters and the hashes of the jobs it depends on, so a changed spec
+re-runs exactly what changed; the same spec gives the same hashes (``spec_hash`` of the
+parameters' JSON). Variants that resolve to the same model configuration (the K sweep's
+``K = 8`` and the full MR-TGN) are trained once and shared between the report's tables; a
+named ``[[variants]]`` entry always trains under its own name.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+from mrtgn.errors import MrtgnError
+from mrtgn.eval.evaluate import METRICS_VERSION
+from mrtgn.io import file_hash, spec_hash
+from mrtgn.study.spec import (ABLATIONS, BASE_MODEL, EVAL_SET_SPLIT, EvalSetSpec, ExperimentSpec,
+                              model_config_class, train_config_class)
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One trained configuration: a model name plus ModelConfig overrides (and, for a named
+    ``[[variants]]`` entry, TrainConfig overrides).
+
+    ``tables`` says which report tables use it: ``"models"`` (model comparison; named variants
+    too), ``"ablations"`` (with ``ablation`` = an :data:`ABLATIONS` key, or ``"full"`` for the
+    unablated model) and ``"k_sweep"`` (``k`` = its number of prototypes).
+    """
+
+    name: str
+    model: str
+    overrides: Mapping[str, Any]
+    tables: frozenset[str]
+    ablation: str | None = None
+    k: int | None = None
+    train: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Job:
+    """One unit of resumable work with its own output folder (relative to the study folder)."""
+
+    job_id: str
+    kind: str  # key into JOB_KINDS
+    folder: str
+    params: Mapping[str, Any]
+    depends: tuple[str, ...] = ()
+    variant: str | None = None  # the Variant a train / evaluate job belongs to
+    hash: str = ""
+    resume_key: str = ""  # hash of what partial output may be continued under (see JobKind)
+    eval_set: str | None = None  # the extra evaluation set an evaluation scores (None: a split)
+
+
+@dataclass(frozen=True)
+class StudyPlan:
+    spec: ExperimentSpec
+    variants: tuple[Variant, ...]
+    jobs: tuple[Job, ...]
+    graph_dir: Path  # absolute, or relative to the study folder (data simulated by the study)
+    eval_graph_dirs: Mapping[str, Path] = field(default_factory=dict)  # eval set -> its graph folder
+
+    def job(self, job_id: str) -> Job:
+        return next(j for j in self.jobs if j.job_id == job_id)
+
+    def eval_jobs(self) -> list[Job]:
+        """The evaluations on the spec's splits (an extra evaluation set's: :meth:`eval_set_jobs`)."""
+        return [j for j in self.jobs if j.kind == "evaluate" and j.eval_set is None]
+
+    def eval_set_jobs(self) -> list[Job]:
+        return [j for j in self.jobs if j.kind == "evaluate" and j.eval_set is not None]
+
+    def train_jobs(self) -> list[Job]:
+        return [j for j in self.jobs if j.kind == "train"]
+
+    def graphs_for(self, job: Job) -> Path:
+        """The graph folder ``job`` reads (absolute, or relative to the study folder)."""
+        return self.eval_graph_dirs[job.eval_set] if job.eval_set is not None else self.graph_dir
+
+
+def _resolved_model_config(spec: ExperimentSpec, overrides: Mapping[str, Any]) -> dict[str, Any]:
+    cls = model_config_class()
+    return dataclasses.asdict(cls(**{**spec.model, **overrides}))
+
+
+def plan_variants(spec: ExperimentSpec) -> tuple[Variant, ...]:
+    """Models, then ablations of :data:`BASE_MODEL`, then its K sweep, then the named variants;
+    the first three kinds merge where their resolved ModelConfig is identical (trained once,
+    used by several tables)."""
+    wanted: list[tuple[str, str, dict[str, Any], str, str | None, int | None]] = []
+    for model in spec.models:
+        wanted.append((model, model, {}, "models", None, None))
+    if spec.ablations:
+        wanted.append((BASE_MODEL, BASE_MODEL, {}, "ablations", "full", None))
+        for name in spec.ablations:
+            wanted.append((f"{BASE_MODEL}-{name}", BASE_MODEL, dict(ABLATIONS[name]), "ablations", name, None))
+    for k in spec.k_sweep:
+        wanted.append((f"{BASE_MODEL}-k{k}", BASE_MODEL, {"num_prototypes": k}, "k_sweep", None, k))
+
+    def config_key(model: str, overrides: Mapping[str, Any]) -> str:
+        return spec_hash({"model": model, "config": _resolved_model_config(spec, overrides)})
+
+    base_key = config_key(BASE_MODEL, {})
+    merged: dict[str, dict[str, Any]] = {}  # resolved-config hash -> variant fields
+    for name, model, overrides, table, ablation, k in wanted:
+        key = config_key(model, overrides)
+        if key == base_key:  # the unmodified base model keeps its plain name in every table
+            name, overrides = BASE_MODEL, {}
+        if key not in merged:
+            merged[key] = {"name": name, "model": model, "overrides": overrides, "tables": set(),
+                           "ablation": None, "k": None}
+        entry = merged[key]
+        entry["tables"].add(table)
+        entry["ablation"] = entry["ablation"] or ablation
+        entry["k"] = entry["k"] if k is None else k
+    variants = []
+    for entry in merged.values():
+        k = entry["k"]
+        if k is None and entry["model"] == BASE_MODEL:
+            k = _resolved_model_config(spec, entry["overrides"])["num_prototypes"]
+        variants.append(Variant(entry["name"], entry["model"], dict(entry["overrides"]),
+                                frozenset(entry["tables"]), entry["ablation"], k))
+    taken = {v.name for v in variants}
+    for i, named in enumerate(spec.variants):
+        if named.name in taken:
+            raise MrtgnError(f"variant name {named.name!r} is already used by another variant of the study",
+                             path=spec.path, field=f"variants[{i}].name")
+        taken.add(named.name)
+        resolved = _resolved_model_config(spec, named.model_overrides)
+        k = resolved.get("num_prototypes") if named.model == BASE_MODEL else None
+        variants.append(Variant(named.name, named.model, dict(named.model_overrides), frozenset({"models"}),
+                                None, k, dict(named.train_overrides)))
+    return tuple(variants)
+
+
+def _with_hash(job: Job, hashes: Mapping[str, str]) -> Job:
+    """The job's hash (parameters + the hashes of the jobs it depends on) and its resume key:
+    the same hash with the parameters its kind can change while continuing left out."""
+    from mrtgn.study.runner import JOB_KINDS
+
+    depends = [hashes[d] for d in job.depends]
+    h = spec_hash({"kind": job.kind, "params": job.params, "depends": depends})
+    kept = JOB_KINDS[job.kind].resume_params(job.params)
+    return dataclasses.replace(job, hash=h, resume_key=spec_hash({"kind": job.kind, "params": kept, "depends": depends}))
+
+
+GRAPH_FOLDER_FILES = ("manifest.json", "splits.json", "normalization.json")
+
+
+def graph_fingerprint(graph_dir: Path, spec_path: Path, key: str = "data.graphs") -> str:
+    """Content hash of a graph folder's manifest, splits and statistics: a rebuilt dataset at
+    the same path changes every job's hash that reads it, so the study redoes those."""
+    for name in GRAPH_FOLDER_FILES:
+        if not (graph_dir / name).is_file():
+            raise MrtgnError(f"not a graph folder ({name} missing in {graph_dir})", path=spec_path, field=key)
+    return spec_hash([file_hash(graph_dir / name) for name in GRAPH_FOLDER_FILES])
+
+
+def _data_jobs(prefix: str, raw: str, graphs: str, recipe: Path, count: int | None, seed: int | None,
+               split_seed: int | None) -> list[Job]:
+    """Simulate ``recipe`` into ``raw`` and build it into ``graphs`` (workers are not
+    parameters: they change the wall time, not the result)."""
+    return [Job(f"{prefix}/simulate", "simulate", raw,
+                {"recipe": str(recipe), "recipe_hash": file_hash(recipe) if recipe.is_file() else None,
+                 "count": count, "seed": seed}),
+            Job(f"{prefix}/graphs", "build-graphs", graphs, {"split_seed": split_seed},
+                depends=(f"{prefix}/simulate",))]
+
+
+def _eval_set_data(spec: ExperimentSpec, i: int, es: EvalSetSpec) -> tuple[list[Job], Path, Any, tuple[str, ...]]:
+    """An extra evaluation set's data jobs, graph folder, parameter naming it and dependency."""
+    if es.recipe is not None:
+        root = f"eval-sets/{es.name}"
+        return (_data_jobs(root, f"{root}/raw", f"{root}/graphs", es.recipe, es.count, es.seed, None),
+                Path(root) / "graphs", None, (f"{root}/graphs",))
+    assert es.graphs is not None
+    fingerprint = graph_fingerprint(es.graphs, spec.path, f"eval_sets[{i}].graphs")
+    return [], es.graphs, {"dir": str(es.graphs), "fingerprint": fingerprint}, ()
+
+
+def plan_study(spec: ExperimentSpec) -> StudyPlan:
+    """Expand a spec into its jobs, in run order (data, then every training, then every
+    evaluation on the splits, then on the extra evaluation sets, so a partial study already has
+    comparable runs of every model)."""
+    jobs: list[Job] = []
+    data_dep: tuple[str, ...] = ()
+    if spec.data.recipe is not None:
+        d = spec.data
+        jobs += _data_jobs("data", "data/raw", "data/graphs", d.recipe, d.count, d.sim_seed, d.split_seed)
+        data_dep = ("data/graphs",)
+        graph_dir = Path("data/graphs")
+    else:
+        graph_dir = spec.data.graphs  # type: ignore[assignment]
+        data_fingerprint = graph_fingerprint(graph_dir, spec.path)
+    eval_sets = []
+    for i, es in enumerate(spec.eval_sets):
+        es_jobs, es_dir, es_graphs, es_dep = _eval_set_data(spec, i, es)
+        jobs += es_jobs
+        eval_sets.append((es.name, es_dir, es_graphs, es_dep))
+    variants = plan_variants(spec)
+    for v in variants:
+        for seed in spec.seeds:
+            # resolved configs (every field): a changed default in the code is a changed job
+            train_config = dataclasses.asdict(train_config_class()(**{**spec.train, **v.train, "seed": seed}))
+            jobs.append(Job(f"train/{v.name}/seed-{seed}", "train", f"runs/{v.name}/seed-{seed}",
+                            {"model": v.model, "model_config": _resolved_model_config(spec, v.overrides),
+                             "train_config": train_config, "seed": seed,
+                             "graphs": None if data_dep else {"dir": str(graph_dir), "fingerprint": data_fingerprint}},
+                            depends=data_dep, variant=v.name))
+    for v in variants:
+        for seed in spec.seeds:
+            for split in spec.splits:
+                for protocol in spec.protocols:
+                    train_id = f"train/{v.name}/seed-{seed}"
+                    # metrics: new scores re-run the evaluations (never the trainings)
+                    jobs.append(Job(f"eval/{v.name}/seed-{seed}/{split}-{protocol}", "evaluate",
+                                    f"runs/{v.name}/seed-{seed}/eval/{split}-{protocol}",
+                                    {"seed": seed, "split": split, "observe": protocol, "metrics": METRICS_VERSION},
+                                    depends=(train_id, *data_dep), variant=v.name))
+    for name, _dir, es_graphs, es_dep in eval_sets:
+        for v in variants:
+            for seed in spec.seeds:
+                for protocol in spec.protocols:
+                    jobs.append(Job(f"eval/{v.name}/seed-{seed}/{name}-{protocol}", "evaluate",
+                                    f"runs/{v.name}/seed-{seed}/eval/{name}-{protocol}",
+                                    {"seed": seed, "split": EVAL_SET_SPLIT, "observe": protocol,
+                                     "metrics": METRICS_VERSION, "eval_set": name, "graphs": es_graphs},
+                                    depends=(f"train/{v.name}/seed-{seed}", *es_dep), variant=v.name,
+                                    eval_set=name))
+    hashes: dict[str, str] = {}
+    hashed = []
+    for job in jobs:
+        job = _with_hash(job, hashes)
+        hashes[job.job_id] = job.hash
+        hashed.append(job)
+    return StudyPlan(spec, variants, tuple(hashed), Path(graph_dir),
+                     {name: Path(es_dir) for name, es_dir, _, _ in eval_sets})
