@@ -44,6 +44,10 @@ message_dim = 8
 edge_embed_dim = 8
 num_heads = 2
 team_dim = 4
+use_team_head = false  # no team decoding: the evaluations take a fraction of the time
+
+[output]
+plots = false
 
 [[variants]]
 name = "tgn-preset"
