@@ -17,6 +17,7 @@ components) and ``ModelConfig()`` random weights (threshold 0.5, both decoders).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import statistics
@@ -25,6 +26,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Callable, Iterator
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -34,7 +36,10 @@ def measure(run_dir: str | None, n: int, samples: int) -> dict[str, float]:
     import numpy as np
     import torch
 
-    from mrtgn.dataset.normalization import Normalization
+    try:  # the input pipeline (feature set + statistics) since issue 21, Normalization before
+        from mrtgn.dataset.pipeline import InputPipeline as Normalization
+    except ImportError:
+        from mrtgn.dataset.normalization import Normalization
     from mrtgn.model import ModelConfig, build_model, load_run
     from mrtgn.model.predictor import Predictor
 
@@ -85,13 +90,49 @@ def random_flight(n: int, samples: int, seed: int):
 
 
 def child(python_path: str | None, args: argparse.Namespace) -> dict[str, float]:
+    cmd = [str(Path(__file__).resolve()), "--child", "--agents", str(args.agents),
+           "--samples", str(args.samples)] + (["--run", args.run] if args.run else [])
+    return run_child(cmd, python_path)
+
+
+def run_child(argv: list[str], python_path: str | None) -> dict:
+    """``python ARGV`` in a neutral folder, importing ``mrtgn`` from ``python_path`` (None: this
+    checkout); returns the JSON object on its last stdout line."""
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     if python_path is not None:
         env["PYTHONPATH"] = python_path
-    cmd = [sys.executable, str(Path(__file__).resolve()), "--child", "--agents", str(args.agents),
-           "--samples", str(args.samples)] + (["--run", args.run] if args.run else [])
-    done = subprocess.run(cmd, cwd=tempfile.gettempdir(), env=env, capture_output=True, text=True, check=True)
+    done = subprocess.run([sys.executable, *argv], cwd=tempfile.gettempdir(), env=env, capture_output=True,
+                          text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"child {argv} failed:\n{done.stderr[-3000:]}")
     return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+@contextlib.contextmanager
+def base_checkout(base: str) -> Iterator[str]:
+    """A ``PYTHONPATH`` folder whose ``mrtgn`` is git revision ``base`` (a temporary worktree,
+    removed on exit)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        tree, path = Path(tmp) / "tree", Path(tmp) / "path"
+        subprocess.run(["git", "-C", str(REPO), "worktree", "add", "-f", "--detach", str(tree), base],
+                       check=True, capture_output=True)
+        try:
+            path.mkdir()
+            (path / "mrtgn").symlink_to(tree)
+            yield str(path)
+        finally:
+            subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(tree)], check=False,
+                           capture_output=True)
+
+
+def alternate(rounds: int, measure_version: Callable[[str], dict]) -> dict[str, list[dict]]:
+    """``measure_version("base")`` and ``("new")`` once per round, base first in even rounds."""
+    rows: dict[str, list[dict]] = {"base": [], "new": []}
+    for r in range(rounds):
+        for name in (("base", "new") if r % 2 == 0 else ("new", "base")):
+            rows[name].append(measure_version(name))
+        print(f"round {r + 1}/{rounds} done", file=sys.stderr, flush=True)
+    return rows
 
 
 def main() -> None:
@@ -108,22 +149,9 @@ def main() -> None:
         return
     if args.base is None:
         parser.error("--base is required")
-    with tempfile.TemporaryDirectory() as tmp:
-        tree, path = Path(tmp) / "tree", Path(tmp) / "path"
-        subprocess.run(["git", "-C", str(REPO), "worktree", "add", "-f", "--detach", str(tree), args.base],
-                       check=True, capture_output=True)
-        try:
-            path.mkdir()
-            (path / "mrtgn").symlink_to(tree)
-            versions = {"base": str(path), "new": None}
-            rows: dict[str, list[dict[str, float]]] = {"base": [], "new": []}
-            for r in range(args.rounds):
-                for name in (("base", "new") if r % 2 == 0 else ("new", "base")):
-                    rows[name].append(child(versions[name], args))
-                print(f"round {r + 1}/{args.rounds} done", file=sys.stderr, flush=True)
-        finally:
-            subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(tree)], check=False,
-                           capture_output=True)
+    with base_checkout(args.base) as base_path:
+        versions = {"base": base_path, "new": None}
+        rows = alternate(args.rounds, lambda name: child(versions[name], args))
     print(f"Predictor.step, dense engine, 1 thread, {args.agents} agents, {args.samples} samples after 10 "
           f"warm-up; base {args.base} against this checkout, {args.rounds} rounds in alternating order")
     print(f"{'configuration':>26} {'base_ms':>8} {'new_ms':>8} {'new/base':>9}")

@@ -1,4 +1,4 @@
-"""``build_graphs``: raw trajectories -> graph folder (graphs, manifest, splits, normalisation).
+"""``build_graphs``: raw trajectories -> graph folder (graphs, manifest, splits).
 
 Each scenario is read, validated, featurised and written to ``<scenario_id>.npz`` atomically,
 one task per scenario on an executor (:mod:`mrtgn.executor`: this process, ``workers`` local
@@ -7,8 +7,9 @@ file comes back). ``manifest.json`` is rewritten after every scenario with
 the source's content hash, so a killed run resumes where it stopped and a re-run skips every
 scenario whose source files (and the graph format version) are unchanged. A bad source is
 recorded as failed in the manifest, no graph file is written for it, and after the others are
-built the run raises one :class:`MrtgnError` naming the file and the problem (splits and
-normalisation are only written when every source built).
+built the run raises one :class:`MrtgnError` naming the file and the problem (the splits are
+only written when every source built). The statistics that normalise a model's inputs are the
+run's (:mod:`mrtgn.dataset.pipeline`), fitted on the training split at train time.
 """
 
 from __future__ import annotations
@@ -20,9 +21,8 @@ from pathlib import Path
 import numpy as np
 
 from mrtgn.dataset.features import scenario_features
-from mrtgn.dataset.folder import MANIFEST, NORMALIZATION, SPLITS, read_manifest
-from mrtgn.dataset.graphs import GRAPH_FORMAT_VERSION, ScenarioGraph, load_scenario, save_scenario
-from mrtgn.dataset.normalization import NormalizationConfig, fit_normalization, write_normalization
+from mrtgn.dataset.folder import LEGACY_NORMALIZATION, MANIFEST, SPLITS, read_manifest
+from mrtgn.dataset.graphs import GRAPH_FORMAT_VERSION, ScenarioGraph, save_scenario
 from mrtgn.dataset.raw import DenseScenario
 from mrtgn.dataset.sources import Source, source_format
 from mrtgn.dataset.splits import SplitConfig, make_splits, write_splits
@@ -40,7 +40,6 @@ class BuildConfig:
     """Processes building scenarios in parallel (1 = in this process), when ``build_graphs`` is
     given no executor."""
     splits: SplitConfig = field(default_factory=SplitConfig)
-    normalization: NormalizationConfig = field(default_factory=NormalizationConfig)
 
 
 @dataclass(frozen=True)
@@ -129,8 +128,8 @@ def _build_graphs(raw_dir: Path, out_dir: Path, sources: list[Source], config: B
     digests = {s.scenario_id: source_hash(s, config.source_format) for s in sources}
     todo = [s for s in sources if not _up_to_date(entries.get(s.scenario_id), digests[s.scenario_id], out_dir)]
     skipped = tuple(sorted(current - {s.scenario_id for s in todo}))
-    if todo:  # the folder is unfinished until splits and statistics are rewritten at the end
-        for name in (SPLITS, NORMALIZATION):
+    if todo:  # the folder is unfinished until the splits are rewritten at the end
+        for name in (SPLITS, LEGACY_NORMALIZATION):
             (out_dir / name).unlink(missing_ok=True)
     progress.start(len(todo), "building graphs")
     target = executor.receive(out_dir)
@@ -151,8 +150,6 @@ def _build_graphs(raw_dir: Path, out_dir: Path, sources: list[Source], config: B
     splits = make_splits(ok_ids, config.splits)
     write_splits(out_dir / SPLITS, splits)
     progress.log(f"splits: {len(splits.train)} train / {len(splits.val)} val / {len(splits.test)} test")
-    train = (load_scenario(out_dir / entries[sid]["file"]) for sid in splits.train)
-    write_normalization(out_dir / NORMALIZATION, fit_normalization(train, config.normalization))
     return BuildReport(
         built=tuple(sorted(s.scenario_id for s in todo)), skipped=skipped, scenarios=len(ok_ids),
         edges=sum(int(e["edges"]) for e in entries.values()), seconds=time.perf_counter() - start_s,

@@ -1,4 +1,8 @@
-"""A built graph folder: scenarios listed in ``manifest.json``, ``splits.json``, ``normalization.json``."""
+"""A built graph folder: scenarios listed in ``manifest.json``, and ``splits.json``.
+
+The statistics that normalise a model's inputs belong to the run, which fits them on the training
+split (:mod:`mrtgn.dataset.pipeline`); a ``normalization.json`` left by older builds is not read.
+"""
 
 from __future__ import annotations
 
@@ -8,22 +12,21 @@ from pathlib import Path
 from typing import Iterator
 
 from mrtgn.dataset.graphs import ScenarioGraph, load_scenario
-from mrtgn.dataset.normalization import Normalization, read_normalization
 from mrtgn.dataset.splits import Splits, read_splits
 from mrtgn.errors import MrtgnError
 
 MANIFEST = "manifest.json"
 SPLITS = "splits.json"
-NORMALIZATION = "normalization.json"
+LEGACY_NORMALIZATION = "normalization.json"
+"""Statistics older builds wrote; runs fit their own (rebuilding a folder removes it)."""
 
 
 @dataclass
 class GraphDataset:
-    """List-like collection of :class:`ScenarioGraph` (sorted by scenario id) with splits and stats."""
+    """List-like collection of :class:`ScenarioGraph` (sorted by scenario id) with splits."""
 
     scenarios: list[ScenarioGraph]
     splits: Splits
-    normalization: Normalization
     root: Path
 
     def __len__(self) -> int:
@@ -70,8 +73,7 @@ def load_graphs(root: str | Path) -> GraphDataset:
     """Load every successfully built scenario of a graph folder written by ``build-graphs``."""
     root = Path(root)
     entries = built_entries(root)
-    for name in (SPLITS, NORMALIZATION):
-        if not (root / name).exists():
-            raise MrtgnError(f"missing {name}: the last build-graphs run did not finish", path=root / name)
+    if not (root / SPLITS).exists():
+        raise MrtgnError(f"missing {SPLITS}: the last build-graphs run did not finish", path=root / SPLITS)
     scenarios = [load_scenario(root / e["file"]) for e in entries]
-    return GraphDataset(scenarios, read_splits(root / SPLITS), read_normalization(root / NORMALIZATION), root)
+    return GraphDataset(scenarios, read_splits(root / SPLITS), root)

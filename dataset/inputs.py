@@ -1,4 +1,4 @@
-"""Model inputs: feature sets computed from the stored features, and label-preserving scene augmentation.
+"""Model inputs: feature sets computed from the stored features.
 
 The graph files store the paper's features (:mod:`mrtgn.dataset.features`, raw units). What a
 model sees is a *feature set* of them, chosen by ``ModelConfig.input_features`` and computed on
@@ -33,12 +33,6 @@ Normalisation (:mod:`mrtgn.dataset.normalization`) is fitted per feature set on 
 split; the ``invariant`` set uses the wider of the IQR and the 1-99 % range as its scale
 (``FeatureSet.wide_scale``), so level-flight-dominated features such as ``vz`` are not clipped
 on the climbs and dives that matter.
-
-Scene augmentation (:class:`SceneAugmentation`, training only) rotates a whole scenario about the
-vertical axis by a random angle and translates it horizontally, consistently for positions,
-velocities, headings and every edge feature, and may mirror it; labels are unchanged. One draw
-per scenario and epoch (memory carries over the scenario's windows, so the scene must not turn
-between them).
 """
 
 from __future__ import annotations
@@ -48,7 +42,7 @@ from typing import Callable
 
 import numpy as np
 
-from mrtgn.dataset.features import EDGE_FEATURE_NAMES, NODE_FEATURE_NAMES, wrap_angle
+from mrtgn.dataset.features import EDGE_FEATURE_NAMES, NODE_FEATURE_NAMES
 
 # Column indices of the stored (paper) features.
 _X, _Y, _Z, _VX, _VY, _VZ, _SPEED, _HEADING, _TURN, _ACCEL = range(10)
@@ -149,70 +143,3 @@ def feature_set(name: str) -> FeatureSet:
         return FEATURE_SETS[name]
     except KeyError:
         raise KeyError(f"unknown feature set {name!r} (known: {', '.join(FEATURE_SETS)})") from None
-
-
-# --- scene augmentation ------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class SceneAugmentation:
-    """Random rigid motion of a whole scenario (training only; see the module docstring)."""
-
-    rotate: bool = True
-    """Rotate about the vertical axis by an angle uniform in [0, 2 pi)."""
-    translate_m: float = 0.0
-    """Shift x and y each by a uniform draw in [-translate_m, +translate_m] (m)."""
-    mirror: bool = False
-    """With probability 1/2, reflect the scenario in the north axis (x -> -x) first. Unlike a
-    rotation this changes the ``invariant`` features (left and right swap: the signs of turn
-    rates, of the right components and of the heading differences), so it is new data for
-    them; the mission geometry is mirror-symmetric, only its handedness (e.g. which way an
-    egress turns) is not, and the mirrored scenes fly it the other way round."""
-
-    @property
-    def active(self) -> bool:
-        return self.rotate or self.translate_m > 0.0 or self.mirror
-
-    def draw(self, rng: np.random.Generator) -> tuple[float, float, float, bool]:
-        """(angle rad, shift x m, shift y m, mirrored) for one scenario (the mirror draw comes
-        last, so the rotations and shifts of a run without it are unchanged)."""
-        angle = float(rng.uniform(0.0, 2.0 * np.pi)) if self.rotate else 0.0
-        shift = rng.uniform(-self.translate_m, self.translate_m, size=2) if self.translate_m > 0 else np.zeros(2)
-        mirrored = bool(rng.random() < 0.5) if self.mirror else False
-        return angle, float(shift[0]), float(shift[1]), mirrored
-
-
-def _rotate_xy(u: np.ndarray, v: np.ndarray, angle: float) -> tuple[np.ndarray, np.ndarray]:
-    """Rotate the horizontal vectors (u east, v north) clockwise by ``angle`` (seen from above),
-    so a heading th becomes th + angle."""
-    c, s = np.cos(angle), np.sin(angle)
-    return u * c + v * s, -u * s + v * c
-
-
-def augment_scene(nodes: np.ndarray, edges: np.ndarray, active: np.ndarray, angle: float,
-                  shift_x_m: float, shift_y_m: float, mirrored: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """Stored features of a scenario (slice) moved rigidly: ``nodes (..., N, 10)``, ``edges (..., N, N,
-    11)``, ``active (..., N)`` -> new float32 arrays (inactive entries stay 0).
-
-    With ``mirrored``, first the reflection x -> -x (headings th -> -th, turn rates and heading
-    differences change sign); then rotation by ``angle`` clockwise about the vertical axis, then
-    a horizontal shift. Invariant under the rotation and shift: z, speed, turn rate,
-    acceleration, distance, dz, speed and altitude differences, heading difference, closing
-    velocity.
-    """
-    n = nodes.astype(np.float64)  # a copy: the stored arrays are read-only memory maps
-    e = edges.astype(np.float64)
-    if mirrored:
-        for col in (_X, _VX, _TURN):
-            n[..., col] = -n[..., col]
-        n[..., _HEADING] = wrap_angle(-n[..., _HEADING])
-        for col in (_E_DX, _E_DVX):
-            e[..., col] = -e[..., col]
-        e[..., _E_DH] = wrap_angle(-e[..., _E_DH])
-    x, y = _rotate_xy(n[..., _X], n[..., _Y], angle)
-    n[..., _X], n[..., _Y] = x + shift_x_m, y + shift_y_m
-    n[..., _VX], n[..., _VY] = _rotate_xy(n[..., _VX], n[..., _VY], angle)
-    n[..., _HEADING] = wrap_angle(n[..., _HEADING] + angle)
-    n *= active[..., None]
-    e[..., _E_DX], e[..., _E_DY] = _rotate_xy(e[..., _E_DX], e[..., _E_DY], angle)
-    e[..., _E_DVX], e[..., _E_DVY] = _rotate_xy(e[..., _E_DVX], e[..., _E_DVY], angle)
-    return n.astype(np.float32), e.astype(np.float32)

@@ -6,15 +6,12 @@ time, ``reset=True`` on the first window of each group. :func:`stream` yields on
 time (B = 1, L = 1). Both build every batch with the same function (:func:`_window`), so a
 scenario's samples are identical in both views.
 
-Features are normalised with the dataset's :class:`~mrtgn.dataset.normalization.Normalization`
-(fitted on the training split, applied identically to every split) and then zeroed where the
-entry is not observed: a node not observed under the protocol, an edge with an unobserved end,
-a self-edge, and all padding. Labels are -1 there. What the model sees is the normalisation's
-feature set (:mod:`mrtgn.dataset.inputs`: the stored features, or features computed from them).
-
-Training may move each scenario rigidly (``augment``, a :class:`~mrtgn.dataset.inputs.SceneAugmentation`):
-one random rotation and translation per scenario and epoch, drawn from ``default_rng([seed,
-epoch, AUGMENT_STREAM, k])`` for the k-th scenario given, so an epoch is reproducible.
+What the model sees comes from the run's :class:`~mrtgn.dataset.pipeline.InputPipeline` (the
+feature set, normalised with statistics fitted on the training split, the same for every split),
+zeroed where the entry is not observed: a node not observed under the protocol, an edge with an
+unobserved end, a self-edge, and all padding. Labels are -1 there. A loader takes each
+scenario's inputs computed once (:class:`~mrtgn.dataset.pipeline.ScenarioInputs`, e.g. a training
+run's), or computes them per group of scenarios as it reaches it; windows are slices of them.
 """
 
 from __future__ import annotations
@@ -26,13 +23,10 @@ import numpy as np
 import torch
 
 from mrtgn.dataset.graphs import ScenarioGraph
-from mrtgn.dataset.inputs import SceneAugmentation, augment_scene
-from mrtgn.dataset.normalization import Normalization
+from mrtgn.dataset.pipeline import InputPipeline, ScenarioInputs, scenario_inputs
 from mrtgn.dataset.protocols import observation_mask
 
 LABELS: tuple[str, ...] = ("team", "intent", "phase", "role")
-AUGMENT_STREAM = 1_000_003
-"""Keeps the augmentation draws apart from the shuffle's ``default_rng([seed, epoch])``."""
 
 
 @dataclass
@@ -60,23 +54,10 @@ class WindowBatch:
         return WindowBatch(**moved)
 
 
-@dataclass(frozen=True)
-class _Prepared:
-    scenario: ScenarioGraph
-    observed: np.ndarray  # (T, N) bool
-    index: int = 0  # position among the loader's scenarios (keys the augmentation draw)
-    motion: tuple[float, float, float, bool] | None = None  # (angle, shift x, shift y, mirrored) of this epoch
-
-
-def _prepare(scenarios: Sequence[ScenarioGraph], observe: str) -> list[_Prepared]:
-    return [_Prepared(sc, observation_mask(sc, observe), k) for k, sc in enumerate(scenarios)]
-
-
-def _window(group: Sequence[_Prepared], norm: Normalization, t0: int, length: int, n_max: int,
-            reset: bool) -> WindowBatch:
+def _window(group: Sequence[ScenarioInputs], t0: int, length: int, n_max: int, reset: bool) -> WindowBatch:
     """Samples ``[t0, t0 + length)`` of every scenario of ``group``, padded to (length, n_max)."""
     b = len(group)
-    fs = norm.feature_set
+    fs = group[0].pipeline.feature_set
     nodes = np.zeros((b, length, n_max, fs.node_dim), dtype=np.float32)
     edges = np.zeros((b, length, n_max, n_max, fs.edge_dim), dtype=np.float32)
     observed = np.zeros((b, length, n_max), dtype=bool)
@@ -84,22 +65,17 @@ def _window(group: Sequence[_Prepared], norm: Normalization, t0: int, length: in
     valid_time = np.zeros((b, length), dtype=bool)
     time_index = np.full((b, length), -1, dtype=np.int64)
     agent_ids = np.full((b, n_max), -1, dtype=np.int64)
-    for k, prep in enumerate(group):
-        sc = prep.scenario
+    for k, inputs in enumerate(group):
+        sc = inputs.scenario
         n = sc.num_agents
         agent_ids[k, :n] = sc.agent_ids
         t1 = min(t0 + length, sc.num_samples)
         if t1 <= t0:
             continue
         span = t1 - t0
-        obs = prep.observed[t0:t1]  # (span, n)
-        pair = obs[:, :, None] & obs[:, None, :] & ~np.eye(n, dtype=bool)  # (span, n, n)
-        node_raw, edge_raw = sc.node_features[t0:t1], sc.edge_features[t0:t1]
-        if prep.motion is not None:
-            node_raw, edge_raw = augment_scene(node_raw, edge_raw, sc.active[t0:t1], *prep.motion)
-        node_x, edge_x = norm.apply(node_raw, edge_raw)
-        nodes[k, :span, :n] = node_x * obs[..., None]
-        edges[k, :span, :n, :n] = edge_x * pair[..., None]
+        obs = inputs.observed[t0:t1]  # (span, n)
+        nodes[k, :span, :n] = inputs.nodes[t0:t1]
+        edges[k, :span, :n, :n] = inputs.edges[t0:t1]
         observed[k, :span, :n] = obs
         for name in LABELS:
             labels[name][k, :span, :n] = np.where(obs, getattr(sc, name)[t0:t1], -1)
@@ -110,7 +86,7 @@ def _window(group: Sequence[_Prepared], norm: Normalization, t0: int, length: in
         observed=torch.from_numpy(observed), **{name: torch.from_numpy(v) for name, v in labels.items()},
         valid_time=torch.from_numpy(valid_time), reset=torch.full((b,), reset, dtype=torch.bool),
         time_index=torch.from_numpy(time_index), agent_ids=torch.from_numpy(agent_ids),
-        scenario_ids=[p.scenario.scenario_id for p in group],
+        scenario_ids=[inputs.scenario.scenario_id for inputs in group],
     )
 
 
@@ -120,49 +96,60 @@ class WindowLoader:
     Each pass (``iter``) is one epoch. With ``shuffle`` the scenario order of epoch e is the
     permutation of ``default_rng([seed, e])``, so the same seed gives the same sequence of
     epochs; without it, the given order. Groups are consecutive chunks of that order (the last
-    may be smaller); within a group the windows come in time order.
+    may be smaller); within a group the windows come in time order. ``scenarios`` may be
+    :class:`ScenarioInputs` of ``pipeline`` and ``observe`` (computed once by their owner) or
+    graphs (their inputs are computed when their group comes, and dropped after it).
     """
 
-    def __init__(self, scenarios: Sequence[ScenarioGraph], normalization: Normalization, window: int = 20,
-                 batch_size: int = 16, observe: str = "full", shuffle: bool = True, seed: int = 0,
-                 augment: SceneAugmentation | None = None):
+    def __init__(self, scenarios: Sequence[ScenarioGraph | ScenarioInputs], pipeline: InputPipeline,
+                 window: int = 20, batch_size: int = 16, observe: str = "full", shuffle: bool = True, seed: int = 0):
         if window < 1 or batch_size < 1:
             raise ValueError(f"window and batch_size must be >= 1, got {window}, {batch_size}")
-        self.augment = augment if augment is not None and augment.active else None
+        for item in scenarios:
+            if isinstance(item, ScenarioInputs):
+                if item.pipeline is not pipeline or item.observe != observe:
+                    raise ValueError(f"inputs of {item.scenario.scenario_id} were computed with another "
+                                     "pipeline or observation protocol")
+            else:
+                observation_mask(item, observe)  # raises for an unknown protocol or one the source lacks
         self.window = window
         self.batch_size = batch_size
         self.shuffle = shuffle
         self.seed = seed
-        self.normalization = normalization
+        self.pipeline = pipeline
+        self.observe = observe
         self.epoch = 0
-        self._prepared = _prepare(scenarios, observe)
+        self._items = list(scenarios)
 
-    def _groups(self, epoch: int) -> list[list[_Prepared]]:
-        order = np.arange(len(self._prepared))
+    def _groups(self, epoch: int) -> list[list[ScenarioGraph | ScenarioInputs]]:
+        order = np.arange(len(self._items))
         if self.shuffle:
-            order = np.random.default_rng([self.seed, epoch]).permutation(len(self._prepared))
-        items = [self._prepared[i] for i in order]
-        if self.augment is not None:
-            items = [_Prepared(p.scenario, p.observed, p.index, self.augment.draw(
-                np.random.default_rng([self.seed, epoch, AUGMENT_STREAM, p.index]))) for p in items]
+            order = np.random.default_rng([self.seed, epoch]).permutation(len(self._items))
+        items = [self._items[i] for i in order]
         return [items[i:i + self.batch_size] for i in range(0, len(items), self.batch_size)]
 
     def __len__(self) -> int:
         """Batches in the next epoch."""
-        return sum(-(-max(p.scenario.num_samples for p in g) // self.window) for g in self._groups(self.epoch))
+        return sum(-(-max(_graph(p).num_samples for p in g) // self.window) for g in self._groups(self.epoch))
 
     def __iter__(self) -> Iterator[WindowBatch]:
         groups = self._groups(self.epoch)
         self.epoch += 1
-        for group in groups:
+        for items in groups:
+            group = [p if isinstance(p, ScenarioInputs) else scenario_inputs(p, self.pipeline, self.observe)
+                     for p in items]
             t_max = max(p.scenario.num_samples for p in group)
             n_max = max(p.scenario.num_agents for p in group)
             for t0 in range(0, t_max, self.window):
-                yield _window(group, self.normalization, t0, self.window, n_max, reset=t0 == 0)
+                yield _window(group, t0, self.window, n_max, reset=t0 == 0)
 
 
-def stream(scenario: ScenarioGraph, normalization: Normalization, observe: str = "full") -> Iterator[WindowBatch]:
+def _graph(item: ScenarioGraph | ScenarioInputs) -> ScenarioGraph:
+    return item.scenario if isinstance(item, ScenarioInputs) else item
+
+
+def stream(scenario: ScenarioGraph, pipeline: InputPipeline, observe: str = "full") -> Iterator[WindowBatch]:
     """One scenario sample by sample: WindowBatch with B = 1, L = 1, ``reset`` on the first."""
-    (prep,) = _prepare([scenario], observe)
+    inputs = scenario_inputs(scenario, pipeline, observe)
     for t in range(scenario.num_samples):
-        yield _window([prep], normalization, t, 1, scenario.num_agents, reset=t == 0)
+        yield _window([inputs], t, 1, scenario.num_agents, reset=t == 0)

@@ -1,4 +1,5 @@
-"""Robust feature normalisation, estimated on the training split only (``normalization.json``).
+"""Robust feature statistics, fitted on the training split only: the second half of a run's
+:class:`~mrtgn.dataset.pipeline.InputPipeline` (kept in its ``normalization.json``).
 
 For every feature f: ``x' = clip((x - median_f) / scale_f, -clip, +clip)`` with
 ``scale_f = IQR_f / 1.349`` (the standard deviation of a normal distribution with that IQR).
@@ -8,30 +9,23 @@ or an aircraft starts), and the clip bounds what is left of them. A feature whos
 (``/ 4.653``) instead, and 1.0 if that is zero too. Feature sets with ``wide_scale``
 (:mod:`mrtgn.dataset.inputs`) always take the wider of the two, so that little is clipped.
 
-Statistics describe one feature set (``features``: ``paper``, the stored features, is what
-``mrtgn build-graphs`` writes; a run trained on another set fits and keeps its own).
-:meth:`Normalization.apply` computes the feature set from the stored features and normalises it.
-
-Statistics come from active nodes and existing edges (i != j, both ends active) of the
-training scenarios; edges are subsampled evenly (at most ``max_edges_per_scenario`` per
-scenario, a fixed stride, so the result is deterministic). The loader applies the same
-:class:`Normalization` at train and evaluation time.
+Statistics describe one feature set, computed from the stored features. They come from active
+nodes and existing edges (i != j, both ends active) of the training scenarios; edges are
+subsampled evenly (at most ``max_edges_per_scenario`` per scenario, a fixed stride, so the
+result is deterministic).
 """
 
 from __future__ import annotations
 
 import functools
-import json
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Iterable
 
 import numpy as np
 
 from mrtgn.dataset.graphs import ScenarioGraph
-from mrtgn.dataset.inputs import FEATURE_SETS, FeatureSet, feature_set
+from mrtgn.dataset.inputs import FeatureSet
 from mrtgn.errors import MrtgnError
-from mrtgn.io import atomic_write_json
 
 IQR_TO_STD = 1.349
 Q01_Q99_TO_STD = 4.653
@@ -45,35 +39,23 @@ class NormalizationConfig:
     max_edges_per_scenario: int = 20_000
 
 
-@dataclass(frozen=True)
-class Normalization:
-    node_center: np.ndarray  # (10,) float64
-    node_scale: np.ndarray  # (10,) float64, > 0
-    edge_center: np.ndarray  # (11,) float64
-    edge_scale: np.ndarray  # (11,) float64, > 0
+@dataclass(frozen=True, eq=False)
+class Statistics:
+    """Fitted centre and scale of one feature set's node and edge features."""
+
+    node_center: np.ndarray  # (node_dim,) float64
+    node_scale: np.ndarray  # (node_dim,) float64, > 0
+    edge_center: np.ndarray  # (edge_dim,) float64
+    edge_scale: np.ndarray  # (edge_dim,) float64, > 0
     clip: float
     train_scenarios: tuple[str, ...] = ()
-    features: str = "paper"
-    """The feature set these statistics describe (:data:`mrtgn.dataset.inputs.FEATURE_SETS`)."""
 
-    @property
-    def feature_set(self) -> FeatureSet:
-        return FEATURE_SETS[self.features]
-
-    def apply(self, nodes: np.ndarray, edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Stored features ``nodes (..., N, 10)``, ``edges (..., N, N, 11)`` -> the feature set,
-        normalised (float32)."""
-        fs = self.feature_set
-        if fs.identity:
-            return self.apply_nodes(nodes), self.apply_edges(edges)
-        return self.apply_nodes(fs.nodes(nodes)), self.apply_edges(fs.edges(nodes, edges))
-
-    def apply_nodes(self, x: np.ndarray) -> np.ndarray:
-        """Normalise node features ``(..., 10)`` -> float32."""
+    def nodes(self, x: np.ndarray) -> np.ndarray:
+        """Normalise node features ``(..., node_dim)`` -> float32."""
         return _apply(x, *self._float32["nodes"], self.clip)
 
-    def apply_edges(self, e: np.ndarray) -> np.ndarray:
-        """Normalise edge features ``(..., 11)`` -> float32."""
+    def edges(self, e: np.ndarray) -> np.ndarray:
+        """Normalise edge features ``(..., edge_dim)`` -> float32."""
         return _apply(e, *self._float32["edges"], self.clip)
 
     @functools.cached_property
@@ -84,40 +66,8 @@ class Normalization:
                 "edges": (self.edge_center.astype(np.float32), self.edge_scale.astype(np.float32))}
 
     @classmethod
-    def identity(cls, clip: float = np.inf, features: str = "paper") -> "Normalization":
-        fs = FEATURE_SETS[features]
-        return cls(np.zeros(fs.node_dim), np.ones(fs.node_dim), np.zeros(fs.edge_dim), np.ones(fs.edge_dim),
-                   clip, features=features)
-
-    def to_json(self) -> dict:
-        fs = self.feature_set
-        obj = {
-            "method": "median/max(IQR, 1-99 % range), clipped" if fs.wide_scale else "median/IQR, clipped",
-            "clip": self.clip,
-            "train_scenarios": list(self.train_scenarios),
-            "node": {"names": list(fs.node_names), "center": self.node_center.tolist(), "scale": self.node_scale.tolist()},
-            "edge": {"names": list(fs.edge_names), "center": self.edge_center.tolist(), "scale": self.edge_scale.tolist()},
-        }
-        if self.features != "paper":  # the paper's files stay as they were (same fingerprints)
-            obj["features"] = self.features
-        return obj
-
-    @classmethod
-    def from_json(cls, obj: dict) -> "Normalization":
-        features = obj.get("features", "paper")
-        fs = feature_set(features)
-        for part, names in (("node", fs.node_names), ("edge", fs.edge_names)):
-            if tuple(obj[part]["names"]) != names:
-                raise ValueError(f"{part} feature names {obj[part]['names']} differ from {list(names)}")
-        return cls(
-            node_center=np.asarray(obj["node"]["center"], dtype=np.float64),
-            node_scale=np.asarray(obj["node"]["scale"], dtype=np.float64),
-            edge_center=np.asarray(obj["edge"]["center"], dtype=np.float64),
-            edge_scale=np.asarray(obj["edge"]["scale"], dtype=np.float64),
-            clip=float(obj["clip"]),
-            train_scenarios=tuple(obj.get("train_scenarios", ())),
-            features=features,
-        )
+    def identity(cls, node_dim: int, edge_dim: int, clip: float = np.inf) -> "Statistics":
+        return cls(np.zeros(node_dim), np.ones(node_dim), np.zeros(edge_dim), np.ones(edge_dim), clip)
 
 
 def _apply(x: np.ndarray, center: np.ndarray, scale: np.ndarray, clip: float) -> np.ndarray:
@@ -141,11 +91,9 @@ def robust_center_scale(values: np.ndarray, wide: bool = False) -> tuple[np.ndar
     return q50.astype(np.float64), scale.astype(np.float64)
 
 
-def fit_normalization(
-    train: Iterable[ScenarioGraph], config: NormalizationConfig = NormalizationConfig(), features: str = "paper",
-) -> Normalization:
-    """Robust statistics of feature set ``features`` over the given (training) scenarios."""
-    fs = feature_set(features)
+def fit_statistics(train: Iterable[ScenarioGraph], fs: FeatureSet,
+                   config: NormalizationConfig = NormalizationConfig()) -> Statistics:
+    """Robust statistics of feature set ``fs`` over the given (training) scenarios."""
     nodes, edges, ids = [], [], []
     for sc in train:
         ids.append(sc.scenario_id)
@@ -160,17 +108,4 @@ def fit_normalization(
         raise MrtgnError("no training scenarios to estimate normalisation from", field="train")
     node_center, node_scale = robust_center_scale(np.concatenate(nodes), fs.wide_scale)
     edge_center, edge_scale = robust_center_scale(np.concatenate(edges), fs.wide_scale)
-    return Normalization(node_center, node_scale, edge_center, edge_scale, config.clip, tuple(sorted(ids)),
-                         features=features)
-
-
-def write_normalization(path: str | Path, norm: Normalization) -> None:
-    atomic_write_json(path, norm.to_json())
-
-
-def read_normalization(path: str | Path) -> Normalization:
-    path = Path(path)
-    try:
-        return Normalization.from_json(json.loads(path.read_text()))
-    except (OSError, ValueError, KeyError, TypeError) as err:
-        raise MrtgnError(f"not a readable normalisation file ({err})", path=path) from None
+    return Statistics(node_center, node_scale, edge_center, edge_scale, config.clip, tuple(sorted(ids)))

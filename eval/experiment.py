@@ -400,7 +400,7 @@ def _with_hash(job: Job, hashes: Mapping[str, str]) -> Job:
     return dataclasses.replace(job, hash=h, resume_key=spec_hash({"kind": job.kind, "params": kept, "depends": depends}))
 
 
-GRAPH_FOLDER_FILES = ("manifest.json", "splits.json", "normalization.json")
+GRAPH_FOLDER_FILES = ("manifest.json", "splits.json")
 
 
 def graph_fingerprint(graph_dir: Path, spec_path: Path) -> str:

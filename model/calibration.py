@@ -25,7 +25,7 @@ from torch import Tensor
 
 from mrtgn.dataset.graphs import ScenarioGraph
 from mrtgn.dataset.loader import WindowLoader
-from mrtgn.dataset.normalization import Normalization
+from mrtgn.dataset.pipeline import InputPipeline
 from mrtgn.model.decode import PARTITIONERS, average_linkage_cuts
 from mrtgn.model.validation import pair_tally
 from mrtgn.model.windows import carried_windows
@@ -94,7 +94,7 @@ def _key(row: dict) -> tuple:
 
 
 @torch.no_grad()
-def calibrate_team_decoder(model: torch.nn.Module, scenarios: Iterable[ScenarioGraph], normalization: Normalization, *,
+def calibrate_team_decoder(model: torch.nn.Module, scenarios: Iterable[ScenarioGraph], normalization: InputPipeline, *,
                            window: int, batch_size: int, observe: str, device: torch.device | str = "cpu",
                            decoders: tuple[str, ...] = tuple(PARTITIONERS),
                            thresholds: tuple[float, ...] | None = None) -> dict:

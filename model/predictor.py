@@ -44,7 +44,7 @@ from torch import nn
 
 from mrtgn.dataset.features import OnlineFeatures
 from mrtgn.dataset.loader import WindowBatch
-from mrtgn.dataset.normalization import Normalization
+from mrtgn.dataset.pipeline import InputPipeline
 from mrtgn.errors import MrtgnError
 from mrtgn.labels import INTENT_NAMES
 
@@ -196,7 +196,7 @@ class Predictor:
     predictor uses it (call :meth:`reset` after changing them).
     """
 
-    def __init__(self, model: nn.Module, normalization: Normalization, device: torch.device | str | None = None,
+    def __init__(self, model: nn.Module, normalization: InputPipeline, device: torch.device | str | None = None,
                  max_absence_samples: int | None = None, engine: str = "auto"):
         if max_absence_samples is not None and max_absence_samples < 0:
             raise MrtgnError(f"must be >= 0 or None, got {max_absence_samples}", field="max_absence_samples")

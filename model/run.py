@@ -23,7 +23,7 @@ from torch import nn
 
 from mrtgn.dataset.graphs import ScenarioGraph
 from mrtgn.dataset.loader import WindowLoader
-from mrtgn.dataset.normalization import Normalization, read_normalization
+from mrtgn.dataset.pipeline import InputPipeline, read_pipeline
 from mrtgn.errors import MrtgnError
 from mrtgn.io import file_hash
 from mrtgn.model.checkpoint import load_checkpoint
@@ -57,7 +57,7 @@ class Run:
     model_name: str
     model: nn.Module
     config: RunConfig
-    normalization: Normalization
+    normalization: InputPipeline
     info: dict[str, Any]
     """run.json."""
     epoch: int
@@ -132,7 +132,7 @@ def load_run(run_dir: str | Path, checkpoint: str = "best", device: str | torch.
     if model_name not in MODELS:
         raise MrtgnError(f"unknown model {model_name!r} (known: {', '.join(MODELS)})", path=paths.run_json, field="model")
     config = load_run_config(paths.config, stored=True)
-    normalization = read_normalization(paths.normalization)
+    normalization = read_pipeline(paths.normalization)
     if dataset_fingerprint(normalization) != info["dataset"]:
         raise MrtgnError("normalization.json does not match the run's dataset fingerprint", path=paths.normalization)
     ckpt = load_checkpoint(paths.best if checkpoint == "best" else paths.last, model_name=model_name)

@@ -29,7 +29,7 @@ from typing import Any
 import torch
 
 from mrtgn import __version__
-from mrtgn.dataset.normalization import write_normalization
+from mrtgn.dataset.pipeline import write_pipeline
 from mrtgn.errors import MrtgnError
 from mrtgn.io import atomic_write_json, atomic_write_text
 from mrtgn.model.config import ModelConfig
@@ -182,7 +182,7 @@ def prepare_run_folder(paths: RunPaths, *, model_name: str, model_config: ModelC
             raise MrtgnError("run folder is not empty: pass --resume to continue it, or choose another --out",
                              path=paths.root)
         paths.root.mkdir(parents=True, exist_ok=True)
-        write_normalization(paths.normalization, data.normalization)
+        write_pipeline(paths.normalization, data.pipeline)
         atomic_write_json(paths.run_json, {
             "format": RUN_FORMAT,
             "model": model_name,

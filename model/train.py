@@ -16,7 +16,6 @@ continues a killed run to the same weights as an uninterrupted one.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import time
@@ -27,7 +26,6 @@ from typing import Any
 import torch
 from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 
-from mrtgn.dataset.inputs import SceneAugmentation
 from mrtgn.dataset.loader import WindowLoader
 from mrtgn.errors import MrtgnError
 from mrtgn.io import atomic_write_json, file_hash
@@ -115,11 +113,9 @@ def _train(graph_dir: str | Path, out_dir: str | Path, model_name: str, model_co
 
     average = make_weight_average(model, train_config, ckpt)
     scored = average.module if average is not None else model  # the weights validation and checkpoints see
-    augment = SceneAugmentation(rotate=train_config.augment_rotate, translate_m=train_config.augment_translate_m,
-                                mirror=train_config.augment_mirror)
-    loader = WindowLoader(data.train, data.normalization, window=train_config.tbptt_window or model_config.window,
+    loader = WindowLoader(data.train_inputs, data.pipeline, window=train_config.tbptt_window or model_config.window,
                           batch_size=train_config.batch_size, observe=train_config.observe,
-                          shuffle=True, seed=train_config.seed, augment=augment)
+                          shuffle=True, seed=train_config.seed)
     start_epoch = ckpt.epoch
     if start_epoch == 0:
         append_log(paths.log, f"train {model_name} on {data.dataset.root}: {len(data.train)} train / "
@@ -130,7 +126,7 @@ def _train(graph_dir: str | Path, out_dir: str | Path, model_name: str, model_co
         set_learning_rate(optimizer, train_config, epoch)
         row: dict[str, float] = {"epoch": epoch + 1}  # written as an integer in metrics.csv
         row.update(_train_epoch(model, optimizer, loader, train_config, epoch, progress, last_val, average))
-        row.update(validate(scored, data.val, data.normalization, model_config=model_config,
+        row.update(validate(scored, data.val_inputs, data.pipeline, model_config=model_config,
                             batch_size=train_config.batch_size, observe=train_config.observe,
                             device=device))
         row["time/epoch_s"] = time.perf_counter() - t0
@@ -176,7 +172,7 @@ def _calibrate(model, paths: RunPaths, data, model_name: str, model_config: Mode
             pass
     best = load_checkpoint(paths.best, model_name=model_name)
     model.load_state_dict(best.model_state)
-    result = calibrate_team_decoder(model, data.val, data.normalization, window=model_config.window,
+    result = calibrate_team_decoder(model, data.val_inputs, data.pipeline, window=model_config.window,
                                     batch_size=train_config.batch_size, observe=train_config.observe, device=device)
     result.update(checkpoint="best", checkpoint_hash=best_hash, epoch=best.epoch)
     atomic_write_json(paths.calibration, result)
@@ -221,17 +217,6 @@ def set_learning_rate(optimizer: torch.optim.Optimizer, train_config: TrainConfi
         group["lr"] = learning_rate(train_config, epoch)
 
 
-def with_input_noise(batch, std: float):
-    """``batch`` with N(0, std^2) added to the normalised features of observed agents and edges
-    (torch's global generator: seeded by the run, saved in checkpoints)."""
-    obs = batch.observed
-    pair = obs[..., :, None] & obs[..., None, :]
-    pair &= ~torch.eye(obs.shape[-1], dtype=torch.bool, device=obs.device)
-    nodes = batch.node_features + std * torch.randn_like(batch.node_features) * obs[..., None]
-    edges = batch.edge_features + std * torch.randn_like(batch.edge_features) * pair[..., None]
-    return dataclasses.replace(batch, node_features=nodes, edge_features=edges)
-
-
 BAR_LOSSES = (("loss", "loss"), ("intent", "loss/intent"), ("team", "loss/team"))
 """Running epoch-mean losses shown on the progress bar: (label, name in the loss parts)."""
 
@@ -254,9 +239,7 @@ def _train_epoch(model, optimizer, loader: WindowLoader, train_config: TrainConf
     model.train()
     sums: dict[str, float] = {}
     steps = 0
-    batches = loader if train_config.input_noise == 0.0 else (
-        with_input_noise(b, train_config.input_noise) for b in loader)
-    for batch, out in carried_windows(model, batches, train_config.device):
+    for batch, out in carried_windows(model, loader, train_config.device):
         loss, parts = model.loss(out, batch)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()

@@ -46,19 +46,6 @@ class TrainConfig:
     """Samples per truncated-BPTT window while training (0 = ``ModelConfig.window``, the
     paper's 20). Longer windows let gradients span more of the memory's history. Validation and
     prediction are unaffected (the models are causal; state carries across windows)."""
-    augment_rotate: bool = False
-    """Rotate each training scenario about the vertical axis by a random angle, once per epoch
-    (:class:`mrtgn.dataset.inputs.SceneAugmentation`; labels unchanged)."""
-    augment_translate_m: float = 0.0
-    """Shift each training scenario horizontally by up to this much in x and y (m), once per epoch."""
-    augment_mirror: bool = False
-    """Reflect each training scenario in the north axis with probability 1/2, once per epoch
-    (``SceneAugmentation.mirror``): new data for the ``invariant`` features, which a rotation
-    leaves unchanged."""
-    input_noise: float = 0.0
-    """Standard deviation of Gaussian noise added to the normalised node and edge features of
-    the observed agents while training (0 = none): the exact feature values of a training
-    scenario stop being a way to recognise it."""
     ema_decay: float = 0.99
     """Exponential moving average of the weights, updated after every optimiser step with this
     decay (0 = off, the paper's; ``torch.optim.swa_utils.AveragedModel``, whose first update
@@ -116,10 +103,6 @@ class TrainConfig:
             raise MrtgnError(f"must be >= 0, got {self.weight_decay!r}", field="weight_decay")
         if not 0.0 <= self.ema_decay < 1.0:
             raise MrtgnError(f"must be in [0, 1), got {self.ema_decay!r}", field="ema_decay")
-        if not self.input_noise >= 0.0:
-            raise MrtgnError(f"must be >= 0, got {self.input_noise!r}", field="input_noise")
-        if not self.augment_translate_m >= 0.0:
-            raise MrtgnError(f"must be >= 0, got {self.augment_translate_m!r}", field="augment_translate_m")
         if isinstance(self.tbptt_window, bool) or not isinstance(self.tbptt_window, int) or self.tbptt_window < 0:
             raise MrtgnError(f"must be an integer >= 0, got {self.tbptt_window!r}", field="tbptt_window")
         if not self.grad_clip_norm >= 0.0:

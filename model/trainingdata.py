@@ -1,7 +1,8 @@
-"""The training input of a run: a graph folder loaded, checked and split, with its fingerprint.
+"""The training input of a run: a graph folder loaded, checked and split, its input pipeline
+fitted on the training split, each scenario's model inputs computed once, and the fingerprint.
 
-The fingerprint (feature names and dims, intent names, a hash of the normalisation statistics)
-is recorded in ``run.json``; a run resumes, and a checkpoint loads, only against the same one.
+The fingerprint (feature names and dims, intent names, a hash of the pipeline's statistics) is
+recorded in ``run.json``; a run resumes, and a checkpoint loads, only against the same one.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from typing import Any
 from mrtgn.dataset.features import EDGE_FEATURE_NAMES, NODE_FEATURE_NAMES
 from mrtgn.dataset.folder import GraphDataset, load_graphs
 from mrtgn.dataset.graphs import ScenarioGraph
-from mrtgn.dataset.normalization import Normalization, NormalizationConfig, fit_normalization
+from mrtgn.dataset.pipeline import InputPipeline, ScenarioInputs, fit_pipeline, scenario_inputs
 from mrtgn.dataset.protocols import observation_mask
 from mrtgn.errors import MrtgnError
 from mrtgn.io import spec_hash
@@ -22,27 +23,41 @@ from mrtgn.labels import INTENT_NAMES
 
 @dataclass(frozen=True)
 class TrainingData:
-    """A loaded graph folder, split for training, with its fingerprint."""
+    """A loaded graph folder, split for training, with the run's input pipeline and fingerprint.
+
+    ``train_inputs`` / ``val_inputs``: the model inputs of every scenario of the split under
+    ``observe``, computed once per run (the loaders slice their windows from them); the graph
+    folder stays their source (:meth:`recompute_inputs`).
+    """
 
     dataset: GraphDataset
     train: list[ScenarioGraph]
     val: list[ScenarioGraph]
-    normalization: Normalization
+    pipeline: InputPipeline
     fingerprint: dict[str, Any]
+    observe: str
+    train_inputs: list[ScenarioInputs]
+    val_inputs: list[ScenarioInputs]
+
+    def recompute_inputs(self, split: str, index: int, scenario: ScenarioGraph | None = None) -> None:
+        """Recompute the inputs of scenario ``index`` of ``split`` (``train`` | ``val``) from
+        ``scenario`` (default: the graph folder's), e.g. after a new observation-noise draw."""
+        graphs, inputs = (self.train, self.train_inputs) if split == "train" else (self.val, self.val_inputs)
+        inputs[index] = scenario_inputs(graphs[index] if scenario is None else scenario, self.pipeline, self.observe)
 
 
-def dataset_fingerprint(normalization: Normalization) -> dict[str, Any]:
+def dataset_fingerprint(pipeline: InputPipeline) -> dict[str, Any]:
     """What a trained model depends on in its input: feature names and dims (of the feature set
-    the model sees), intent names and the normalisation statistics (hashed). Two graph folders
-    with the same fingerprint feed a model identically."""
-    fs = normalization.feature_set
+    the model sees), intent names and the statistics (hashed). Two graph folders with the same
+    fingerprint feed a model identically."""
+    fs = pipeline.feature_set
     fingerprint = {
         "node_features": list(fs.node_names),
         "edge_features": list(fs.edge_names),
         "node_dim": fs.node_dim,
         "edge_dim": fs.edge_dim,
         "intent_names": list(INTENT_NAMES),
-        "normalization_hash": spec_hash(normalization.to_json()),
+        "normalization_hash": spec_hash(pipeline.to_json()),
     }
     if not fs.identity:  # computed from the stored features (paper runs keep their fingerprint)
         fingerprint["input_features"] = fs.name
@@ -54,8 +69,8 @@ def dataset_fingerprint(normalization: Normalization) -> dict[str, Any]:
 def load_training_data(graph_dir: str | Path, observe: str, features: str = "paper") -> TrainingData:
     """Load a graph folder for training; empty splits or foreign feature sets raise MrtgnError.
 
-    ``features``: the model's feature set; other than the stored ``paper`` features, its
-    normalisation is fitted here on the training split (deterministic; kept in the run folder).
+    ``features``: the model's feature set; its pipeline is fitted here on the training split
+    (deterministic; kept in the run folder), and every train and val scenario's inputs computed.
     """
     graph_dir = Path(graph_dir)
     if not graph_dir.is_dir():
@@ -75,7 +90,7 @@ def load_training_data(graph_dir: str | Path, observe: str, features: str = "pap
     if observe != "full":
         for sc in train + val:
             observation_mask(sc, observe)  # raises for a source the protocol does not apply to
-    normalization = dataset.normalization
-    if normalization.features != features:
-        normalization = fit_normalization(train, NormalizationConfig(clip=normalization.clip), features=features)
-    return TrainingData(dataset, train, val, normalization, dataset_fingerprint(normalization))
+    pipeline = fit_pipeline(train, features)
+    return TrainingData(dataset, train, val, pipeline, dataset_fingerprint(pipeline), observe,
+                        [scenario_inputs(sc, pipeline, observe) for sc in train],
+                        [scenario_inputs(sc, pipeline, observe) for sc in val])

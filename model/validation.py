@@ -21,7 +21,7 @@ from torch import Tensor
 
 from mrtgn.dataset.graphs import ScenarioGraph
 from mrtgn.dataset.loader import WindowLoader
-from mrtgn.dataset.normalization import Normalization
+from mrtgn.dataset.pipeline import InputPipeline
 from mrtgn.model.config import ModelConfig
 from mrtgn.model.windows import carried_windows
 
@@ -63,7 +63,7 @@ def pairwise_team_counts(team_pred: Tensor, team_true: Tensor, observed: Tensor)
 
 
 @torch.no_grad()
-def validate(model: torch.nn.Module, scenarios: Iterable[ScenarioGraph], normalization: Normalization, *,
+def validate(model: torch.nn.Module, scenarios: Iterable[ScenarioGraph], normalization: InputPipeline, *,
              model_config: ModelConfig,
              batch_size: int, observe: str, device: torch.device | str = "cpu") -> dict[str, float]:
     """Score ``model`` (in eval mode) on ``scenarios``; returns ``val/...`` figures."""

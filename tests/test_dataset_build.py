@@ -9,7 +9,9 @@ from typer.testing import CliRunner
 
 from mrtgn.cli import app
 from mrtgn.dataset import BuildConfig, build_graphs, load_graphs, load_scenario, make_splits, save_scenario
-from mrtgn.dataset.normalization import fit_normalization, robust_center_scale
+from mrtgn.dataset.inputs import FEATURE_SETS
+from mrtgn.dataset.normalization import fit_statistics, robust_center_scale
+from mrtgn.dataset.pipeline import fit_pipeline
 from mrtgn.dataset.splits import SplitConfig
 from mrtgn.errors import MrtgnError
 from mrtgn.dataset.synthetic import toy_raw_scenario, write_raw_parquet, write_toy_dataset
@@ -126,19 +128,24 @@ def test_splits_seeded_70_15_15():
 def test_normalisation_uses_training_scenarios_only(tmp_path):
     raw, out = tmp_path / "raw", tmp_path / "g"
     ds = write_toy_dataset(raw, out, scenarios=8, seed=0)
-    before = json.loads((out / "normalization.json").read_text())
+    assert not (out / "normalization.json").exists()  # the statistics are the run's
+
+    def statistics():
+        return fit_pipeline(load_graphs(out).split("train")).to_json()
+
+    before = statistics()
     assert before["train_scenarios"] == list(ds.splits.train)
     test_id, train_id = ds.splits.test[0], ds.splits.train[0]
     df = pd.read_parquet(raw / f"{test_id}.parquet")
     df["x"] += 1e6  # a wildly different test scenario
     write_raw_parquet(df, raw / f"{test_id}.parquet", {})
     assert build_graphs(raw, out).built == (test_id,)
-    assert json.loads((out / "normalization.json").read_text()) == before
+    assert statistics() == before
     df = pd.read_parquet(raw / f"{train_id}.parquet")
     df["x"] += 1e6
     write_raw_parquet(df, raw / f"{train_id}.parquet", {})
     build_graphs(raw, out)
-    assert json.loads((out / "normalization.json").read_text())["node"]["center"][0] != before["node"]["center"][0]
+    assert statistics()["node"]["center"][0] != before["node"]["center"][0]
 
 
 def test_robust_statistics_ignore_spikes():
@@ -153,7 +160,7 @@ def test_robust_statistics_ignore_spikes():
     assert center[1] == 0.0 and scale[1] == 1.0
     assert center[2] == 0.0 and scale[2] == pytest.approx(30.0 / 4.653)
     with pytest.raises(MrtgnError):
-        fit_normalization([])
+        fit_statistics([], FEATURE_SETS["paper"])
 
 
 def test_cli_unknown_format_and_missing_folder(tmp_path):
@@ -172,8 +179,9 @@ def test_same_input_same_graph_folder(tmp_path):
         write_raw_parquet(toy_raw_scenario(f"s{i}", i, samples=20), raw / f"s{i}.parquet", {})
     build_graphs(raw, tmp_path / "a", BuildConfig(workers=2))
     build_graphs(raw, tmp_path / "b")
-    for name in ("splits.json", "normalization.json"):
-        assert (tmp_path / "a" / name).read_text() == (tmp_path / "b" / name).read_text()
+    assert (tmp_path / "a" / "splits.json").read_text() == (tmp_path / "b" / "splits.json").read_text()
+    stats = [fit_pipeline(load_graphs(tmp_path / k).split("train")).to_json() for k in "ab"]
+    assert stats[0] == stats[1]
     for i in range(5):
         a, b = load_scenario(tmp_path / "a" / f"s{i}.npz"), load_scenario(tmp_path / "b" / f"s{i}.npz")
         np.testing.assert_array_equal(a.edge_features, b.edge_features)

@@ -1,6 +1,5 @@
-"""Model input feature sets and scene augmentation: hand-computed values on tiny scenes,
-invariance of the ``invariant`` set under rigid motions, label preservation and determinism of
-the loader's augmentation, normalisation files per feature set."""
+"""Model input feature sets: hand-computed values on tiny scenes, invariance of the
+``invariant`` set under rigid motions, normalisation files per feature set."""
 
 from __future__ import annotations
 
@@ -11,9 +10,9 @@ import numpy as np
 import pytest
 
 from mrtgn.dataset.features import edge_features, node_features
-from mrtgn.dataset.inputs import FEATURE_SETS, SceneAugmentation, augment_scene, invariant_edges, invariant_nodes
+from mrtgn.dataset.inputs import FEATURE_SETS, invariant_edges, invariant_nodes
 from mrtgn.dataset.loader import WindowLoader
-from mrtgn.dataset.normalization import Normalization, fit_normalization
+from mrtgn.dataset.pipeline import InputPipeline, fit_pipeline
 from mrtgn.dataset.synthetic import write_toy_dataset
 
 
@@ -57,20 +56,6 @@ def test_invariant_nodes_drop_absolute_horizontal_state():
                                  "acceleration": 0.0, "climb_angle": math.atan2(10.0, 50.0)}, rel=1e-6)
 
 
-def test_augment_scene_rotates_clockwise_and_shifts():
-    nodes, edges, active = _scene([[0, 1000, 0], [0, 0, 0]], [[0, 100, 0], [100, 0, 0]])
-    n, e = augment_scene(nodes, edges, active, math.pi / 2, 10.0, 20.0)
-    # a quarter turn clockwise: north -> east, east -> south
-    np.testing.assert_allclose(n[0, 0, :3], [1000 + 10, 20, 0], atol=1e-3)
-    np.testing.assert_allclose(n[0, 0, 3:6], [100, 0, 0], atol=1e-4)
-    np.testing.assert_allclose(n[0, 1, 3:6], [0, -100, 0], atol=1e-4)
-    assert n[0, 0, 7] == pytest.approx(math.pi / 2, abs=1e-6)  # heading north -> east
-    assert n[0, 1, 7] == pytest.approx(math.pi, abs=1e-6)  # east -> south (+pi)
-    # the rotated stored edges equal the edges recomputed from the rotated nodes
-    recomputed = edge_features(n.astype(np.float64), active)
-    np.testing.assert_allclose(e, recomputed, atol=1e-3)
-
-
 def test_invariant_set_is_invariant_under_rigid_motion():
     rng = np.random.default_rng(0)
     p = rng.normal(0, 5000, (1, 6, 3))
@@ -80,46 +65,14 @@ def test_invariant_set_is_invariant_under_rigid_motion():
     base_n, base_e = fs.nodes(nodes), fs.edges(nodes, edges)
     paper_changed = False
     for angle in (0.3, 2.0, -2.9):
-        n, e = augment_scene(nodes, edges, active, angle, 1234.0, -777.0)
+        # rotate clockwise by ``angle`` about the vertical axis (heading th -> th + angle), then shift
+        c, s = math.cos(angle), math.sin(angle)
+        turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])  # (u, v) -> (u c + v s, -u s + v c)
+        n, e, _ = _scene(p[0] @ turn + [1234.0, -777.0, 0.0], v[0] @ turn)
         np.testing.assert_allclose(fs.nodes(n), base_n, rtol=1e-5, atol=1e-4)
         np.testing.assert_allclose(fs.edges(n, e), base_e, rtol=1e-4, atol=1e-3)
         paper_changed |= not np.allclose(n, nodes, atol=1.0)
     assert paper_changed  # the stored features themselves did move
-
-
-def test_mirror_reflects_the_scene_and_swaps_left_and_right():
-    """x -> -x on a two-sample scene: the stored features equal those recomputed from the
-    reflected trajectories, and the invariant set changes only in the signs of its left/right
-    columns (turn rate, right, dv_right, sin_dheading)."""
-    rng = np.random.default_rng(1)
-    p = rng.normal(0, 3000, (2, 4, 3))
-    v = rng.normal(0, 150, (2, 4, 3))
-    active = np.ones((2, 4), dtype=bool)
-    times = np.array([0.0, 0.1])
-    nodes, _ = node_features(times, p, v, active)
-    edges = edge_features(nodes, active)
-    assert np.abs(nodes[1, :, 8]).max() > 0.01                               # the agents do turn
-    flip = np.array([-1.0, 1.0, 1.0])
-    want_nodes, _ = node_features(times, p * flip, v * flip, active)
-    n, e = augment_scene(nodes, edges, active, 0.0, 0.0, 0.0, mirrored=True)
-    np.testing.assert_allclose(n, want_nodes, rtol=1e-5, atol=1e-4)
-    np.testing.assert_allclose(e, edge_features(want_nodes, active), rtol=1e-5, atol=1e-3)
-    fs = FEATURE_SETS["invariant"]
-    sign_n = np.array([-1.0 if name == "turn_rate" else 1.0 for name in fs.node_names])
-    sign_e = np.array([-1.0 if name in ("right", "dv_right", "sin_dheading") else 1.0 for name in fs.edge_names])
-    np.testing.assert_allclose(fs.nodes(n), fs.nodes(nodes) * sign_n, rtol=1e-5, atol=1e-4)
-    np.testing.assert_allclose(fs.edges(n, e), fs.edges(nodes, edges) * sign_e, rtol=1e-4, atol=1e-3)
-    twice = augment_scene(n, e, active, 0.0, 0.0, 0.0, mirrored=True)
-    np.testing.assert_allclose(twice[0], nodes, rtol=1e-5, atol=1e-3)
-
-
-def test_mirror_draw_is_a_fair_coin_and_leaves_the_other_draws_alone():
-    draws = [SceneAugmentation(rotate=True, translate_m=100.0, mirror=True).draw(np.random.default_rng(k))
-             for k in range(400)]
-    plain = [SceneAugmentation(rotate=True, translate_m=100.0).draw(np.random.default_rng(k)) for k in range(400)]
-    assert [d[:3] for d in draws] == [d[:3] for d in plain] and not any(d[3] for d in plain)
-    assert 160 < sum(d[3] for d in draws) < 240
-    assert SceneAugmentation(rotate=False, mirror=True).active
 
 
 @pytest.fixture(scope="module")
@@ -128,33 +81,8 @@ def toy(tmp_path_factory):
     return write_toy_dataset(root / "raw", root / "graphs", scenarios=4, seed=1, samples=12)
 
 
-def test_augmented_loader_keeps_labels_and_is_reproducible(toy):
-    scenarios = list(toy)
-    aug = SceneAugmentation(rotate=True, translate_m=5000.0)
-
-    def epoch(loader, e):
-        loader.epoch = e
-        return list(loader)
-
-    plain = WindowLoader(scenarios, toy.normalization, window=6, batch_size=2, shuffle=True, seed=3)
-    moved = WindowLoader(scenarios, toy.normalization, window=6, batch_size=2, shuffle=True, seed=3, augment=aug)
-    again = WindowLoader(scenarios, toy.normalization, window=6, batch_size=2, shuffle=True, seed=3, augment=aug)
-    a, b, c = epoch(plain, 0), epoch(moved, 0), epoch(again, 0)
-    for x, y, z in zip(a, b, c):
-        for name in ("team", "intent", "phase", "role", "observed", "time_index"):
-            assert np.array_equal(getattr(x, name).numpy(), getattr(y, name).numpy())
-        assert np.array_equal(y.node_features.numpy(), z.node_features.numpy())  # same seed, same draw
-        assert not np.allclose(x.node_features.numpy(), y.node_features.numpy())  # it did move
-        # distance (edge column 0) is invariant: equal up to float rounding
-        np.testing.assert_allclose(x.edge_features[..., 0].numpy(), y.edge_features[..., 0].numpy(), atol=1e-4)
-    other = epoch(moved, 1)
-    assert any(not np.allclose(p.node_features.numpy(), q.node_features.numpy())
-               for p, q in zip(epoch(plain, 1), other))
-    assert not all(np.allclose(p.node_features.numpy(), q.node_features.numpy()) for p, q in zip(b, other))
-
-
 def test_invariant_features_through_the_loader(toy):
-    norm = fit_normalization(toy.split("train"), features="invariant")
+    norm = fit_pipeline(toy.split("train"), "invariant")
     batch = next(iter(WindowLoader(list(toy), norm, window=5, batch_size=4, shuffle=False)))
     assert batch.node_features.shape[-1] == 6 and batch.edge_features.shape[-1] == 11
     obs = batch.observed.numpy()
@@ -165,17 +93,17 @@ def test_invariant_features_through_the_loader(toy):
 
 
 def test_normalization_files_per_feature_set(toy, tmp_path):
-    paper = toy.normalization
-    assert "features" not in paper.to_json()  # build-graphs output unchanged
-    inv = fit_normalization(toy.split("train"), features="invariant")
+    paper = fit_pipeline(toy.split("train"))
+    assert "features" not in paper.to_json()  # the paper's files stay as they were
+    inv = fit_pipeline(toy.split("train"), "invariant")
     obj = json.loads(json.dumps(inv.to_json()))
     assert obj["features"] == "invariant" and obj["node"]["names"] == list(FEATURE_SETS["invariant"].node_names)
-    back = Normalization.from_json(obj)
+    back = InputPipeline.from_json(obj)
     assert back.features == "invariant"
-    np.testing.assert_array_equal(back.node_scale, inv.node_scale)
+    np.testing.assert_array_equal(back.statistics.node_scale, inv.statistics.node_scale)
     obj["node"]["names"] = obj["node"]["names"][::-1]
     with pytest.raises(ValueError, match="node feature names"):
-        Normalization.from_json(obj)
+        InputPipeline.from_json(obj)
 
 
 def test_wide_scale_takes_the_larger_spread():

@@ -6,7 +6,7 @@ import torch
 
 from mrtgn.dataset.loader import WindowLoader, stream
 from mrtgn.dataset.synthetic import write_toy_dataset
-from mrtgn.dataset.normalization import fit_normalization
+from mrtgn.dataset.pipeline import fit_pipeline
 from mrtgn.model import MODELS, ModelConfig, build_model
 
 SMALL = ModelConfig(embed_dim=8, memory_dim=8, message_dim=8, edge_embed_dim=8, num_heads=2, num_prototypes=4,
@@ -27,7 +27,7 @@ def test_batched_windows_equal_streaming(dataset, name, observe):
     scenarios = list(dataset)
     torch.manual_seed(0)
     model = build_model(name, SMALL).eval()
-    norm = fit_normalization(dataset.split("train"), features=SMALL.input_features)  # the default feature set
+    norm = fit_pipeline(dataset.split("train"), SMALL.input_features)  # the default feature set
     loader = WindowLoader(scenarios, norm, window=7, batch_size=len(scenarios),
                           observe=observe, shuffle=False)
     batched, state = [], None

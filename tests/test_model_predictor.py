@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from mrtgn.dataset.build import graph_from_dense
-from mrtgn.dataset.normalization import fit_normalization
+from mrtgn.dataset.pipeline import fit_pipeline
 from mrtgn.dataset.raw import read_mrtgn_parquet
 from mrtgn.dataset.synthetic import write_raw_parquet, write_toy_dataset
 from mrtgn.errors import MrtgnError
@@ -90,10 +90,8 @@ def t_seed(scenario) -> int:
 
 
 def _norm(dataset, model):
-    """The normalisation of the model's feature set (the graph folder's for ``paper``)."""
-    if model.config.input_features == dataset.normalization.features:
-        return dataset.normalization
-    return fit_normalization(dataset.split("train"), features=model.config.input_features)
+    """The input pipeline of the model's feature set, fitted on the training split."""
+    return fit_pipeline(dataset.split("train"), model.config.input_features)
 
 
 @pytest.mark.parametrize("name", sorted(MODELS))

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from mrtgn.dataset.normalization import fit_normalization
+from mrtgn.dataset.pipeline import fit_pipeline
 from mrtgn.dataset.synthetic import write_toy_dataset
 from mrtgn.errors import MrtgnError
 from mrtgn.model.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
@@ -233,7 +233,7 @@ def test_state_resets_between_groups_and_carries_within(graphs):
     from mrtgn.model.windows import carried_windows
 
     dataset = load_graphs(graphs)
-    norm = fit_normalization(dataset.split("train"), features=SMALL.input_features)
+    norm = fit_pipeline(dataset.split("train"), SMALL.input_features)
     a, b = dataset[0], dataset[1]
     torch.manual_seed(0)
     model = build_model("mr-tgn", SMALL).eval()
@@ -345,10 +345,10 @@ def test_weight_average_is_what_validation_and_checkpoints_see_and_resumes_exact
     data = load_training_data(graphs, "full", SMALL.input_features)
     model = build_model("mr-tgn", SMALL)
     model.load_state_dict(last.model_state)
-    scores = validate(model, data.val, data.normalization, model_config=model.config, batch_size=2, observe="full")
+    scores = validate(model, data.val, data.pipeline, model_config=model.config, batch_size=2, observe="full")
     assert scores["val/loss"] == pytest.approx(last.metrics[-1]["val/loss"], rel=1e-6)
     model.load_state_dict(last.raw_model_state)
-    raw = validate(model, data.val, data.normalization, model_config=model.config, batch_size=2, observe="full")
+    raw = validate(model, data.val, data.pipeline, model_config=model.config, batch_size=2, observe="full")
     assert raw["val/loss"] != pytest.approx(last.metrics[-1]["val/loss"], rel=1e-6)
     # killed inside epoch 3, resumed: the same averaged and raw weights as the uninterrupted run
     with pytest.raises(KeyboardInterrupt):
