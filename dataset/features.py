@@ -192,7 +192,7 @@ def scenario_features(
         nodes[..., 6:10] = np.where(active[..., None], node_override, 0.0)
     t_count, n = active.shape
     edges = np.empty((t_count, n, n, EDGE_DIM), dtype=FEATURE_DTYPE)
-    for t0 in range(0, t_count, EDGE_CHUNK_SAMPLES):  # cache-sized blocks: ~2x faster than at once
+    for t0 in range(0, t_count, EDGE_CHUNK_SAMPLES):  # cache-sized blocks (bench/README.md, Graphs)
         t1 = t0 + EDGE_CHUNK_SAMPLES
         edges[t0:t1] = edge_features(nodes[t0:t1], active[t0:t1], FEATURE_DTYPE)
     return ScenarioFeatures(nodes.astype(FEATURE_DTYPE), edges, first)

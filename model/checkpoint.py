@@ -97,9 +97,8 @@ def stored_model_table(table: dict[str, Any]) -> dict[str, Any]:
             table["team_grad_scale"] = 0.0
     return {**LEGACY_MODEL_FIELDS, **table}
 LEGACY_TRAIN_FIELDS: dict[str, Any] = {
-    "lr_schedule": "constant", "weight_decay": 0.0, "tbptt_window": 0, "augment_rotate": False,
-    "augment_translate_m": 0.0, "input_noise": 0.0, "calibrate_team_decoder": False, "ema_decay": 0.0,
-    "augment_mirror": False,
+    "lr_schedule": "constant", "weight_decay": 0.0, "tbptt_window": 0, "calibrate_team_decoder": False,
+    "ema_decay": 0.0,
 }
 """TrainConfig fields added after checkpoint format 1, with the value every older run had."""
 

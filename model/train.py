@@ -1,13 +1,16 @@
-"""Training runs: ``TrainConfig`` and :func:`train`, the epoch loop behind ``mrtgn train``.
+"""Training runs: :func:`train`, the epoch loop behind ``mrtgn train`` (the settings are
+:class:`~mrtgn.model.trainconfig.TrainConfig`).
 
-Per epoch: a :class:`~mrtgn.dataset.loader.WindowLoader` over the training split groups
-``batch_size`` scenarios (padded + masked) and walks them window by window (``ModelConfig.window``
-samples, paper 20); model state is reset at each group's first window and carried *detached*
-across the others (TBPTT, :mod:`mrtgn.model.windows`). Adam (lr 0.003 by default, paper 0.001), gradient-norm
-clipping. After each epoch the validation split is scored (:mod:`mrtgn.model.validation`), the
-``last`` checkpoint is written (and ``best`` when ``best_metric`` improved), then metrics.csv and
-train.log. With ``ema_decay`` > 0 the validation and the checkpoints' weights are the moving
-average of the trained ones (:func:`make_weight_average`).
+The run's inputs are :class:`~mrtgn.model.trainingdata.TrainingData`: its input pipeline fitted
+on the training split and every train/val scenario's inputs computed once. Per epoch a
+:class:`~mrtgn.dataset.loader.WindowLoader` over the training split groups ``batch_size``
+scenarios (padded + masked) and walks them window by window (``ModelConfig.window`` samples,
+paper 20); model state is reset at each group's first window and carried *detached* across the
+others (TBPTT, :mod:`mrtgn.model.windows`). Adam or AdamW, gradient-norm clipping. After each
+epoch the validation split is scored (:mod:`mrtgn.model.validation`), the ``last`` checkpoint
+is written (and ``best`` when ``best_metric`` improved), then metrics.csv and train.log. With
+``ema_decay`` > 0 the validation and the checkpoints' weights are the moving average of the
+trained ones (:func:`make_weight_average`).
 
 Reproducibility: one :func:`~mrtgn.model.seeding.seed_everything` call; epoch ``e`` shuffles with
 ``default_rng([seed, e])`` (the loader's rule); the checkpoint holds every RNG state, so ``resume=True``

@@ -30,16 +30,14 @@ class TrainConfig:
     epochs: int = 100
     """Passes over the training split (paper: 100)."""
     lr: float = 0.003
-    """Peak Adam learning rate (paper: 0.001). 0.003 is the default because the models are
-    optimisation-limited at CPU budgets: after 6 epochs at 0.001 MR-TGN still calls two thirds
-    of the *training* split's SSS samples EPS. Measured on validation (MR-TGN, 6 epochs, cosine,
-    3 seeds; docs/results/levers): best-epoch IP 90.1 +- 1.5 % against 86.9 +- 2.1 % at 0.001,
-    higher on every seed, calibrated TA 98.2 % / pair F1 0.93 against 97.4 % / 0.90."""
+    """Peak Adam learning rate (paper: 0.001). The models are optimisation-limited at CPU budgets,
+    and 0.003 won on validation: docs/results/levers/README.md, "What each lever bought"."""
     lr_schedule: str = "cosine"
     """``cosine`` (default) or ``constant`` (the paper's): with ``cosine`` the rate decays from
     ``lr`` to 0 along a half cosine over the ``epochs`` asked for (set once per epoch), which
-    steadies the last epochs (docs/results/levers). Resuming with more ``epochs`` than the run
-    was started with stretches the remaining schedule."""
+    steadies the last epochs (docs/results/levers/README.md, "What each lever bought").
+    Resuming with more ``epochs`` than the run was started with stretches the remaining
+    schedule."""
     weight_decay: float = 0.0
     """Decoupled weight decay (AdamW; 0 = plain Adam, the paper's optimiser)."""
     tbptt_window: int = 0
@@ -52,24 +50,19 @@ class TrainConfig:
     copies the weights). When on, validation, the best-epoch choice, the calibration and the
     ``model_state`` of both checkpoints (so every evaluation) use the averaged weights; the raw
     weights that training continues from are kept beside them (``Checkpoint.raw_model_state``)
-    for resuming. 0.99 averages over ~100 of the 175 steps of an epoch on the default dataset.
+    for resuming. 0.99 averages over ~100 optimiser steps.
 
-    Why: at 0.003 with 175 steps an epoch the raw weights swing between epochs (validation IP
-    by up to 10 points), and the best epoch chosen on the 11-scenario validation split was
-    often an early, EPS-leaning one (epoch 2 for two of three seeds). Averaged, the validation
-    curve rises every epoch and the kept checkpoint is the fifth or sixth. Measured
-    (docs/results/levers, round 14; MR-TGN, 3 seeds, 6 epochs): on the second validation set
-    (40 unseen scenarios) IP 94.4 +- 0.1 % against 88.7 +- 3.5 % without, SSS recall 90 %
-    against 22 %, phase-3 IP 96.4 against 84.2 %; 0.995 gave 91.0 +- 2.6 %. On the default
-    validation split it scores lower (86.5 against 89.7 %; its 3 SSS and 8 EPS teams reward
-    leaning to EPS)."""
+    Why: at the default rate the raw weights swing between epochs, and the best epoch chosen on
+    the small validation split was often an early, under-trained one; averaged, the validation
+    curve rises every epoch. Chosen on a second validation set: docs/results/levers/README.md,
+    "What rounds 14-16 bought"."""
     calibrate_team_decoder: bool = True
     """After training, choose each team decoder's same-team threshold on the validation split
     (best pair F1; :mod:`mrtgn.model.calibration`) and keep it in ``calibration.json``, which
     ``load_run`` applies. False keeps ``ModelConfig.team_threshold``."""
     batch_size: int = 8
-    """Scenarios per batch: 52 training scenarios x 500 samples -> 7 groups x 25 windows = 175
-    batched steps per epoch."""
+    """Scenarios per batch (the default dataset's 52 training scenarios x 500 samples: 7 groups x
+    25 windows = 175 optimiser steps per epoch)."""
     seed: int = 0
     """Seeds parameter init, dropout and the per-epoch scenario shuffle."""
     grad_clip_norm: float = 1.0
@@ -83,8 +76,8 @@ class TrainConfig:
     num_threads: int = 1
     """torch intra-op threads while training (0 keeps torch's default, one per core). The models
     run many small per-sample ops: intra-op parallelism does not pay for them, and on shared
-    cores it collapses (bench/README.md: an epoch 15x slower with 2 threads under load), so the
-    default is 1 and parallelism comes from running several runs at once. Results may differ in
+    cores it collapses (bench/README.md, Training), so the default is 1 and parallelism comes
+    from running several runs at once. Results may differ in
     the last bits between thread counts, so it is part of the resolved config."""
 
     def __post_init__(self) -> None:
