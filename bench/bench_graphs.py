@@ -11,9 +11,10 @@ Measured in the same run, each the best of ``--repeats`` (the machine is shared)
   here; its output is checked against the library's;
 - features: the library's :func:`mrtgn.dataset.features.scenario_features` on the same arrays;
 - build: the whole ``build_graphs`` job (read + validate parquet, features, atomic ``.npz``
-  writes, manifest, splits, normalisation) with ``--workers`` processes;
+  writes, manifest, splits) with ``--workers`` processes;
 - for the model stage: ``load_graphs`` of the result and one ``WindowLoader`` epoch over the
-  training split (window 20, batch 13), normalisation and masking included.
+  training split (window 20, batch 13): the paper statistics fitted, normalisation and masking
+  included.
 
 Figures of merit: features / reference (implementation overhead, 1.0 = none) and the wall time
 of the whole build (goal: the default dataset in under 15 s on 2 cores).
@@ -35,6 +36,7 @@ from mrtgn.dataset.build import BuildConfig, build_graphs
 from mrtgn.dataset.features import scenario_features
 from mrtgn.dataset.folder import load_graphs
 from mrtgn.dataset.loader import WindowLoader
+from mrtgn.dataset.pipeline import fit_pipeline
 from mrtgn.dataset.raw import DenseScenario, read_mrtgn_parquet
 from mrtgn.dataset.synthetic import INTENT_MOTION, toy_raw_scenario, write_raw_parquet
 
@@ -136,7 +138,7 @@ def main() -> None:
         start = time.perf_counter()
         dataset = load_graphs(out)
         t_load = time.perf_counter() - start
-        loader = WindowLoader(dataset.split("train"), dataset.normalization, window=20, batch_size=13)
+        loader = WindowLoader(dataset.split("train"), fit_pipeline(dataset.split("train")), window=20, batch_size=13)
         n_batches = len(loader)
         t_epoch = best_of(args.repeats, lambda: sum(1 for _ in loader))
 

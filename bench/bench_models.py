@@ -54,7 +54,7 @@ def main() -> None:
     torch.set_num_threads(1)
     data = load_graphs(args.graph_dir)
     train = data.split("train")
-    loader = WindowLoader(train[: args.batch_size], data.normalization, window=CONFIG.window,
+    loader = WindowLoader(train[: args.batch_size], data.pipeline, window=CONFIG.window,
                           batch_size=args.batch_size, shuffle=False, seed=0)
     windows = [w for _, w in zip(range(args.windows), loader)]
     samples = max(len(sc.time) for sc in train)

@@ -31,7 +31,7 @@ import torch
 
 from bench.bench_predictor_ab import random_flight
 from mrtgn.dataset.features import OnlineFeatures
-from mrtgn.dataset.normalization import Normalization
+from mrtgn.dataset.pipeline import InputPipeline
 from mrtgn.model.config import ModelConfig
 from mrtgn.model.predictor import Predictor
 from mrtgn.model.registry import build_model
@@ -125,7 +125,7 @@ def bench_predictor(agent_counts: list[int], samples: int) -> None:
         for features, decoder in variants:
             torch.manual_seed(0)
             model = build_model("mr-tgn", ModelConfig(input_features=features, team_decoder=decoder)).eval()
-            norm = Normalization.identity(clip=10.0, features=features)
+            norm = InputPipeline.identity(clip=10.0, features=features)
             times = predictor_latencies(model, norm, n, samples, "dense")
             reference = predictor_latencies(model, norm, n, samples, "window")
             states = random_flight(n, samples + 10, seed=n)

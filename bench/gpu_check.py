@@ -36,7 +36,7 @@ import torch
 
 from bench.bench_train import predictor_latencies
 from mrtgn.dataset.build import BuildConfig, build_graphs
-from mrtgn.dataset.normalization import Normalization
+from mrtgn.dataset.pipeline import InputPipeline
 from mrtgn.executor import ExecutorConfig
 from mrtgn.model.config import ModelConfig
 from mrtgn.model.registry import build_model
@@ -78,7 +78,7 @@ def latency(device: str, n: int, samples: int) -> tuple[float, float]:
     model = build_model("mr-tgn", ModelConfig()).to(device).eval()
     # the window engine: the dense engine runs in numpy on the CPU whatever the model's device
     engine = "dense" if device == "cpu" else "window"
-    times = predictor_latencies(model, Normalization.identity(clip=10.0), n, samples, engine)
+    times = predictor_latencies(model, InputPipeline.identity(clip=10.0), n, samples, engine)
     return 1e3 * statistics.median(times), 1e3 * times[int(0.9 * len(times))]
 
 
