@@ -209,7 +209,7 @@ def build_graphs_command(
     executor: ExecutorOption = "local",
     address: AddressOption = None,
 ) -> None:
-    """Build fully connected temporal interaction graphs, splits and normalisation statistics."""
+    """Build fully connected temporal interaction graphs and the scenario splits."""
     from mrtgn.dataset.build import BuildConfig, build_graphs
     from mrtgn.dataset.splits import SplitConfig
 
