@@ -1,7 +1,9 @@
-"""Atomic file writes and content hashes shared by every stage.
+"""Atomic file writes, content hashes and stored paths shared by every stage.
 
 Every output file is written to a temporary file in the same folder and moved into place with
-``os.replace``, so a killed job never leaves a half-written file under the final name.
+``os.replace``, so a killed job never leaves a half-written file under the final name. A path
+that a file stores is relative to the file's folder (:func:`relative_path`, read back with
+:func:`resolve_stored`), so no file names the disk of the machine that wrote it.
 """
 
 from __future__ import annotations
@@ -76,3 +78,16 @@ def file_hash(path: str | Path) -> str:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()[:16]
+
+
+def relative_path(target: str | Path, root: str | Path) -> str:
+    """``target`` as a file in folder ``root`` stores it: relative to ``root`` (posix), so the
+    file names the same folder wherever the two lie at the same place relative to each other
+    (an executor's task on another machine, a study folder moved with its data)."""
+    return Path(os.path.relpath(target, root)).as_posix()
+
+
+def resolve_stored(root: str | Path, stored: str | Path) -> Path:
+    """A path stored by a file in folder ``root`` (:func:`relative_path`; an absolute path,
+    written by an older version, stands as it is)."""
+    return Path(os.path.normpath(Path(root) / stored))

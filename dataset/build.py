@@ -27,7 +27,8 @@ from mrtgn.dataset.raw import DenseScenario
 from mrtgn.dataset.sources import Source, source_format
 from mrtgn.dataset.splits import SplitConfig, make_splits, write_splits
 from mrtgn.errors import MrtgnError
-from mrtgn.executor import Executor, ExecutorConfig, FolderRef, OutputRef, Resources, folder_path, open_executor
+from mrtgn.executor import (Executor, ExecutorConfig, FolderRef, OutputRef, Resources, folder_path, open_executor,
+                            relocate_error)
 from mrtgn.io import atomic_write_json, file_hash, spec_hash
 from mrtgn.progress import NullProgress, Progress
 
@@ -76,10 +77,12 @@ def source_hash(source: Source, fmt: str) -> str:
 
 def _build_one(source: Source, fmt: str, out_dir: OutputRef | Path, digest: str,
                raw_dir: FolderRef | None = None) -> dict:
-    """Task: build one scenario into ``out_dir``; returns its manifest entry (status ``failed``
-    with the reason on bad input). ``raw_dir``: where the source's files are (their paths are
-    relative to its folder; default: where ``source`` says)."""
+    """Task: build one scenario into ``out_dir``; returns its manifest entry (its graph file
+    relative to ``out_dir``; status ``failed`` with the reason, naming the driver's file, on bad
+    input). ``raw_dir``: where the source's files are (their paths are relative to its folder;
+    default: where ``source`` says)."""
     entry = {"scenario_id": source.scenario_id, "source": source.path.name, "source_hash": digest}
+    root = local = None
     if raw_dir is not None:
         root, local = raw_dir.folder, raw_dir.path()
         source = Source(source.scenario_id, local / source.path.relative_to(root),
@@ -87,7 +90,8 @@ def _build_one(source: Source, fmt: str, out_dir: OutputRef | Path, digest: str,
     try:
         graph = graph_from_dense(source_format(fmt).read(source), fmt)
     except MrtgnError as err:
-        return {**entry, "status": "failed", "reason": str(err)}
+        reason = err if local is None else relocate_error(err, local, root)  # the driver's file, not the copy
+        return {**entry, "status": "failed", "reason": str(reason)}
     file = f"{source.scenario_id}.npz"
     save_scenario(graph, folder_path(out_dir) / file)
     return {**entry, "status": "ok", "file": file, "samples": graph.num_samples,

@@ -135,7 +135,8 @@ def _read_parquet(path: Path) -> pd.DataFrame:
     try:
         table = pq.read_table(path)
     except (pa.ArrowException, OSError) as err:
-        raise MrtgnError(f"not a readable parquet file ({err})", path=path) from None
+        # the file is named once, by the error's path: pyarrow's own text repeats it in full
+        raise MrtgnError(f"not a readable parquet file ({str(err).replace(str(path), path.name)})", path=path) from None
     return table.to_pandas()
 
 

@@ -33,7 +33,7 @@ import pandas as pd
 from mrtgn.errors import MrtgnError
 from mrtgn.eval import early, metrics, plots, roles
 from mrtgn.eval.metrics import ScenarioResult
-from mrtgn.io import atomic_path, atomic_write_json, atomic_write_text, file_hash
+from mrtgn.io import atomic_path, atomic_write_json, atomic_write_text, file_hash, relative_path
 from mrtgn.labels import INTENT_NAMES, ROLE_NAMES
 from mrtgn.model.device import torch_threads
 from mrtgn.model.runfolder import code_version
@@ -411,8 +411,9 @@ def evaluate_run(
     ``majority_mission_class`` for IP, the majority taken from the training split; see
     :func:`mrtgn.eval.metrics.reference_scores`), ``early`` {"ecs", "ttss@3",
     "decision", "per_agent"}, ``ta`` / ``ip`` / ``roles`` detail, ``accuracy_by_observed_index``,
-    ``counts``, ``metrics_version``, ``run``, ``data``, ``split``, ``observe``, ``team_decoder`` (the one used;
-    ``team_decoder`` replaces the run's own, e.g. ``average-linkage`` for a run trained with
+    ``counts``, ``metrics_version``, ``run``, ``data`` (their ``dir`` relative to the output
+    folder: :func:`mrtgn.io.resolve_stored`), ``split``, ``observe``, ``team_decoder`` (the one
+    used; ``team_decoder`` replaces the run's own, e.g. ``average-linkage`` for a run trained with
     ``components``). Accuracies are fractions in [0, 1]. Metric definitions:
     :mod:`mrtgn.eval.metrics`, :mod:`mrtgn.eval.early`, :mod:`mrtgn.eval.roles`.
     """
@@ -449,9 +450,9 @@ def evaluate_run(
         observe=target.observe,
         team_decoder=decoder,
         team_threshold=run.model.config.team_threshold,
-        run=run_info(run, run_dir, ckpt_hash),
+        run=run_info(run, run_dir, ckpt_hash, out),
         evaluated_with=version,
-        data={"dir": str(graph_dir), "scenarios": [r.scenario_id for r in results]},
+        data={"dir": relative_path(graph_dir, out), "scenarios": [r.scenario_id for r in results]},
     )
     table = predictions_table(results, active)
     with atomic_path(out / "predictions.parquet") as tmp:
@@ -469,9 +470,10 @@ def _use_team_decoder(run: "Run", team_decoder: str | None) -> str:
     return run.use_team_decoder(team_decoder)
 
 
-def run_info(run: "Run", run_dir: Path, checkpoint_hash: str) -> dict:
-    """Run metadata for metrics.json: folder, model, seed, code version, checkpoint epoch."""
-    info = {"dir": str(run_dir), "name": run_dir.name, "model": run.model_name, "epoch": run.epoch,
+def run_info(run: "Run", run_dir: Path, checkpoint_hash: str, out: Path) -> dict:
+    """Run metadata for metrics.json in ``out``: folder (relative to ``out``), model, seed, code
+    version, checkpoint epoch."""
+    info = {"dir": relative_path(run_dir, out), "name": run_dir.name, "model": run.model_name, "epoch": run.epoch,
             "checkpoint": "checkpoints/best.pt", "checkpoint_hash": checkpoint_hash}
     info.update({key: run.info[key] for key in ("seed", "code_version") if key in run.info})
     return info

@@ -3,7 +3,8 @@
 ::
 
     RUN_DIR/config.toml            resolved [model] and [train] tables
-    RUN_DIR/run.json               model name, seed, code version, dataset fingerprint
+    RUN_DIR/run.json               model name, seed, code version, dataset fingerprint, graph folder
+                                   (relative to RUN_DIR: recorded_graph_dir reads it)
     RUN_DIR/normalization.json     copy of the graph folder's statistics (the Predictor needs them)
     RUN_DIR/checkpoints/best.pt    best epoch on validation
     RUN_DIR/checkpoints/last.pt    last completed epoch (what --resume continues from)
@@ -31,7 +32,7 @@ import torch
 from mrtgn import __version__
 from mrtgn.dataset.normalization import write_normalization
 from mrtgn.errors import MrtgnError
-from mrtgn.io import atomic_write_json, atomic_write_text
+from mrtgn.io import atomic_write_json, atomic_write_text, relative_path, resolve_stored
 from mrtgn.model.config import ModelConfig
 from mrtgn.model.checkpoint import LEGACY_TRAIN_FIELDS, stored_model_table
 from mrtgn.model.tomlconfig import config_sections, dataclass_from_table, dataclass_to_table, dump_toml, read_toml
@@ -107,6 +108,12 @@ def read_run_json(paths: RunPaths) -> dict[str, Any]:
         if key not in data:
             raise MrtgnError("missing key", path=paths.run_json, field=key)
     return data
+
+
+def recorded_graph_dir(paths: RunPaths, info: dict[str, Any]) -> Path:
+    """The graph folder a run was trained on, from its ``run.json`` (stored relative to the run
+    folder; an older run's absolute path stands as it is)."""
+    return resolve_stored(paths.root, info["graph_dir"])
 
 
 def write_metrics_csv(path: Path, rows: list[dict[str, float]]) -> None:
@@ -190,7 +197,7 @@ def prepare_run_folder(paths: RunPaths, *, model_name: str, model_config: ModelC
             "code_version": code_version(),
             "torch_version": torch.__version__,
             "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-            "graph_dir": str(data.dataset.root),
+            "graph_dir": relative_path(data.dataset.root, paths.root),
             "dataset": data.fingerprint,
         })
         atomic_write_text(paths.config, config_toml(model_config, train_config))

@@ -30,7 +30,7 @@ from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 from mrtgn.dataset.inputs import SceneAugmentation
 from mrtgn.dataset.loader import WindowLoader
 from mrtgn.errors import MrtgnError
-from mrtgn.io import atomic_write_json, file_hash
+from mrtgn.io import atomic_write_json, file_hash, relative_path
 from mrtgn.model.calibration import calibrate_team_decoder
 from mrtgn.model.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
 from mrtgn.model.config import ModelConfig
@@ -122,7 +122,8 @@ def _train(graph_dir: str | Path, out_dir: str | Path, model_name: str, model_co
                           shuffle=True, seed=train_config.seed, augment=augment)
     start_epoch = ckpt.epoch
     if start_epoch == 0:
-        append_log(paths.log, f"train {model_name} on {data.dataset.root}: {len(data.train)} train / "
+        graphs = relative_path(data.dataset.root, paths.root)  # as run.json stores it
+        append_log(paths.log, f"train {model_name} on {graphs}: {len(data.train)} train / "
                               f"{len(data.val)} val scenarios, {len(loader)} steps per epoch, seed {train_config.seed}")
     last_val = _bar_values(ckpt.metrics[-1]) if ckpt.metrics else {}
     for epoch in range(start_epoch, train_config.epochs):

@@ -1,9 +1,10 @@
-"""The Ray executor on a local Ray started inside this module (2 CPUs, no dashboard): simulate,
-build-graphs and a two-job study give the local pool's tables; a failing task is recorded as
+"""The Ray executor on a local Ray started inside the test session (conftest's ``ray_cluster``:
+2 CPUs, no dashboard): simulate, build-graphs and a two-job study give the local pool's tables
+and files, with no path of a worker's scratch folder in them; a failing task is recorded as
 failed with its reason; a re-run after an interrupted run redoes nothing finished; bad input
 (no Ray, an unreachable address) exits 2 with one line and writes nothing.
 
-One Ray for the whole module (its start-up costs seconds): keep the tests here few and small.
+One Ray for the whole session (its start-up costs seconds): keep the tests here few and small.
 """
 
 from __future__ import annotations
@@ -14,7 +15,6 @@ import json
 import shutil
 import socket
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -28,25 +28,17 @@ from mrtgn.cli import app  # noqa: E402
 from mrtgn.dataset.build import BuildConfig, build_graphs  # noqa: E402
 from mrtgn.errors import MrtgnError  # noqa: E402
 from mrtgn.eval import experiment as ex  # noqa: E402
-from mrtgn.executor import ExecutorConfig  # noqa: E402
+from mrtgn.executor import CACHE_DIR, ExecutorConfig  # noqa: E402
+from mrtgn.executor.ray import SCRATCH_PREFIX  # noqa: E402
+from mrtgn.io import relative_path, resolve_stored  # noqa: E402
+from mrtgn.model.runfolder import RunPaths, read_run_json, recorded_graph_dir  # noqa: E402
 from mrtgn.sim import batch  # noqa: E402
 
 from test_eval_experiment import TOY_SPEC  # noqa: E402
 from test_sim_batch import TINY_RECIPE  # noqa: E402
 
 RAY = ExecutorConfig("ray")
-
-
-@pytest.fixture(scope="module", autouse=True)
-def local_ray():
-    cache = Path(tempfile.gettempdir()) / "mrtgn-ray-cache"
-    before = set(cache.iterdir()) if cache.is_dir() else set()
-    # address="local": a new Ray for this module, whatever cluster this machine may run or have left behind
-    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
-    yield
-    ray.shutdown()
-    for stale in (set(cache.iterdir()) if cache.is_dir() else set()) - before:  # graph folders unpacked here
-        shutil.rmtree(stale, ignore_errors=True)
+TEXT_SUFFIXES = (".json", ".toml", ".md", ".log", ".csv", ".txt")
 
 
 @pytest.fixture(scope="module")
@@ -88,6 +80,7 @@ def same_files(a: Path, b: Path, skip: tuple[str, ...] = ()) -> list[str]:
     return names
 
 
+@pytest.mark.usefixtures("ray_cluster")
 def test_simulate_on_ray_equals_the_local_pool_and_resumes(tmp_path):
     recipe = tmp_path / "tiny.toml"
     recipe.write_text(TINY_RECIPE)
@@ -110,6 +103,7 @@ def test_simulate_on_ray_equals_the_local_pool_and_resumes(tmp_path):
     assert batch.simulate(recipe, out, executor=RAY).ran == 0
 
 
+@pytest.mark.usefixtures("ray_cluster")
 def test_build_graphs_on_ray_equals_local_and_records_a_bad_source(toy, tmp_path):
     build_graphs(toy / "raw", tmp_path / "pool", BuildConfig(workers=1))  # == a pool: test_dataset_build
     report = build_graphs(toy / "raw", tmp_path / "ray", executor=RAY)
@@ -129,6 +123,7 @@ def test_build_graphs_on_ray_equals_local_and_records_a_bad_source(toy, tmp_path
         assert str(raw / "toy_bad.parquet") in str(err.value)  # the driver's path, not a worker's
         reasons[name] = entries["toy_bad"]["reason"]
     assert reasons["ray"] == reasons["local"] and str(raw / "toy_bad.parquet") in reasons["ray"]
+    assert SCRATCH_PREFIX not in reasons["ray"]
     assert not (tmp_path / "bad-ray" / "toy_bad.npz").exists()
 
 
@@ -146,6 +141,7 @@ def two_job_spec(folder: Path, graphs: Path) -> ex.ExperimentSpec:
     return ex.load_spec(folder / "spec.toml")
 
 
+@pytest.mark.usefixtures("ray_cluster")
 def test_two_job_study_on_ray_equals_local_and_resumes(toy, tmp_path):
     spec = two_job_spec(tmp_path, toy / "graphs")
     local = ex.run_study(spec, tmp_path / "local")
@@ -174,17 +170,29 @@ def test_two_job_study_on_ray_equals_local_and_resumes(toy, tmp_path):
     weights = [torch.load(run / "checkpoints/best.pt", weights_only=True)["model_state"] for run in (run_l, run_r)]
     assert weights[0].keys() == weights[1].keys()
     assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])
-    # recorded paths name the driver's folders, as if the job had run there
-    assert json.loads((run_r / "run.json").read_text())["graph_dir"] == str(toy / "graphs")
+    # recorded paths name the driver's folders, as if the job had run there (relative to the file's folder)
+    infos = [read_run_json(RunPaths(run)) for run in (run_l, run_r)]
+    assert recorded_graph_dir(RunPaths(run_r), infos[1]) == toy / "graphs"
+    assert [info.pop("created_utc") for info in infos] and infos[0] == infos[1]
     metrics = [json.loads((run / "eval/test-full/metrics.json").read_text()) for run in (run_l, run_r)]
-    assert metrics[1]["run"]["dir"] == str(run_r) and metrics[1]["data"]["dir"] == str(toy / "graphs")
+    where = run_r / "eval/test-full"
+    assert resolve_stored(where, metrics[1]["run"]["dir"]) == run_r
+    assert resolve_stored(where, metrics[1]["data"]["dir"]) == toy / "graphs"
     for m in metrics:
-        for key in ("dir", "checkpoint_hash"):  # the checkpoint holds each run's epoch times
-            m["run"].pop(key)
+        m["run"].pop("checkpoint_hash")  # the checkpoint holds each run's epoch times
     assert metrics[0] == metrics[1]
-    assert f"train tgn on {toy / 'graphs'}" in (run_r / "train.log").read_text()
+    logs = [(run / "train.log").read_text().splitlines()[0] for run in (run_l, run_r)]
+    assert logs[0] == logs[1] and logs[1].startswith(f"train tgn on {relative_path(toy / 'graphs', run_r)}: ")
+    # no task wrote a path of its worker: neither its scratch folder nor the node's cache, nor
+    # any absolute path at all into the job folders (the driver's own study.json may name them)
+    for path in sorted(p for p in out.rglob("*") if p.is_file() and p.suffix in TEXT_SUFFIXES):
+        text = path.read_text(encoding="utf-8")
+        assert SCRATCH_PREFIX not in text and CACHE_DIR not in text, path
+        if out / "runs" in path.parents:
+            assert str(tmp_path) not in text and str(toy) not in text, path
 
 
+@pytest.mark.usefixtures("ray_cluster")
 def test_a_failing_job_on_ray_is_recorded_failed_with_its_reason(toy, tmp_path):
     # a training that raises once it starts (its spec is valid): no team head to select by
     spec = two_job_spec(tmp_path, toy / "graphs").with_train_overrides(best_metric="val/ta_accuracy")
