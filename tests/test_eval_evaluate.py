@@ -20,6 +20,7 @@ import mrtgn.model.run as model_run
 from mrtgn.cli import app
 from mrtgn.dataset import EDGE_FEATURE_NAMES, NODE_FEATURE_NAMES, load_graphs, observation_mask, write_toy_dataset
 from mrtgn.errors import MrtgnError
+from mrtgn.io import resolve_stored
 from mrtgn.eval import evaluate as ev
 from mrtgn.labels import INTENT_NAMES, ROLE_NAMES
 from mrtgn.model.config import ModelConfig
@@ -183,13 +184,16 @@ def test_always_wrong_is_never_correct(graphs, scripted):
 
 
 def test_from_phase_2_counts_from_first_observed_sample(graphs, scripted):
-    m = ev.evaluate_run(scripted("p2", "oracle"), graphs, split="all", observe="from-phase-2")
+    run = scripted("p2", "oracle")
+    m = ev.evaluate_run(run, graphs, split="all", observe="from-phase-2")
     assert m["observe"] == "from-phase-2"
     assert m["by_phase"]["1"]["ip_scored"] == 0 and m["by_phase"]["1"]["ip_accuracy"] is None
     assert m["early"]["ecs"]["median"] == 0  # first sample seen under the protocol is index 0
     ds = load_graphs(graphs)
     assert m["counts"]["agent_samples"] == sum(int(observation_mask(sc, "from-phase-2").sum()) for sc in ds)
-    table = pd.read_parquet(Path(m["run"]["dir"]) / "eval" / "all-from-phase-2" / "predictions.parquet")
+    out = run / "eval" / "all-from-phase-2"
+    assert m["run"]["dir"] == "../.." and resolve_stored(out, m["run"]["dir"]) == run  # relative to out
+    table = pd.read_parquet(resolve_stored(out, m["run"]["dir"]) / "eval" / "all-from-phase-2" / "predictions.parquet")
     assert (~table["observed"]).any()  # unobserved active rows are kept, flagged
     assert (table.loc[~table["observed"], "obs_index"] == -1).all()
     assert (table.loc[~table["observed"], "intent_pred"] == "").all()

@@ -8,7 +8,7 @@ from typer.testing import CliRunner
 from mrtgn import __version__
 from mrtgn.cli import app
 from mrtgn.errors import MrtgnError
-from mrtgn.io import atomic_path, atomic_write_json, spec_hash
+from mrtgn.io import atomic_path, atomic_write_json, relative_path, resolve_stored, spec_hash
 from mrtgn.labels import INTENT_INDEX, INTENT_NAMES
 
 
@@ -37,6 +37,26 @@ def test_atomic_path_leaves_nothing_on_failure(tmp_path):
     assert list(tmp_path.iterdir()) == []
     atomic_write_json(target, {"b": 1, "a": [1, 2]})
     assert json.loads(target.read_text()) == {"a": [1, 2], "b": 1}
+
+
+def test_stored_paths_are_relative_and_old_absolute_ones_still_resolve(tmp_path):
+    run, graphs = tmp_path / "study" / "runs" / "tgn" / "seed-0", tmp_path / "data" / "graphs"
+    stored = relative_path(graphs, run)
+    assert stored == "../../../../data/graphs" and resolve_stored(run, stored) == graphs
+    assert relative_path(run, run) == "." and resolve_stored(run, ".") == run
+    assert resolve_stored(run, str(graphs)) == graphs  # an absolute path stored by an older version
+
+
+def test_relocated_error_names_the_drivers_file(tmp_path):
+    from mrtgn.executor import relocate_error
+
+    err = MrtgnError("bad", path=tmp_path / "copy" / "raw" / "a.parquet", field="x")
+    moved = relocate_error(err, tmp_path / "copy" / "raw", "data/raw")
+    assert isinstance(moved, MrtgnError) and str(moved) == "data/raw/a.parquet: x: bad" and moved.field == "x"
+    assert str(err).startswith(str(tmp_path))  # the original is left as it is
+    assert relocate_error(err, tmp_path / "elsewhere", "data/raw") is err
+    other = ValueError(str(tmp_path))
+    assert relocate_error(other, tmp_path, "data") is other
 
 
 def test_spec_hash_is_order_independent():

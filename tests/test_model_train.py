@@ -16,7 +16,7 @@ from mrtgn.errors import MrtgnError
 from mrtgn.model.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
 from mrtgn.model.config import ModelConfig
 from mrtgn.model.run import load_run
-from mrtgn.model.runfolder import RunPaths, load_run_config, read_metrics_csv
+from mrtgn.model.runfolder import RunPaths, load_run_config, read_metrics_csv, read_run_json, recorded_graph_dir
 from mrtgn.model.seeding import restore_rng_state, rng_state, seed_everything
 from mrtgn.model.tomlconfig import config_sections, dataclass_from_table, dump_toml, read_toml
 from mrtgn.model.train import TrainConfig, train
@@ -71,7 +71,7 @@ class _KillAt:
         pass
 
 
-def test_run_folder_contents(three_epochs):
+def test_run_folder_contents(graphs, three_epochs):
     out, result = three_epochs
     paths = RunPaths(out)
     for p in (paths.config, paths.run_json, paths.normalization, paths.best, paths.last, paths.metrics, paths.log):
@@ -89,6 +89,12 @@ def test_run_folder_contents(three_epochs):
     assert load_checkpoint(paths.last).epoch == 3
     log = paths.log.read_text().splitlines()
     assert log[0].startswith("train mr-tgn on ") and "3 train / 1 val scenarios, 4 steps per epoch" in log[0]
+    # the graph folder is stored relative to the run folder (no machine's disk in the run's files);
+    # an older run's absolute path resolves as it is
+    info = read_run_json(paths)
+    assert not info["graph_dir"].startswith("/") and recorded_graph_dir(paths, info) == graphs
+    assert log[0].startswith(f"train mr-tgn on {info['graph_dir']}: ")
+    assert recorded_graph_dir(paths, {**info, "graph_dir": str(graphs)}) == graphs
     assert [line.split()[:2] for line in log[1:4]] == [["epoch", "1"], ["epoch", "2"], ["epoch", "3"]]
     assert log[4].startswith("team decoder calibrated on val") and len(log) == 5
     assert paths.calibration.is_file()

@@ -41,12 +41,17 @@ RAY = ExecutorConfig("ray")
 TEXT_SUFFIXES = (".json", ".toml", ".md", ".log", ".csv", ".txt")
 
 
+TOY_SCENARIOS = 4
+"""The toy dataset's size: small, and its splits still give the study two training scenarios, a
+validation and a test one."""
+
+
 @pytest.fixture(scope="module")
 def toy(tmp_path_factory) -> Path:
     from mrtgn.dataset.synthetic import write_toy_dataset
 
     root = tmp_path_factory.mktemp("toy")
-    write_toy_dataset(root / "raw", root / "graphs", scenarios=8, seed=0, samples=40)
+    write_toy_dataset(root / "raw", root / "graphs", scenarios=TOY_SCENARIOS, seed=0, samples=24)
     return root
 
 
@@ -107,7 +112,7 @@ def test_simulate_on_ray_equals_the_local_pool_and_resumes(tmp_path):
 def test_build_graphs_on_ray_equals_local_and_records_a_bad_source(toy, tmp_path):
     build_graphs(toy / "raw", tmp_path / "pool", BuildConfig(workers=1))  # == a pool: test_dataset_build
     report = build_graphs(toy / "raw", tmp_path / "ray", executor=RAY)
-    assert len(report.built) == 8
+    assert len(report.built) == TOY_SCENARIOS
     same_files(tmp_path / "pool", tmp_path / "ray")  # graphs, manifest, splits, statistics
 
     raw = tmp_path / "raw"  # one unreadable source among good ones
@@ -118,8 +123,8 @@ def test_build_graphs_on_ray_equals_local_and_records_a_bad_source(toy, tmp_path
         with pytest.raises(MrtgnError) as err:
             build_graphs(raw, tmp_path / f"bad-{name}", executor=executor)
         entries = {e["scenario_id"]: e for e in json.loads((tmp_path / f"bad-{name}" / "manifest.json").read_text())["scenarios"]}
-        assert entries["toy_bad"]["status"] == "failed" and len(entries) == 9
-        assert sum(e["status"] == "ok" for e in entries.values()) == 8
+        assert entries["toy_bad"]["status"] == "failed" and len(entries) == TOY_SCENARIOS + 1
+        assert sum(e["status"] == "ok" for e in entries.values()) == TOY_SCENARIOS
         assert str(raw / "toy_bad.parquet") in str(err.value)  # the driver's path, not a worker's
         reasons[name] = entries["toy_bad"]["reason"]
     assert reasons["ray"] == reasons["local"] and str(raw / "toy_bad.parquet") in reasons["ray"]
