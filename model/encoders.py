@@ -1,5 +1,6 @@
-"""Encoders: TGN (of TGN and MR-TGN) and the paper's baselines, each a small composition of
-``parts``. (MR-TGN = the TGN encoder + the meta-role module, which ``network`` adds.)
+"""Encoders: TGN (of TGN and MR-TGN) and the paper's baselines, each a small composition of the
+parts in ``aggregation`` and ``memory``. (MR-TGN = the TGN encoder + the meta-role module, which
+``network`` adds.)
 
 An encoder maps one window of inputs plus its carried state to per-sample embeddings:
 ``forward(x (B, L, N, F), e (B, L, N, N, E), observed (B, L, N), state) -> (z (B, L, N, D),
@@ -20,15 +21,8 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from mrtgn.model.config import ModelConfig
-from mrtgn.model.parts import (
-    AGGREGATORS,
-    CausalWindowAttention,
-    EdgeEncoder,
-    MessageFunction,
-    NodeMemory,
-    causal_conv_window,
-    pair_mask,
-)
+from mrtgn.model.aggregation import AGGREGATORS, CausalWindowAttention, EdgeEncoder, causal_conv_window, pair_mask
+from mrtgn.model.memory import MessageFunction, NodeMemory
 from mrtgn.model.state import RecurrentState, StateSpec
 
 
@@ -91,7 +85,7 @@ class TGNEncoder(Encoder):
         super().__init__()
         self.config = config
         node_in = node_dim + (config.memory_dim if config.use_node_memory else 0)
-        edge_encoder = EdgeEncoder(edge_dim, config.edge_embed_dim, config.edge_encoder)
+        edge_encoder = EdgeEncoder(edge_dim, config.embed_dim)
         self.aggregator = AGGREGATORS[config.use_attention](node_in, edge_encoder, config.embed_dim,
                                                             config.num_heads)
         if config.use_node_memory:
@@ -170,7 +164,7 @@ class GATEncoder(Encoder):
         agg = AGGREGATORS[config.use_attention]
         dims = [node_dim] + [config.embed_dim] * config.gat_layers
         self.layers = nn.ModuleList(
-            agg(d_in, EdgeEncoder(edge_dim, config.edge_embed_dim, config.edge_encoder),
+            agg(d_in, EdgeEncoder(edge_dim, config.embed_dim),
                 config.embed_dim, config.num_heads) for d_in in dims[:-1])
 
     def forward(self, x, e, observed, state):
@@ -233,7 +227,7 @@ class GNNBiLSTMEncoder(Encoder):
         d = config.embed_dim
         self.config = config
         self.graph = AGGREGATORS[config.use_attention](
-            node_dim, EdgeEncoder(edge_dim, config.edge_embed_dim, config.edge_encoder), d, config.num_heads)
+            node_dim, EdgeEncoder(edge_dim, config.embed_dim), d, config.num_heads)
         self.bilstm = nn.LSTM(d, d // 2, batch_first=True, bidirectional=True)
         self.out = nn.Linear(2 * (d // 2), d)
 
@@ -267,7 +261,7 @@ class STGCNEncoder(Encoder):
         self.config, self.node_dim = config, node_dim
         self.temporal1 = nn.Conv1d(node_dim, 2 * d, k)
         self.graph = AGGREGATORS[config.use_attention](
-            d, EdgeEncoder(edge_dim, config.edge_embed_dim, config.edge_encoder), d, config.num_heads)
+            d, EdgeEncoder(edge_dim, config.embed_dim), d, config.num_heads)
         self.temporal2 = nn.Conv1d(d, d, k)
 
     def state_specs(self):
@@ -297,7 +291,7 @@ class DySATEncoder(Encoder):
         d = config.embed_dim
         self.config = config
         self.structural = AGGREGATORS[config.use_attention](
-            node_dim, EdgeEncoder(edge_dim, config.edge_embed_dim, config.edge_encoder), d, config.num_heads)
+            node_dim, EdgeEncoder(edge_dim, config.embed_dim), d, config.num_heads)
         self.temporal = CausalWindowAttention(d, config.num_heads, config.window, positional=True)
 
     def state_specs(self):

@@ -1,16 +1,13 @@
-"""Numpy building blocks of the streaming plans (``stream_plan`` and the parts' ``dense_plan`` /
-``plan``), which run one sample of n agents on the CPU.
+"""Generic numpy helpers of the streaming plans (each part's ``dense_plan`` / ``plan`` /
+``stream_plan``, which sit beside their torch twins and run one sample of n agents on the CPU).
 
 Why numpy and not torch: one sample is ~130 small operations on (n, d) and (n, n, E) arrays, so
-at tens of agents the per-call cost decides the latency, and a numpy call on arrays this small
-costs about half a torch call (``bench/README.md``: the whole Predictor step 0.55-0.72x of the
-torch plan at 30 agents in the same run, the same labels and probabilities to ~3e-6). The
-exception is :func:`pair_hidden`, the (n, n, d) hidden layers of the message function and of the
-team head's edge MLP: from a few tens of agents on they are large enough (10^6 elements at 200
-agents) that torch's kernels, 1.3-2.4x faster than numpy's there, win over the per-call cost, so
-from :data:`PAIR_TORCH_MIN_ELEMENTS` they run in torch on zero-copy views (``torch.from_numpy``).
-The plans copy the weights to host arrays once, when they are made; every array here is float32
-unless named otherwise.
+the per-call cost decides the latency, and a numpy call on arrays this small costs less than a
+torch call. The exception is :func:`pair_hidden`, the (n, n, d) hidden layers, which run in
+torch on zero-copy views from :data:`PAIR_TORCH_MIN_ELEMENTS` on, where torch's kernels win.
+Measured: bench/README.md, Predictor latency and ``bench_pair_hidden``. The plans copy the
+weights to host arrays once, when they are made; every array here is float32 unless named
+otherwise.
 """
 
 from __future__ import annotations
@@ -22,8 +19,8 @@ import torch
 from scipy.special import expit
 from torch import Tensor
 
-__all__ = ["expit", "host", "linear", "linear_weights", "pair_hidden", "relu_", "softmax", "bounded_softmax",
-           "diagonal_bias", "uniform_neighbours"]
+__all__ = ["expit", "host", "linear", "linear_weights", "pair_hidden", "relu_", "softmax", "diagonal_bias",
+           "uniform_neighbours"]
 
 
 def host(t: Tensor) -> np.ndarray:
@@ -46,8 +43,8 @@ def linear(x: np.ndarray, weight_t: np.ndarray, bias: np.ndarray | None) -> np.n
 
 PAIR_TORCH_MIN_ELEMENTS = 32_768
 """Size of an (n, n, d) hidden layer from which :func:`pair_hidden` runs in torch: 32 agents at
-d = 32 (the message function), 46 at d = 16 (the team head's edge MLP). The measured crossover
-lies between 20 and 30 agents at d = 32 (``bench.bench_train.bench_pair_hidden``)."""
+d = 32 (the message function), 46 at d = 16 (the team head's edge MLP); measured with
+``bench.bench_train.bench_pair_hidden`` (bench/README.md)."""
 
 
 def pair_hidden(e: np.ndarray, weight_t: np.ndarray, bias: np.ndarray | None = None,
@@ -79,15 +76,6 @@ def softmax(x: np.ndarray) -> np.ndarray:
     """Softmax over the last axis."""
     y = x - x.max(axis=-1, keepdims=True)
     np.exp(y, out=y)
-    y /= y.sum(axis=-1, keepdims=True)
-    return y
-
-
-def bounded_softmax(x: np.ndarray, bound: float) -> np.ndarray:
-    """``parts.bounded_softmax`` in numpy: logits known to lie in [-bound, bound] need no max."""
-    if bound > 40.0:
-        return softmax(x)
-    y = np.exp(x - bound)
     y /= y.sum(axis=-1, keepdims=True)
     return y
 

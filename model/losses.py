@@ -20,7 +20,6 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from mrtgn.labels import INTENT_NAMES
 from mrtgn.model.config import ModelConfig
 
 
@@ -29,21 +28,13 @@ def label_mask(window: Any) -> Tensor:
     return window.observed & window.valid_time[..., None]
 
 
-def intent_loss(intent_logits: Tensor, intent: Tensor, mask: Tensor, phase: Tensor | None = None,
-                ambiguous: Tensor | None = None) -> Tensor:
+def intent_loss(intent_logits: Tensor, intent: Tensor, mask: Tensor) -> Tensor:
     """Mean cross-entropy over ``mask & intent >= 0``; 0 when nothing is labelled.
-
-    ``ambiguous`` (I,) bool, with ``phase`` (..., N): a phase-1 sample whose intent is in the set
-    scores -log sum_{k in set} p_k instead (``ModelConfig.ambiguous_phase1_intents``).
     (Masked sums, not boolean indexing: no host sync, no gather of a ragged selection.)"""
     keep = mask & (intent >= 0)
     logp = F.log_softmax(intent_logits, dim=-1)                                # (..., N, I)
     label = intent.clamp(min=0)
     ce = -logp.gather(-1, label[..., None])[..., 0]
-    if ambiguous is not None:
-        in_set = ambiguous[label] & (phase == 1)
-        set_logp = torch.logsumexp(logp.masked_fill(~ambiguous, float("-inf")), dim=-1)
-        ce = torch.where(in_set, -set_logp, ce)
     w = keep.to(ce.dtype)
     return (ce * w).sum() / w.sum().clamp(min=1.0)
 
@@ -90,12 +81,7 @@ def total_loss(config: ModelConfig, out: Any, window: Any) -> tuple[Tensor, dict
     "loss/role" (with a role head), "loss/role_reg", "role/usage_entropy" (diagnostic, present
     with a role module)})."""
     mask = label_mask(window)
-    if config.ambiguous_phase1_intents:
-        ambiguous = torch.tensor([name in config.ambiguous_phase1_intents for name in INTENT_NAMES],
-                                 device=out.intent_logits.device)
-        intent = intent_loss(out.intent_logits, window.intent, mask, window.phase, ambiguous)
-    else:
-        intent = intent_loss(out.intent_logits, window.intent, mask)
+    intent = intent_loss(out.intent_logits, window.intent, mask)
     parts = {"loss/intent": intent}
     total = config.intent_loss_weight * parts["loss/intent"]
     if out.team_logits is not None:

@@ -3,29 +3,20 @@ role module) and the sequential multi-task decoder (team head, team pooling, int
 the interface of docs/architecture.md section 4.
 
 Decoder design (the partition is not differentiable):
-- Step 1, team assignment: pairwise same-team logits from z (``TeamHead``; its projection is an
-  MLP by default, ``team_head_hidden``, so the team loss bends the shared z less) plus, by
-  default, a learned score of the pair's own edge features (``team_edge_hidden``), trained with
-  the class-balanced pairwise BCE, of which only a tenth reaches the encoder by default
-  (``team_grad_scale``; 0 keeps it out). At inference ``decode``
-  partitions the observed agents by average linkage (or connected components) at a threshold:
-  the number of teams is inferred.
+- Step 1, team assignment: pairwise same-team logits from z (``TeamHead``; an MLP projection,
+  ``team_head_hidden``, plus a learned score of the pair's edge features, ``team_edge_hidden``),
+  trained with the class-balanced pairwise BCE, of which a part ``team_grad_scale`` reaches the
+  encoder. At inference ``decode`` partitions the observed agents by average linkage (or
+  connected components) at a threshold: the number of teams is inferred.
 - Step 2, intent: while training, each agent's intent comes from its *soft* team pool
-  u_i = sum_j P_ij h_j / sum_j P_ij with P = sigmoid(team logits) (``intent_pooling = "soft"``,
-  the default), which approximates pooling over the predicted team and keeps training and
-  inference consistent (the intent head learns to live with the team head's mistakes). The pool
-  weights are detached by default (``pool_grad_to_team = false``: the team head learns from the
-  team loss only; letting the intent loss into it scored lower on validation). ``teacher`` pools
-  over the true teams (exact team context, but a train/test mismatch), ``mix`` uses the mean of
-  both. ``decode`` pools h over the predicted hard teams, so every member of a team gets the same
-  intent distribution. With ``intent_input = "agent-and-team"`` the head reads [h_i || u_i] and
-  ``decode`` gives each team the mean of its members' posteriors (still one intent per team).
-- Auxiliary role head (``role_loss_weight`` > 0, the default): a linear map (or an MLP,
-  ``role_head``) of h to the
-  simulator's roles, trained with cross-entropy outside phase 1 (``ModelConfig.role_loss_weight``
-  says why); training only, ``decode`` and the streaming plan do not use it.
-- Optional activity statistics (``activity_window``): the encoder reads [x || mean_W x ||
-  std_W x] per agent (``parts.ActivityWindow``).
+  u_i = sum_j P_ij h_j / sum_j P_ij with P = sigmoid(team logits), which approximates pooling
+  over the predicted team and keeps training and inference consistent. The pool weights are
+  detached: the team head learns from the team loss only (chosen on validation:
+  docs/results/levers/README.md, "keep the intent loss out of the team head"). ``decode`` pools
+  h over the predicted hard teams, so every member of a team gets the same intent distribution.
+- Auxiliary role head (``role_loss_weight`` > 0): a linear map of h to the simulator's roles,
+  trained with cross-entropy outside phase 1; training only, ``decode`` and the streaming plan
+  do not use it.
 - Without a team head (the ablation, Attention-LSTM) each agent's intent is f_intent(h_i) and
   ``decode`` returns team_pred = -1 everywhere (the evaluator reports TA as null).
 """
@@ -44,9 +35,9 @@ from mrtgn.model import hostops as hx
 from mrtgn.model.config import ModelConfig
 from mrtgn.model.decode import DENSE_PARTITIONERS, PARTITIONERS, same_team_matrix
 from mrtgn.model.encoders import Encoder
-from mrtgn.model.losses import label_mask, role_balance_penalty, same_team_targets, total_loss
-from mrtgn.model.parts import (ActivityWindow, IntentHead, MetaRoleModule, TeamHead, pooled_dim,
-                               spread_from_moments_np, team_pool)
+from mrtgn.model.losses import label_mask, role_balance_penalty, total_loss
+from mrtgn.model.heads import IntentHead, TeamHead, team_pool
+from mrtgn.model.roles import MetaRoleModule
 from mrtgn.model.state import RecurrentState, StateSpec
 
 
@@ -86,17 +77,9 @@ class StreamOutput(NamedTuple):
     role_probs: np.ndarray | None  # (n, K), or None without a role module
 
 
-def make_role_head(config: ModelConfig) -> nn.Module:
-    """h (..., D) -> role logits (..., R): ``linear`` or ``mlp`` (``ModelConfig.role_head``)."""
-    d, r = config.embed_dim, len(ROLE_NAMES)
-    if config.role_head == "mlp":
-        return nn.Sequential(nn.Linear(d, d), nn.ReLU(), nn.Linear(d, r))
-    return nn.Linear(d, r)
-
-
 class TeamIntentModel(nn.Module):
-    """[Activity window] -> encoder -> dropout -> [meta-role module] -> team head, team pooling,
-    intent head [, role head].
+    """Encoder -> dropout -> [meta-role module] -> team head, team pooling, intent head
+    [, role head].
 
     Dropout is applied once, to z: the team head and the role module (hence h and the intent
     head) see the same dropped embedding, and the recurrence itself stays dropout-free.
@@ -107,47 +90,27 @@ class TeamIntentModel(nn.Module):
         super().__init__()
         self.name, self.config, self.num_intents, self.node_dim = name, config, num_intents, node_dim
         self.encoder = encoder
-        self.activity = ActivityWindow(node_dim, config.activity_window) if config.activity_window > 0 else None
         self.dropout = nn.Dropout(config.dropout)
         self.roles = None
         if config.use_role_memory:
             self.roles = MetaRoleModule(node_dim, config.embed_dim, config.num_prototypes,
-                                        config.behaviour_window, config.behaviour_descriptor,
-                                        config.role_similarity, config.role_temperature, config.fuse)
+                                        config.behaviour_window, config.role_similarity, config.role_temperature, config.fuse)
         self.team_head = (TeamHead(config.embed_dim, config.team_dim, config.team_score, config.team_head_hidden,
                                    edge_dim, config.team_edge_hidden) if config.use_team_head else None)
-        self.role_head = make_role_head(config) if config.role_loss_weight > 0 else None
-        pooled = self.team_head is not None and config.intent_input != "agent"
-        with_agent = config.intent_input == "agent-and-team"
-        self.intent_head = IntentHead(pooled_dim(config.embed_dim, config.team_pool_stats)
-                                      + (config.embed_dim if with_agent else 0) if pooled
-                                      else config.embed_dim, num_intents)
+        self.role_head = nn.Linear(config.embed_dim, len(ROLE_NAMES)) if config.role_loss_weight > 0 else None
+        self.intent_head = IntentHead(config.embed_dim, num_intents)
 
     def initial_state(self, batch_size: int, num_agents: int, device: torch.device | str = "cpu") -> RecurrentState:
         specs = dict(self.encoder.state_specs())
-        if self.activity is not None:
-            specs.update(self.activity.state_specs())
         if self.roles is not None:
             specs.update(MetaRoleModule.state_specs(self.node_dim, self.config.behaviour_window))
         return RecurrentState.zeros(specs, batch_size, num_agents, device)
-
-    def _pool_weights(self, team_logits: Tensor, window: Any, mask: Tensor) -> Tensor:
-        p = torch.sigmoid(team_logits)
-        if not self.config.pool_grad_to_team:
-            p = p.detach()
-        if not self.training or self.config.intent_pooling == "soft":
-            return p
-        true, _ = same_team_targets(window.team, mask)
-        return true if self.config.intent_pooling == "teacher" else 0.5 * (p + true)
 
     def forward(self, window: Any, state: RecurrentState) -> tuple[ModelOutput, RecurrentState]:
         """One window (a ``WindowBatch`` or any object with its fields) -> outputs, new state."""
         state = state.reset(window.reset)
         observed = label_mask(window)
-        x = window.node_features
-        if self.activity is not None:
-            x, state = self.activity.run(x, observed, state)                 # (B, L, N, 3F)
-        z, state = self.encoder(x, window.edge_features, observed, state)
+        z, state = self.encoder(window.node_features, window.edge_features, observed, state)
         z = self.dropout(z)                                                   # (B, L, N, D)
         h, role_probs = z, None
         if self.roles is not None:
@@ -157,7 +120,8 @@ class TeamIntentModel(nn.Module):
             intent_logits = self.intent_head(h)
         else:
             team_logits = self.team_head(self._team_input(z), window.edge_features)        # (B, L, N, N)
-            intent_logits = self.team_intent_logits(h, self._pool_weights(team_logits, window, observed), observed)
+            # soft pool, weights detached: the intent loss stays out of the team head
+            intent_logits = self.team_intent_logits(h, torch.sigmoid(team_logits).detach(), observed)
         role_logits = self.role_head(h) if self.role_head is not None else None      # (B, L, N, R)
         out = ModelOutput(team_logits, intent_logits, role_probs, h, observed, self.config.role_balance_weight,
                           role_logits)
@@ -174,29 +138,15 @@ class TeamIntentModel(nn.Module):
         return scale * z + (1.0 - scale) * z.detach()
 
     def team_intent_logits(self, h: Tensor, weights: Tensor, observed: Tensor) -> Tensor:
-        """(..., N, I) intent logits of each agent from its team pool (``team_pool_stats``) of h
-        under the (soft or 0/1) same-team weights (..., N, N), beside h itself with
-        ``intent_input = "agent-and-team"``; f_intent(h_i) alone with ``"agent"``."""
-        if self.config.intent_input == "agent":
-            return self.intent_head(h)
-        u = team_pool(h, weights, observed, self.config.team_pool_stats)          # (..., N, D')
-        if self.config.intent_input == "agent-and-team":
-            u = torch.cat([h, u], dim=-1)                                        # (..., N, D + D')
-        return self.intent_head(u)
+        """(..., N, I) intent logits of each agent from its team pool of h under the (soft or
+        0/1) same-team weights (..., N, N)."""
+        return self.intent_head(team_pool(h, weights, observed))
 
     def hard_team_intents(self, h: Tensor, team_pred: Tensor, observed: Tensor) -> tuple[Tensor, Tensor]:
         """intent_pred (..., N) (-1 unobserved) and intent_prob (..., N, I) of each agent's
         predicted team under the hard partition team_pred (..., N): f_intent of the team's mean
-        h, or with ``intent_input = "agent-and-team"`` the team's mean of its members'
-        posteriors, so every member of a team gets the same distribution (with ``"agent"``: each
-        agent's own f_intent(h_i))."""
-        if self.config.intent_input == "agent":                     # the partition is not read
-            prob = torch.softmax(self.intent_head(h), dim=-1)                       # (..., N, I)
-        else:
-            same = same_team_matrix(team_pred)
-            prob = torch.softmax(self.team_intent_logits(h, same, observed), dim=-1)
-            if self.config.intent_input == "agent-and-team":
-                prob = team_pool(prob, same, observed)
+        h, so every member of a team gets the same distribution."""
+        prob = torch.softmax(self.team_intent_logits(h, same_team_matrix(team_pred), observed), dim=-1)
         return torch.where(observed, prob.argmax(-1), torch.full_like(team_pred, -1)), prob
 
     def stream_specs(self) -> dict[str, StateSpec] | None:
@@ -204,8 +154,6 @@ class TeamIntentModel(nn.Module):
         specs = self.encoder.stream_specs()
         if specs is None:
             return None
-        if self.activity is not None:
-            specs = {**specs, **self.activity.stream_specs()}
         if self.roles is not None:
             specs = {**specs, **MetaRoleModule.stream_specs(self.node_dim, self.config.behaviour_window)}
         return specs
@@ -230,30 +178,19 @@ class TeamIntentModel(nn.Module):
         pair_logits = self.team_head.plan() if self.team_head is not None else None
         intent_logits = self.intent_head.plan()
         partition, threshold = DENSE_PARTITIONERS[self.config.team_decoder], self.config.team_threshold
-        with_spread = self.config.team_pool_stats == "mean-std"
-        with_agent = self.config.intent_input == "agent-and-team"
-        own_intent = self.config.intent_input == "agent"
-        activity = self.activity.stream_step if self.activity is not None else None
 
         def step(x: np.ndarray, e: np.ndarray, rows: dict[str, np.ndarray], sample: int) -> StreamOutput:
-            z = encode(activity(x, rows, sample) if activity is not None else x, e, rows)  # (n, D)
+            z = encode(x, e, rows)                                           # (n, D)
             h, role_probs = roles(z, x, rows, sample) if roles is not None else (z, None)
-            if pair_logits is None or own_intent:
+            if pair_logits is None:
                 prob = hx.softmax(intent_logits(h))
-                team = (partition(hx.expit(pair_logits(z, e)), threshold) if own_intent
-                        else np.full(prob.shape[:1], -1, dtype=np.int64))
+                team = np.full(prob.shape[:1], -1, dtype=np.int64)
                 return StreamOutput(team, prob.argmax(-1), prob, role_probs)
             team = partition(hx.expit(pair_logits(z, e)), threshold)        # (n,)
             counts = np.bincount(team).astype(h.dtype)[:, None]              # (M, 1)
             members = (team[None, :] == np.arange(counts.shape[0])[:, None]).astype(h.dtype)  # (M, n)
             team_h = members @ h / counts                                    # (M, D)
-            if with_spread:                                                  # (M, 2D)
-                team_h = np.concatenate([team_h, spread_from_moments_np(team_h, members @ (h * h) / counts)], -1)
-            if with_agent:                                                   # members' mean posterior
-                agent_prob = hx.softmax(intent_logits(np.concatenate([h, team_h[team]], axis=-1)))
-                team_prob = members @ agent_prob / counts
-            else:
-                team_prob = hx.softmax(intent_logits(team_h))                # (M, I)
+            team_prob = hx.softmax(intent_logits(team_h))                    # (M, I)
             return StreamOutput(team, team_prob.argmax(-1)[team], team_prob[team], role_probs)
 
         return step
@@ -268,8 +205,7 @@ class TeamIntentModel(nn.Module):
 
         Returns team_pred (B, L, N) long (0..M-1 per sample, -1 unobserved or no team head),
         intent_pred (B, L, N) long (-1 unobserved) and intent_prob (B, L, N, I): with a team
-        head, the intent head applied to the mean of h over each predicted team (with
-        ``intent_input = "agent-and-team"``: the mean over the team of its members' posteriors).
+        head, the intent head applied to the mean of h over each predicted team.
         """
         observed = observed.bool()
         if out.team_logits is not None:

@@ -73,6 +73,5 @@ def build_model(name: str, config: ModelConfig | None = None, node_dim: int | No
     features = FEATURE_SETS[config.input_features]
     node_dim = features.node_dim if node_dim is None else node_dim
     edge_dim = features.edge_dim if edge_dim is None else edge_dim
-    encoder_node_dim = node_dim * (3 if config.activity_window > 0 else 1)  # ActivityWindow's [x || mean || std]
-    encoder = MODELS[name].encoder(config, encoder_node_dim, edge_dim)
+    encoder = MODELS[name].encoder(config, node_dim, edge_dim)
     return TeamIntentModel(name, config, encoder, node_dim, num_intents, edge_dim)
