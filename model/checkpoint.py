@@ -19,6 +19,7 @@ import torch
 
 from mrtgn.errors import MrtgnError
 from mrtgn.io import atomic_path
+from mrtgn.model.storedconfig import stored_model_table, stored_train_table
 
 CHECKPOINT_FORMAT = "mrtgn-checkpoint/1"
 
@@ -71,36 +72,12 @@ def load_checkpoint(path: str | Path, *, model_name: str | None = None) -> Check
     if missing:
         raise MrtgnError(f"checkpoint lacks {', '.join(sorted(missing))}", path=path)
     ckpt = Checkpoint(**{k: v for k, v in payload.items() if k in names})
-    # fields added to the configs since the file was written take the values that reproduce it
-    ckpt.model_config = stored_model_table(ckpt.model_config)
-    ckpt.train_config = {**LEGACY_TRAIN_FIELDS, **ckpt.train_config}
+    # as today's configs read them: added fields, retired ones (``storedconfig``)
+    ckpt.model_config = stored_model_table(ckpt.model_config, path)
+    ckpt.train_config = stored_train_table(ckpt.train_config, path)
     if model_name is not None and ckpt.model_name != model_name:
         raise MrtgnError(f"checkpoint is from model {ckpt.model_name!r}, not {model_name!r}", path=path, field="model_name")
     return ckpt
 
-
-LEGACY_MODEL_FIELDS: dict[str, Any] = {"input_features": "paper", "team_pool_stats": "mean", "activity_window": 0,
-                                       "ambiguous_phase1_intents": (), "role_loss_weight": 0.0,
-                                       "role_head": "linear", "intent_input": "team",
-                                       "team_head_hidden": 0, "team_grad_scale": 1.0, "team_edge_hidden": 0}
-"""ModelConfig fields added after checkpoint format 1, with the value every older run had."""
-
-
-def stored_model_table(table: dict[str, Any]) -> dict[str, Any]:
-    """A stored run's ``[model]`` table as today's ModelConfig reads it: the fields added since
-    take their :data:`LEGACY_MODEL_FIELDS` value, and the boolean ``team_grad_to_encoder`` of
-    runs from 2026-12-20 (before ``team_grad_scale`` replaced it) becomes scale 1 or 0."""
-    table = dict(table)
-    if "team_grad_to_encoder" in table:
-        through = table.pop("team_grad_to_encoder")
-        if through is False:
-            table["team_grad_scale"] = 0.0
-    return {**LEGACY_MODEL_FIELDS, **table}
-LEGACY_TRAIN_FIELDS: dict[str, Any] = {
-    "lr_schedule": "constant", "weight_decay": 0.0, "tbptt_window": 0, "augment_rotate": False,
-    "augment_translate_m": 0.0, "input_noise": 0.0, "calibrate_team_decoder": False, "ema_decay": 0.0,
-    "augment_mirror": False,
-}
-"""TrainConfig fields added after checkpoint format 1, with the value every older run had."""
 
 _OPTIONAL = {"optimizer_state", "rng_state", "best_value", "best_epoch", "metrics", "raw_model_state"}

@@ -33,7 +33,7 @@ from mrtgn.dataset.normalization import write_normalization
 from mrtgn.errors import MrtgnError
 from mrtgn.io import atomic_write_json, atomic_write_text
 from mrtgn.model.config import ModelConfig
-from mrtgn.model.checkpoint import LEGACY_TRAIN_FIELDS, stored_model_table
+from mrtgn.model.storedconfig import stored_model_table, stored_train_table
 from mrtgn.model.tomlconfig import config_sections, dataclass_from_table, dataclass_to_table, dump_toml, read_toml
 from mrtgn.model.trainconfig import TrainConfig
 from mrtgn.model.trainingdata import TrainingData
@@ -157,15 +157,15 @@ def config_toml(model_config: ModelConfig, train_config: TrainConfig) -> str:
 def load_run_config(path: Path, stored: bool = False) -> RunConfig:
     """Parse a config file into a RunConfig (unknown keys / wrong types -> MrtgnError).
 
-    ``stored``: the file is a run folder's resolved config, so a field it lacks (added since the
-    run was made) takes the value that reproduces the run (``checkpoint.LEGACY_*``), not today's
-    default.
+    ``stored``: the file is a run folder's resolved config, read as today's configs read it
+    (``storedconfig``: added fields take the value that reproduces the run, retired ones are
+    accepted only at their built-in value).
     """
     sections = config_sections(read_toml(path), path)
     model_table, train_table = sections["model"], sections["train"]
     if stored:
-        model_table = stored_model_table(model_table)
-        train_table = {**LEGACY_TRAIN_FIELDS, **train_table}
+        model_table = stored_model_table(model_table, path)
+        train_table = stored_train_table(train_table, path)
     return RunConfig(
         model=dataclass_from_table(ModelConfig, model_table, path=path, section="model"),
         train=dataclass_from_table(TrainConfig, train_table, path=path, section="train"),

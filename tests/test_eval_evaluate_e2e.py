@@ -18,7 +18,7 @@ from mrtgn.dataset import load_graphs, write_toy_dataset
 from mrtgn.model.config import ModelConfig
 from mrtgn.model.train import TrainConfig, train
 
-TINY = ModelConfig(embed_dim=8, memory_dim=8, message_dim=8, edge_embed_dim=8, num_heads=2, num_prototypes=3,
+TINY = ModelConfig(embed_dim=8, memory_dim=8, message_dim=8, num_heads=2, num_prototypes=3,
                    window=10, team_dim=4, behaviour_window=5)
 
 

@@ -40,7 +40,6 @@ num_threads = 1  # the same in sequential and parallel studies (bit-identical tr
 embed_dim = 8
 memory_dim = 8
 message_dim = 8
-edge_embed_dim = 8
 num_heads = 2
 team_dim = 4
 """

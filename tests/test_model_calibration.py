@@ -20,7 +20,7 @@ from mrtgn.model.run import load_run
 from mrtgn.model.runfolder import RunPaths, load_run_config
 from mrtgn.model.train import TrainConfig, learning_rate, train
 
-SMALL = ModelConfig(embed_dim=8, memory_dim=8, message_dim=8, edge_embed_dim=8, num_heads=2,
+SMALL = ModelConfig(embed_dim=8, memory_dim=8, message_dim=8, num_heads=2,
                     num_prototypes=4, window=10, behaviour_window=5, team_dim=4)
 FAST = TrainConfig(epochs=2, batch_size=2, seed=0, num_threads=1)
 

@@ -19,7 +19,6 @@ SMALL_TOML = """\
 embed_dim = 8
 memory_dim = 8
 message_dim = 8
-edge_embed_dim = 8
 num_heads = 2
 num_prototypes = 4
 window = 10

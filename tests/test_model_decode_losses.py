@@ -130,24 +130,6 @@ def test_intent_loss_is_mean_over_labelled_observed():
     assert float(intent_loss(logits, intent, torch.zeros_like(mask))) == 0.0
 
 
-def test_ambiguous_phase1_intents_score_the_set_in_phase_1_only():
-    """Intents (A, B, C), set {A, B}: a phase-1 A sample scores -log(p_A + p_B); the same sample
-    in phase 2, and a phase-1 C sample, keep the plain cross-entropy."""
-    logits = torch.tensor([[[[1.0, 2.0, 0.0], [1.0, 2.0, 0.0], [1.0, 2.0, 0.0]]]])   # (1, 1, 3, 3)
-    intent = torch.tensor([[[0, 0, 2]]])
-    phase = torch.tensor([[[1, 2, 1]]])
-    mask = torch.ones(1, 1, 3, dtype=torch.bool)
-    logp = F.log_softmax(torch.tensor([1.0, 2.0, 0.0]), 0)
-    want = (-torch.logaddexp(logp[0], logp[1]) - logp[0] - logp[2]) / 3
-    ambiguous = torch.tensor([True, True, False])
-    assert torch.allclose(intent_loss(logits, intent, mask, phase, ambiguous), want)
-    assert torch.allclose(intent_loss(logits, intent, mask), -(2 * logp[0] + logp[2]) / 3)
-    with pytest.raises(MrtgnError, match="ambiguous_phase1_intents"):
-        ModelConfig(ambiguous_phase1_intents=("SSS",))
-    with pytest.raises(MrtgnError, match="ambiguous_phase1_intents"):
-        ModelConfig(ambiguous_phase1_intents=("SSS", "XYZ"))
-
-
 def test_role_loss_is_cross_entropy_outside_phase_1_and_weighted():
     """Two agents: the phase-1 one is left out of the role loss, the phase-2 one scores
     -log softmax(role logits)[role]; the total adds role_loss_weight times that."""
@@ -206,22 +188,18 @@ def test_total_loss_weights_parts():
     assert math.isclose(float(total), 2 * math.log(5) + 0.5 * math.log(2) + 0.25, rel_tol=1e-6)
 
 
-def test_role_head_switch_builds_a_linear_map_or_an_mlp_and_trains_through_either():
+def test_the_role_head_is_a_linear_map_of_h_and_trains():
     from mrtgn.labels import ROLE_NAMES
-    from mrtgn.model.network import make_role_head
     from mrtgn.model.registry import build_model
     from mrtgn.model.synthetic import synthetic_scenarios
 
-    linear = make_role_head(ModelConfig(embed_dim=8))
-    mlp = make_role_head(ModelConfig(embed_dim=8, role_head="mlp"))
-    assert isinstance(linear, torch.nn.Linear) and (linear.in_features, linear.out_features) == (8, len(ROLE_NAMES))
-    assert [type(m).__name__ for m in mlp] == ["Linear", "ReLU", "Linear"] and mlp[2].out_features == len(ROLE_NAMES)
-    with pytest.raises(MrtgnError, match="role_head"):
-        ModelConfig(role_head="deep")
     torch.manual_seed(0)
-    model = build_model("mr-tgn", ModelConfig(embed_dim=8, memory_dim=8, message_dim=8, edge_embed_dim=8,
+    model = build_model("mr-tgn", ModelConfig(embed_dim=8, memory_dim=8, message_dim=8,
                                               num_heads=2, num_prototypes=4, window=4, behaviour_window=3,
-                                              team_dim=4, role_head="mlp", input_features="paper"))
+                                              team_dim=4, input_features="paper"))
+    linear = model.role_head
+    assert isinstance(linear, torch.nn.Linear) and (linear.in_features, linear.out_features) == (8, len(ROLE_NAMES))
+    assert build_model("mr-tgn", ModelConfig(role_loss_weight=0.0)).role_head is None
     window = synthetic_scenarios(2, 5, 4, seed=0)
     window = dataclasses.replace(window, role=torch.randint(0, len(ROLE_NAMES), window.team.shape),
                                  phase=torch.full_like(window.team, 2))     # labelled, outside phase 1
@@ -229,7 +207,7 @@ def test_role_head_switch_builds_a_linear_map_or_an_mlp_and_trains_through_eithe
     assert out.role_logits.shape == (2, 4, 5, len(ROLE_NAMES))
     loss, parts = model.loss(out, window)
     loss.backward()
-    assert parts["loss/role"] > 0 and model.role_head[0].weight.grad.abs().sum() > 0
+    assert parts["loss/role"] > 0 and model.role_head.weight.grad.abs().sum() > 0
 
 
 @pytest.mark.parametrize("threshold", [0.3, 0.5, 0.7, 0.85])

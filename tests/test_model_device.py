@@ -26,7 +26,7 @@ from mrtgn.model.device import resolve_device
 from mrtgn.model.run import load_run
 from mrtgn.model.train import TrainConfig, train
 
-SMALL = ModelConfig(embed_dim=8, memory_dim=8, message_dim=8, edge_embed_dim=8, num_heads=2,
+SMALL = ModelConfig(embed_dim=8, memory_dim=8, message_dim=8, num_heads=2,
                     num_prototypes=4, window=10, behaviour_window=5, team_dim=4)
 NO_GPU = not torch.cuda.is_available()
 

@@ -10,7 +10,7 @@ from mrtgn.errors import MrtgnError
 from mrtgn.model import MODELS, ModelConfig, build_model
 from mrtgn.model.synthetic import synthetic_scenarios
 
-SMALL = ModelConfig(embed_dim=8, memory_dim=8, message_dim=8, edge_embed_dim=8, num_heads=2, num_prototypes=4,
+SMALL = ModelConfig(embed_dim=8, memory_dim=8, message_dim=8, num_heads=2, num_prototypes=4,
                     window=4, behaviour_window=3, team_dim=4, dropout=0.3,
                     input_features="paper")  # the synthetic windows have the paper's 10 / 11 feature widths
 
@@ -18,11 +18,8 @@ VARIANTS = [(name, {}) for name in MODELS] + [
     ("mr-tgn", {"use_node_memory": False}),
     ("mr-tgn", {"use_attention": False}),
     ("mr-tgn", {"use_team_head": False}),
-    ("mr-tgn", {"edge_encoder": "mlp", "fuse": "gate", "behaviour_descriptor": "both",
-                "role_similarity": "dot", "team_score": "bilinear"}),
-    ("mr-tgn", {"activity_window": 3}),
+    ("mr-tgn", {"fuse": "gate", "role_similarity": "dot", "team_score": "bilinear"}),
     ("mr-tgn", {"team_edge_hidden": 4, "team_grad_scale": 0.1}),
-    ("gat", {"activity_window": 6}),
 ]
 IDS = [name + "".join(f"-{k}={v}" for k, v in over.items()) for name, over in VARIANTS]
 
@@ -231,10 +228,10 @@ def test_decode_gives_every_team_member_the_same_intent(window):
 def test_inference_mode_then_training_in_one_process(window):
     """Cached helpers built under inference_mode (the streaming Predictor) must not break a later
     training step in the same process."""
-    from mrtgn.model import parts
+    from mrtgn.model import aggregation
 
-    parts._eye.cache_clear()
-    parts._off_diagonal.cache_clear()
+    aggregation._eye.cache_clear()
+    aggregation._off_diagonal.cache_clear()
     model = _model("mr-tgn", {})
     with torch.inference_mode():
         model(window, model.initial_state(2, 5))
@@ -251,61 +248,16 @@ def test_same_seed_same_model_and_outputs(window):
     assert torch.equal(oa.intent_logits, ob.intent_logits) and torch.equal(oa.team_logits, ob.team_logits)
 
 
-def test_teacher_pooling_uses_true_teams_in_training_only(window):
-    from mrtgn.model.decode import same_team_matrix
-    from mrtgn.model.parts import team_pool
+def test_intent_pools_over_the_predicted_soft_teams_in_training_and_eval(window):
+    from mrtgn.model.heads import team_pool
 
-    model = _model("mr-tgn", {"intent_pooling": "teacher", "dropout": 0.0}).train()
-    out, _ = model(window, model.initial_state(2, 5))
-    true = same_team_matrix(torch.where(window.observed, window.team, -1))
-    want = model.intent_head(team_pool(out.embeddings, true, window.observed))
+    model = _model("mr-tgn", {"dropout": 0.0}).train()
     obs = window.observed
-    assert torch.allclose(out.intent_logits[obs], want[obs], atol=1e-6)
-    model.eval()                                               # eval: the predicted soft teams
-    out, _ = _run(model, window)
-    soft = model.intent_head(team_pool(out.embeddings, torch.sigmoid(out.team_logits), obs))
-    assert torch.allclose(out.intent_logits[obs], soft[obs], atol=1e-6)
-
-
-def test_agent_and_team_intent_reads_own_embedding_and_decodes_one_posterior_per_team(window):
-    from mrtgn.model.decode import same_team_matrix
-    from mrtgn.model.parts import team_pool
-
-    model = _model("mr-tgn", {"intent_input": "agent-and-team"})
-    out, _ = _run(model, window)
-    obs = window.observed
-    soft = torch.sigmoid(out.team_logits)
-    u = team_pool(out.embeddings, soft, obs)
-    want = model.intent_head(torch.cat([out.embeddings, u], dim=-1))     # [h_i || u_i]
-    assert torch.allclose(out.intent_logits[obs], want[obs], atol=1e-6)
-    team_pred, intent_pred, intent_prob = model.decode(out, obs)
-    same = same_team_matrix(team_pred)
-    agent = torch.softmax(model.intent_head(torch.cat([out.embeddings, team_pool(out.embeddings, same, obs)], -1)), -1)
-    shared = 0                              # agents in a predicted team of 2 or more (the case that matters)
-    for b, t in torch.nonzero(obs.any(-1)).tolist():
-        members = torch.nonzero(obs[b, t]).flatten()
-        for i in members:                   # by hand: the mean over i's team of the members' posteriors,
-            mates = members[team_pred[b, t, members] == team_pred[b, t, i]]    # so one per team
-            assert torch.allclose(intent_prob[b, t, i], agent[b, t, mates].mean(0), atol=1e-6)
-            assert torch.allclose(intent_prob[b, t, mates], intent_prob[b, t, i].expand(len(mates), -1), atol=1e-6)
-            shared += len(mates) > 1
-    assert shared > 0
-    assert torch.equal(intent_pred[obs], intent_prob[obs].argmax(-1))
-    # the paper's head reads the pool alone and is narrower
-    assert model.intent_head.net[0].in_features == 2 * _model("mr-tgn", {}).intent_head.net[0].in_features
-
-
-def test_own_intent_reads_h_alone_and_keeps_the_partition(window):
-    model = _model("mr-tgn", {"intent_input": "agent"})
-    out, _ = _run(model, window)
-    obs = window.observed
-    assert torch.allclose(out.intent_logits[obs], model.intent_head(out.embeddings)[obs], atol=1e-6)
-    team_pred, intent_pred, intent_prob = model.decode(out, obs)
-    paper = _model("mr-tgn", {})                       # the same partition rule: teams are still decoded
-    assert torch.equal(team_pred, paper.decode(out, obs)[0])
-    assert (team_pred[obs] >= 0).all()
-    assert torch.allclose(intent_prob[obs], torch.softmax(model.intent_head(out.embeddings), -1)[obs], atol=1e-6)
-    assert model.intent_head.net[0].in_features == SMALL.embed_dim
+    for mode in ("train", "eval"):
+        model.train(mode == "train")
+        out, _ = model(window, model.initial_state(2, 5))
+        soft = model.intent_head(team_pool(out.embeddings, torch.sigmoid(out.team_logits), obs))
+        assert torch.allclose(out.intent_logits[obs], soft[obs], atol=1e-6)
 
 
 @pytest.mark.parametrize("through", [True, False])
@@ -344,24 +296,24 @@ def test_team_grad_scale_outside_unit_interval_is_refused():
         ModelConfig(team_grad_scale=1.5)
 
 
-@pytest.mark.parametrize("through", [True, False])
-def test_intent_loss_reaches_team_head_only_through_soft_pooling(through, window):
-    model = _model("mr-tgn", {"pool_grad_to_team": through, "team_loss_weight": 0.0}).train()
+def test_intent_loss_stays_out_of_the_team_head(window):
+    """The soft pool's weights are detached: without the team loss the team head gets no gradient."""
+    model = _model("mr-tgn", {"team_loss_weight": 0.0}).train()
     out, _ = model(window, model.initial_state(2, 5))
     model.loss(out, window)[0].backward()
     grad = sum(float(p.grad.abs().sum()) for p in model.team_head.proj.parameters() if p.grad is not None)
-    assert (grad > 0) == through
+    assert grad == 0
+    assert sum(float(p.grad.abs().sum()) for p in model.encoder.parameters() if p.grad is not None) > 0
 
 
 def test_balance_regulariser_spreads_collapsed_prototypes():
     """All agents start on one prototype; minimising the usage regulariser alone spreads them
     (the regulariser's gradient reaches the unused prototypes too)."""
     from mrtgn.model.losses import prototype_usage_entropy, role_balance_penalty
-    from mrtgn.model.parts import MetaRoleModule
+    from mrtgn.model.roles import MetaRoleModule
 
     torch.manual_seed(0)
-    role = MetaRoleModule(3, 8, 4, window=2, descriptor="mean-diff", similarity="cosine", temperature=0.1,
-                          fuse="concat")
+    role = MetaRoleModule(3, 8, 4, window=2, similarity="cosine", temperature=0.1, fuse="concat")
     v = torch.randn(8)
     z = v.abs() + 0.3 * torch.randn(40, 8)                    # every agent points roughly along |v|
     d = torch.randn(40, 3)

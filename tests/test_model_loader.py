@@ -9,7 +9,7 @@ from mrtgn.dataset.synthetic import write_toy_dataset
 from mrtgn.dataset.normalization import fit_normalization
 from mrtgn.model import MODELS, ModelConfig, build_model
 
-SMALL = ModelConfig(embed_dim=8, memory_dim=8, message_dim=8, edge_embed_dim=8, num_heads=2, num_prototypes=4,
+SMALL = ModelConfig(embed_dim=8, memory_dim=8, message_dim=8, num_heads=2, num_prototypes=4,
                     window=5, behaviour_window=4, team_dim=4)
 
 

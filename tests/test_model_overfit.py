@@ -6,7 +6,7 @@ import torch
 from mrtgn.model import ModelConfig, build_model
 from mrtgn.model.synthetic import synthetic_scenarios
 
-TINY = ModelConfig(embed_dim=16, memory_dim=16, message_dim=16, edge_embed_dim=16, num_heads=2, num_prototypes=4,
+TINY = ModelConfig(embed_dim=16, memory_dim=16, message_dim=16, num_heads=2, num_prototypes=4,
                    window=4, behaviour_window=4, team_dim=8, dropout=0.0,
                    input_features="paper")  # synthetic windows: the paper's 10 / 11 feature widths
 

@@ -8,23 +8,17 @@ import torch
 
 from mrtgn.errors import MrtgnError
 from mrtgn.model.config import ModelConfig
-from mrtgn.model.parts import (
+from mrtgn.model.aggregation import (
     CausalWindowAttention,
     EdgeEncoder,
-    Fuse,
     MeanAggregation,
-    MessageFunction,
-    MetaRoleModule,
-    NodeMemory,
-    TeamHead,
     TemporalAttention,
-    behaviour_descriptor,
     causal_conv_window,
-    pair_logits,
     pair_mask,
-    POOL_STD_EPS,
-    team_pool,
 )
+from mrtgn.model.heads import TeamHead, pair_logits, team_pool
+from mrtgn.model.memory import MessageFunction, NodeMemory
+from mrtgn.model.roles import Fuse, MetaRoleModule, behaviour_descriptor
 from mrtgn.model.state import RecurrentState, StateSpec
 
 
@@ -65,10 +59,9 @@ def _reference_attention(att: TemporalAttention, c, e, mask):
     return z
 
 
-@pytest.mark.parametrize("kind", ["linear", "mlp"])
-def test_temporal_attention_matches_paper_equations(kind):
+def test_temporal_attention_matches_paper_equations():
     torch.manual_seed(0)
-    enc = EdgeEncoder(3, 6, kind)
+    enc = EdgeEncoder(3, 6)
     att = TemporalAttention(5, enc, 8, 2)
     c, e = torch.randn(2, 4, 5), torch.randn(2, 4, 4, 3)
     observed = torch.tensor([[True, True, True, False], [True, False, True, True]])
@@ -81,7 +74,7 @@ def test_temporal_attention_matches_paper_equations(kind):
 def test_attention_uses_the_attending_agents_view_of_the_edge():
     """Agent i's output depends on e[i, j] (its own row) and not on e[j, i]."""
     torch.manual_seed(1)
-    att = TemporalAttention(4, EdgeEncoder(3, 4, "linear"), 8, 2)
+    att = TemporalAttention(4, EdgeEncoder(3, 4), 8, 2)
     c, e = torch.randn(1, 3, 4), torch.randn(1, 3, 3, 3)
     mask = pair_mask(torch.ones(1, 3, dtype=torch.bool))
     base = att(c, e, mask)
@@ -95,7 +88,7 @@ def test_attention_uses_the_attending_agents_view_of_the_edge():
 def test_isolated_agent_gets_its_query_and_no_nan():
     torch.manual_seed(2)
     for cls in (TemporalAttention, MeanAggregation):
-        att = cls(4, EdgeEncoder(3, 4, "linear"), 8, 2)
+        att = cls(4, EdgeEncoder(3, 4), 8, 2)
         c, e = torch.randn(1, 3, 4, requires_grad=True), torch.randn(1, 3, 3, 3)
         observed = torch.tensor([[True, False, False]])  # agent 0 alone
         z = att(c, e, pair_mask(observed))
@@ -107,7 +100,7 @@ def test_isolated_agent_gets_its_query_and_no_nan():
 
 def test_mean_aggregation_is_uniform_average_of_values():
     torch.manual_seed(3)
-    agg = MeanAggregation(4, EdgeEncoder(3, 4, "linear"), 4, 1)
+    agg = MeanAggregation(4, EdgeEncoder(3, 4), 4, 1)
     c, e = torch.randn(1, 3, 4), torch.randn(1, 3, 3, 3)
     mask = pair_mask(torch.ones(1, 3, dtype=torch.bool))
     z = agg(c, e, mask)
@@ -148,14 +141,12 @@ def test_node_memory_changes_only_nodes_with_messages():
 def test_behaviour_descriptor_hand_values():
     diffs = torch.tensor([[1.0, -2.0], [3.0, 4.0], [100.0, 100.0]])
     valid = torch.tensor([True, True, False])
-    assert torch.allclose(behaviour_descriptor(diffs, valid, "mean-diff"), torch.tensor([2.0, 1.0]))
-    assert torch.allclose(behaviour_descriptor(diffs, valid, "mean-abs-diff"), torch.tensor([2.0, 3.0]))
-    assert torch.allclose(behaviour_descriptor(diffs, valid, "both"), torch.tensor([2.0, 1.0, 2.0, 3.0]))
-    assert torch.equal(behaviour_descriptor(diffs, torch.zeros(3, dtype=torch.bool), "mean-diff"), torch.zeros(2))
+    assert torch.allclose(behaviour_descriptor(diffs, valid), torch.tensor([2.0, 1.0]))
+    assert torch.equal(behaviour_descriptor(diffs, torch.zeros(3, dtype=torch.bool)), torch.zeros(2))
 
 
 def test_role_descriptors_are_sliding_means_of_consecutive_differences():
-    role = MetaRoleModule(1, 4, 3, window=2, descriptor="mean-diff", similarity="cosine",
+    role = MetaRoleModule(1, 4, 3, window=2, similarity="cosine",
                           temperature=0.5, fuse="concat")
     x = torch.tensor([0.0, 1.0, 3.0, 6.0, 10.0]).view(1, 5, 1, 1)          # B=1, L=5, N=1, F=1
     observed = torch.tensor([True, True, False, True, True]).view(1, 5, 1)
@@ -168,7 +159,7 @@ def test_role_descriptors_are_sliding_means_of_consecutive_differences():
 
 def test_role_assignment_equations():
     torch.manual_seed(6)
-    role = MetaRoleModule(2, 4, 3, window=2, descriptor="mean-diff", similarity="cosine",
+    role = MetaRoleModule(2, 4, 3, window=2, similarity="cosine",
                           temperature=0.5, fuse="sum")
     z, d = torch.randn(5, 4), torch.randn(5, 2)
     h, alpha = role(z, d)
@@ -228,22 +219,6 @@ def test_team_pool_hand_values():
     assert u.flatten()[[0, 2]].tolist() == [1.0, (0.5 + 10.0) / 1.5]
 
 
-def test_team_pool_mean_std_hand_values():
-    # teams {0, 1} and {2}: mean [2, 1] and spread [1, 0] for the pair; a lone agent has no spread
-    h = torch.tensor([[1.0, 1.0], [3.0, 1.0], [10.0, -4.0]])
-    w = torch.tensor([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
-    u = team_pool(h, w, torch.ones(3, dtype=torch.bool), stats="mean-std")
-    eps = POOL_STD_EPS ** 0.5
-    want = torch.tensor([[2.0, 1.0, (1.0 + POOL_STD_EPS) ** 0.5, eps], [2.0, 1.0, (1.0 + POOL_STD_EPS) ** 0.5, eps],
-                         [10.0, -4.0, eps, eps]])
-    assert torch.allclose(u, want, atol=1e-6)
-    assert torch.equal(u[..., :2], team_pool(h, w, torch.ones(3, dtype=torch.bool)))  # the mean half is "mean"
-    # soft weights: a 3:1 mix of 0 and 4 -> mean 1, variance 3
-    u = team_pool(torch.tensor([[0.0], [4.0]]), torch.tensor([[0.0, 1.0 / 3.0], [0.0, 0.0]]),
-                  torch.ones(2, dtype=torch.bool), stats="mean-std")
-    assert torch.allclose(u[0], torch.tensor([1.0, (3.0 + POOL_STD_EPS) ** 0.5]), atol=1e-6)
-
-
 def test_causal_conv_window_equals_whole_sequence_conv():
     torch.manual_seed(7)
     conv = torch.nn.Conv1d(2, 3, 3)
@@ -293,104 +268,34 @@ def test_config_validation_names_the_field():
     assert ModelConfig().head_dim == 8
 
 
-@pytest.mark.parametrize("kind", ["mean-diff", "mean-abs-diff", "both"])
-def test_sliding_descriptor_equals_per_window_descriptor(kind):
-    from mrtgn.model.parts import sliding_behaviour_descriptor
+def test_sliding_descriptor_equals_per_window_descriptor():
+    from mrtgn.model.roles import sliding_behaviour_descriptor
 
     gen = torch.Generator().manual_seed(10)
     valid = torch.rand(2, 3, 9, generator=gen) < 0.7
     seq = torch.randn(2, 3, 9, 4, generator=gen) * valid[..., None]
-    got = sliding_behaviour_descriptor(seq, valid, 4, kind)                  # windows ending at 4..8
-    want = torch.stack([behaviour_descriptor(seq[:, :, l + 1:l + 5], valid[:, :, l + 1:l + 5], kind)
+    got = sliding_behaviour_descriptor(seq, valid, 4)                  # windows ending at 4..8
+    want = torch.stack([behaviour_descriptor(seq[:, :, l + 1:l + 5], valid[:, :, l + 1:l + 5])
                         for l in range(5)], dim=2)
     assert torch.allclose(got, want, atol=1e-6)
 
 
 def test_bounded_softmax_equals_softmax():
-    from mrtgn.model.parts import bounded_softmax
+    from mrtgn.model.roles import bounded_softmax, bounded_softmax_np
 
     x = torch.rand(6, 8) * 20 - 10                               # cosine / tau with tau = 0.1
     assert torch.allclose(bounded_softmax(x, 10.0), torch.softmax(x, -1), atol=1e-6)
     y = torch.rand(6, 8) * 200 - 100                             # tau = 0.01: the fallback
     assert torch.allclose(bounded_softmax(y, 100.0), torch.softmax(y, -1))
-
-
-def test_activity_window_hand_values_with_a_gap_and_across_windows():
-    """x = 1..6 of one feature, W = 3, the agent unseen at samples 1 and 4: the statistics are
-    over the observed samples of (t - 3, t] only; split into two windows they are the same."""
-    from mrtgn.model.parts import ActivityWindow
-
-    act = ActivityWindow(node_dim=1, window=3)
-    x = torch.arange(1.0, 7.0).reshape(1, 6, 1, 1)
-    observed = torch.tensor([1, 0, 1, 1, 0, 1], dtype=torch.bool).reshape(1, 6, 1)
-    x = x * observed[..., None]
-    state = RecurrentState.zeros(act.state_specs(), 1, 1)
-    whole, _ = act.run(x, observed, state)
-    # t=0: {1}; t=2: {1, 3}; t=3: {3, 4}; t=5: {4, 6}; unobserved samples get zero statistics
-    want_mean = torch.tensor([1.0, 0.0, 2.0, 3.5, 0.0, 5.0])
-    want_std = torch.tensor([0.0, 0.0, 1.0, 0.5, 0.0, 1.0])
-    assert torch.allclose(whole[0, :, 0], torch.stack([x[0, :, 0, 0], want_mean, want_std], dim=-1))
-    first, state = act.run(x[:, :4], observed[:, :4], state)
-    second, _ = act.run(x[:, 4:], observed[:, 4:], state)
-    assert torch.equal(torch.cat([first, second], dim=1), whole)
-    rows = {k: torch.zeros((1, *s.shape), dtype=s.dtype).numpy() for k, s in act.stream_specs().items()}
-    for t in (0, 2, 3, 5):  # the streaming (numpy) ring gives the same, sample by sample
-        np.testing.assert_allclose(act.stream_step(x[0, t, :].numpy(), rows, t), whole[0, t].numpy(), atol=1e-6)
-
-
-def test_activity_window_is_off_by_default_and_validated():
-    from mrtgn.model import build_model
-
-    assert ModelConfig().activity_window == 0
-    assert build_model("mr-tgn").activity is None
-    model = build_model("mr-tgn", ModelConfig(activity_window=5))  # invariant features: 6 per node
-    assert (model.activity.window, model.activity.out_dim) == (5, 18)
-    assert {"act_hist", "act_hist_valid"} <= set(model.initial_state(1, 2).keys())
-    with pytest.raises(MrtgnError, match="activity_window"):
-        ModelConfig(activity_window=-1)
-
-
-# ModelConfig's fields when the checkpoint format was introduced (commit 8305380)
-FORMAT1_MODEL_FIELDS = {
-    "embed_dim", "memory_dim", "message_dim", "edge_embed_dim", "num_heads", "dropout", "num_prototypes", "window",
-    "use_role_memory", "use_node_memory", "use_attention", "use_team_head", "edge_encoder", "behaviour_window",
-    "behaviour_descriptor", "role_similarity", "role_temperature", "fuse", "team_score", "team_dim", "team_decoder",
-    "team_threshold", "intent_pooling", "pool_grad_to_team", "temporal_kernel", "gat_layers", "intent_loss_weight",
-    "team_loss_weight", "role_balance_weight",
-}
-
-
-def test_every_model_field_added_since_format_1_has_the_value_older_runs_had():
-    """A run folder or checkpoint written before a field existed must still load: the field then
-    takes its legacy value (the one that builds the same model), not today's default."""
-    import dataclasses
-
-    from mrtgn.model.checkpoint import LEGACY_MODEL_FIELDS
-
-    added = {f.name for f in dataclasses.fields(ModelConfig)} - FORMAT1_MODEL_FIELDS
-    assert added == set(LEGACY_MODEL_FIELDS)
-    assert LEGACY_MODEL_FIELDS["activity_window"] == 0 and LEGACY_MODEL_FIELDS["team_pool_stats"] == "mean"
-    assert LEGACY_MODEL_FIELDS["ambiguous_phase1_intents"] == () and LEGACY_MODEL_FIELDS["role_loss_weight"] == 0.0
-    # a run from before the hidden-layer default rebuilds the linear team head its weights fit
-    assert LEGACY_MODEL_FIELDS["team_head_hidden"] == 0 and ModelConfig().team_head_hidden == 32
-
-
-def test_a_stored_config_without_the_added_fields_loads_with_their_legacy_values(tmp_path):
-    from mrtgn.model.checkpoint import LEGACY_MODEL_FIELDS
-    from mrtgn.model.runfolder import config_toml, load_run_config
-    from mrtgn.model.trainconfig import TrainConfig
-
-    text = config_toml(ModelConfig(), TrainConfig())
-    kept = [line for line in text.splitlines() if line.split(" = ")[0].strip() not in LEGACY_MODEL_FIELDS]
-    (tmp_path / "config.toml").write_text("\n".join(kept) + "\n")
-    loaded = load_run_config(tmp_path / "config.toml", stored=True).model
-    assert loaded == ModelConfig().replace(**LEGACY_MODEL_FIELDS)
+    for logits, bound in ((x, 10.0), (y, 100.0)):                # the numpy twin of the streaming plans
+        np.testing.assert_allclose(bounded_softmax_np(logits.numpy(), bound), bounded_softmax(logits, bound).numpy(),
+                                   rtol=1e-6, atol=1e-7)
 
 
 @pytest.mark.parametrize("line,scale", [("team_grad_to_encoder = false", 0.0), ("team_grad_to_encoder = true", 1.0)])
 def test_a_stored_config_with_the_replaced_boolean_gets_the_gradient_scale_it_meant(tmp_path, line, scale):
-    """Runs of 2026-12-20 before ``team_grad_scale`` stored ``team_grad_to_encoder``: false is
-    scale 0 (the detached head), true without a scale is the full pull they trained with."""
+    """Runs from before ``team_grad_scale`` stored ``team_grad_to_encoder``: false is scale 0
+    (the detached head), true without a scale is the full pull they trained with."""
     from mrtgn.model.runfolder import config_toml, load_run_config
     from mrtgn.model.trainconfig import TrainConfig
 

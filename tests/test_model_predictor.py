@@ -19,7 +19,7 @@ from mrtgn.model.registry import MODELS, build_model
 from mrtgn.model.run import Run, RunConfig, load_run
 from mrtgn.model.train import TrainConfig, train
 
-SMALL = ModelConfig(embed_dim=8, memory_dim=8, message_dim=8, edge_embed_dim=8, num_heads=2,
+SMALL = ModelConfig(embed_dim=8, memory_dim=8, message_dim=8, num_heads=2,
                     num_prototypes=4, window=6, behaviour_window=4, team_dim=4)
 STATE_COLUMNS = ["x", "y", "z", "vx", "vy", "vz", "yaw"]
 
@@ -112,19 +112,11 @@ def test_stream_equals_batch_for_every_model(toy, name):
 DENSE_VARIANTS = {
     "mr-tgn": {}, "tgn": {"use_role_memory": False}, "no-node-memory": {"use_node_memory": False},
     "no-attention": {"use_attention": False}, "no-team-head": {"use_team_head": False},
-    "mlp-edges": {"edge_encoder": "mlp"}, "fuse-sum": {"fuse": "sum"}, "fuse-gate": {"fuse": "gate"},
-    "dot-roles": {"role_similarity": "dot"}, "both-descriptor": {"behaviour_descriptor": "both"},
-    "abs-descriptor": {"behaviour_descriptor": "mean-abs-diff"}, "long-behaviour": {"behaviour_window": 8},
+    "fuse-sum": {"fuse": "sum"}, "fuse-gate": {"fuse": "gate"},
+    "dot-roles": {"role_similarity": "dot"}, "long-behaviour": {"behaviour_window": 8},
     "bilinear-team": {"team_score": "bilinear"}, "average-linkage": {"team_decoder": "average-linkage"},
-    "paper-features": {"input_features": "paper"},
-    "mean-std-pool": {"team_pool_stats": "mean-std"},
-    "mean-std-linkage": {"team_pool_stats": "mean-std", "team_decoder": "average-linkage"},
-    "agent-and-team": {"intent_input": "agent-and-team"},
-    "agent-and-team-linkage": {"intent_input": "agent-and-team", "team_decoder": "average-linkage"},
-    "own-intent": {"intent_input": "agent"},
+    "components": {"team_decoder": "components"}, "paper-features": {"input_features": "paper"},
     "linear-team-head": {"team_head_hidden": 0}, "edge-team-head": {"team_edge_hidden": 4},
-    "activity": {"activity_window": 3}, "long-activity": {"activity_window": 8},
-    "activity-tgn": {"activity_window": 5, "use_role_memory": False},
 }
 
 

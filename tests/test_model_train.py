@@ -22,7 +22,7 @@ from mrtgn.model.tomlconfig import config_sections, dataclass_from_table, dump_t
 from mrtgn.model.train import TrainConfig, train
 from mrtgn.model.validation import pairwise_team_counts
 
-SMALL = ModelConfig(embed_dim=8, memory_dim=8, message_dim=8, edge_embed_dim=8, num_heads=2,
+SMALL = ModelConfig(embed_dim=8, memory_dim=8, message_dim=8, num_heads=2,
                     num_prototypes=4, window=10, behaviour_window=5, team_dim=4)
 FAST = TrainConfig(epochs=3, batch_size=2, seed=0, num_threads=1)
 
@@ -210,18 +210,6 @@ def test_load_run_refuses_a_checkpoint_of_another_model(graphs, tmp_path):
     (tmp_path / "m" / "checkpoints" / "best.pt").write_bytes((tmp_path / "g" / "checkpoints" / "best.pt").read_bytes())
     with pytest.raises(MrtgnError, match="from model 'gat', not 'mr-tgn'"):
         load_run(tmp_path / "m")
-
-
-def test_a_run_with_a_tuple_config_field_loads_and_resumes(graphs, tmp_path):
-    """Tuple fields (here the ambiguous-intent set) come back from the checkpoint as lists; the
-    run must still load and resume (both compare the checkpoint's config with config.toml)."""
-    config = SMALL.replace(ambiguous_phase1_intents=["SSS", "EPS"])  # a list, as from a JSON spec
-    assert config.ambiguous_phase1_intents == ("SSS", "EPS")
-    train(graphs, tmp_path / "r", model_name="mr-tgn", model_config=config, train_config=FAST.replace(epochs=1))
-    assert load_run(tmp_path / "r").config.model == config
-    result = train(graphs, tmp_path / "r", model_name="mr-tgn", model_config=config,
-                   train_config=FAST.replace(epochs=2), resume=True)
-    assert len(result.metrics) == 2
 
 
 def test_state_resets_between_groups_and_carries_within(graphs):
