@@ -4,7 +4,9 @@ Defaults are the paper's hyper-parameter table (embedding and memory dimension 3
 heads, dropout 0.3, K = 8 role prototypes, temporal window 20). Ablations of MR-TGN are the four
 ``use_*`` switches; the registry (``model/registry.py``) forces the switches that a baseline does
 not have (e.g. ``gat`` has no node memory), so a resolved config always tells the truth about
-the model it built.
+the model it built. ``scenarios/presets/paper-letter.toml`` sets every default that departs from
+the paper back to its letter; the switches that lost on validation are retired
+(``model/storedconfig.py`` reads the runs that stored them).
 """
 
 from __future__ import annotations
@@ -92,14 +94,12 @@ class ModelConfig:
     team_head_hidden: int = 32
     """0: P is linear (the paper's pairwise head); > 0: P is an MLP with this hidden width, so
     the team head carves its own team space out of z instead of bending z towards it. Chosen on
-    validation: docs/results/levers/README.md, "room of its own for the
-    team head"."""
+    validation: docs/results/levers/README.md, "room of its own for the team head"."""
     team_edge_hidden: int = 16
     """0: the team score reads z only (the paper's head); > 0: it adds a learned score of the
     pair's edge features, (g(e_ij) + g(e_ji)) / 2 with g an MLP of this hidden width, so the head
     sees the pair's current geometry without the encoder having to carry it. Chosen on
-    validation: docs/results/levers/README.md, "the pair's edges in the
-    team score"."""
+    validation: docs/results/levers/README.md, "the pair's edges in the team score"."""
     team_grad_scale: float = 0.1
     """s, the factor on the team loss's gradient into the shared encoder (the forward pass is
     unchanged: the head reads s * z + (1 - s) * stop_grad(z)); 1 = the full pull (the paper),
@@ -113,8 +113,8 @@ class ModelConfig:
     1 - team_threshold. Either way the number of teams is inferred. Average linkage joins two
     clusters only when their *mean* probability passes the threshold, so one stray pair does not
     chain two teams. Chosen on validation: docs/results/levers/README.md, "a moving average of
-    the weights, the decoder". The
-    Predictor's decode runs components first and UPGMA only inside non-clique components."""
+    the weights, the decoder". The Predictor's decode runs components first and UPGMA only
+    inside non-clique components."""
     team_threshold: float = 0.5
     """Same-team probability threshold of the team decoder."""
     temporal_kernel: int = 3
@@ -136,8 +136,8 @@ class ModelConfig:
     cross-entropy over the labelled samples outside phase 1 (where the SSS and EPS roles fly the
     same formation slots); samples without a role label (-1) are skipped. Why: the role labels
     each agent's own behaviour, more supervision for the per-agent cues that tell SSS from EPS
-    than one intent per team. Chosen on validation:
-    docs/results/levers/README.md, "the auxiliary role loss"."""
+    than one intent per team. Chosen on validation: docs/results/levers/README.md, "the
+    auxiliary role loss"."""
 
     def __post_init__(self) -> None:
         for name in ("embed_dim", "memory_dim", "message_dim", "num_heads",

@@ -93,8 +93,8 @@ class TeamIntentModel(nn.Module):
         self.dropout = nn.Dropout(config.dropout)
         self.roles = None
         if config.use_role_memory:
-            self.roles = MetaRoleModule(node_dim, config.embed_dim, config.num_prototypes,
-                                        config.behaviour_window, config.role_similarity, config.role_temperature, config.fuse)
+            self.roles = MetaRoleModule(node_dim, config.embed_dim, config.num_prototypes, config.behaviour_window,
+                                        config.role_similarity, config.role_temperature, config.fuse)
         self.team_head = (TeamHead(config.embed_dim, config.team_dim, config.team_score, config.team_head_hidden,
                                    edge_dim, config.team_edge_hidden) if config.use_team_head else None)
         self.role_head = nn.Linear(config.embed_dim, len(ROLE_NAMES)) if config.role_loss_weight > 0 else None
