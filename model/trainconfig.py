@@ -55,7 +55,7 @@ class TrainConfig:
     Why: at the default rate the raw weights swing between epochs, and the best epoch chosen on
     the small validation split was often an early, under-trained one; averaged, the validation
     curve rises every epoch. Chosen on a second validation set: docs/results/levers/README.md,
-    "What rounds 14-16 bought"."""
+    "a moving average of the weights"."""
     calibrate_team_decoder: bool = True
     """After training, choose each team decoder's same-team threshold on the validation split
     (best pair F1; :mod:`mrtgn.model.calibration`) and keep it in ``calibration.json``, which
