@@ -50,6 +50,10 @@ class Target:
 # tables
 
 
+SPLIT_ROLE = {"test": "held out; nothing was tuned on it", "val": "validation: where choices are made",
+              "train": "training split: in-sample", "all": "every scenario of the folder"}
+"""What the scored split is for, as the report's data table says it."""
+
 REFERENCE_ALONE = "*Reference: every agent alone* (TA floor)"
 
 
@@ -406,7 +410,7 @@ def render_report(rows: Sequence[ResultRow], ctx: ReportContext) -> str:
         ["Epochs actually trained", _epochs_line(ctx)],
         ["Seeds", ", ".join(map(str, ctx.seeds))],
         ["Data", ctx.data],
-        ["Split scored", f"`{ctx.split}` (held out; nothing was tuned on it)"],
+        ["Split scored", f"`{ctx.split}` ({SPLIT_ROLE.get(ctx.split, 'as the spec names it')})"],
     ]), ""]
     used = sorted({e for per_seed in ctx.epochs.values() for e in per_seed})
     if used and used[-1] < PAPER_EPOCHS:
