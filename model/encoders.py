@@ -106,8 +106,12 @@ class TGNEncoder(Encoder):
         # everything that does not depend on the recurrence is computed once per window
         masks = pair_mask(observed)                                            # (B, L, N, N)
         maps = self.aggregator.edge_maps()
+        # each sample's edges contiguous, sample-major (and receiver-major for the messages): one
+        # copy per window instead of one per sample inside the loop, the same values
+        e_steps = e.transpose(0, 1).contiguous()                              # (L, B, N, N, E)
         if use_memory:
             msg_weights, has_msg = MessageFunction.mean_weights(masks, x.dtype)  # (B, L, N, N), (B, L, N)
+            e_receivers = e.permute(1, 0, 3, 2, 4).contiguous()               # (L, B, I, U, E)
         zs = []
         for t in range(x.shape[1]):
             if use_memory:
@@ -116,9 +120,9 @@ class TGNEncoder(Encoder):
                 c = torch.cat([memory, x[:, t]], dim=-1)                       # (B, N, M+F)
             else:
                 c = x[:, t]
-            z = self.aggregator(c, e[:, t], masks[:, t], maps)                 # (B, N, D)
+            z = self.aggregator(c, e_steps[t], masks[:, t], maps)              # (B, N, D)
             if use_memory:
-                msg, _ = self.message.aggregate(z, e[:, t], msg_weights[:, t], interacting)
+                msg, _ = self.message.aggregate(z, e_steps[t], msg_weights[:, t], interacting, e_receivers[t])
                 # interacting nodes consume their pending messages and store this sample's;
                 # the others (absent, or alone) keep what they hold
                 pending = torch.where(interacting[..., None], msg, pending)

@@ -41,12 +41,14 @@ class MessageFunction(nn.Module):
         """z (B, N, D), e (B, N, N, E) with e[b, u, i] = edge u -> i, mask (B, N, N) symmetric."""
         return self.aggregate(z, e, *self.mean_weights(mask, z.dtype))
 
-    def aggregate(self, z: Tensor, e: Tensor, weights: Tensor, has_message: Tensor) -> tuple[Tensor, Tensor]:
-        """``forward`` with precomputed ``mean_weights``."""
+    def aggregate(self, z: Tensor, e: Tensor, weights: Tensor, has_message: Tensor,
+                  e_receiver: Tensor | None = None) -> tuple[Tensor, Tensor]:
+        """``forward`` with precomputed ``mean_weights``; ``e_receiver`` is e.transpose(1, 2)
+        when the caller holds it contiguous (the same values: one copy per window, not per sample)."""
         b, n, _ = z.shape
         # receiver-major layout [b, i, u] so that the mean over senders is one batched matmul
         sender, receiver = self.nodes(z).split(self.message_dim, dim=-1)      # (B, N, Dm) each
-        hidden = self.edge(e.transpose(1, 2))                                 # (B, I, U, Dm)
+        hidden = self.edge(e.transpose(1, 2) if e_receiver is None else e_receiver)  # (B, I, U, Dm)
         hidden += sender[:, None, :, :]
         hidden += receiver[:, :, None, :]
         hidden = torch.relu_(hidden)

@@ -121,7 +121,7 @@ class TeamIntentModel(nn.Module):
         else:
             team_logits = self.team_head(self._team_input(z), window.edge_features)        # (B, L, N, N)
             # soft pool, weights detached: the intent loss stays out of the team head
-            intent_logits = self.team_intent_logits(h, torch.sigmoid(team_logits).detach(), observed)
+            intent_logits = self.team_intent_logits(h, torch.sigmoid(team_logits.detach()), observed)
         role_logits = self.role_head(h) if self.role_head is not None else None      # (B, L, N, R)
         out = ModelOutput(team_logits, intent_logits, role_probs, h, observed, self.config.role_balance_weight,
                           role_logits)

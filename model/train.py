@@ -24,7 +24,7 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import torch
 from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
@@ -201,11 +201,38 @@ def make_weight_average(model: torch.nn.Module, train_config: TrainConfig,
     return average
 
 
+def weight_average_step(average: AveragedModel, model: torch.nn.Module, decay: float) -> Callable[[], None]:
+    """``average.update_parameters(model)`` for the EMA of :func:`make_weight_average`: after the
+    first update, the same ``torch._foreach_lerp_(theta_avg, theta, 1 - decay)`` as
+    ``get_ema_multi_avg_fn``'s, on parameter lists built once instead of at every step (bit
+    for bit the same weights: bench/README.md, training epoch against a revision)."""
+    averaged = [p.detach() for p in average.module.parameters()]
+    current = [p.detach() for p in model.parameters()]
+    buffers = [(b_avg.detach(), b.detach()) for b_avg, b in zip(average.module.buffers(), model.buffers())]
+    same = (len(averaged) == len(current) and all(torch.is_floating_point(p) for p in averaged)
+            and all(a.device == c.device and a.dtype == c.dtype for a, c in zip(averaged, current)))
+
+    @torch.no_grad()
+    def step() -> None:
+        if not same or bool(average.n_averaged == 0):  # the first update copies theta
+            average.update_parameters(model)
+            return
+        torch._foreach_lerp_(averaged, current, 1 - decay)
+        for b_avg, b in buffers:
+            b_avg.copy_(b)
+        average.n_averaged += 1
+
+    return step
+
+
 def make_optimizer(model: torch.nn.Module, train_config: TrainConfig) -> torch.optim.Optimizer:
-    """Adam (the paper's), or AdamW when ``weight_decay`` > 0 (decoupled decay)."""
+    """Adam (the paper's), or AdamW when ``weight_decay`` > 0 (decoupled decay). ``foreach``: one
+    call per step for all parameters instead of a Python loop over them, the same arithmetic per
+    tensor (CPU's default is the loop; bit-equal weights: bench/README.md)."""
     if train_config.weight_decay > 0.0:
-        return torch.optim.AdamW(model.parameters(), lr=train_config.lr, weight_decay=train_config.weight_decay)
-    return torch.optim.Adam(model.parameters(), lr=train_config.lr)
+        return torch.optim.AdamW(model.parameters(), lr=train_config.lr, weight_decay=train_config.weight_decay,
+                                 foreach=True)
+    return torch.optim.Adam(model.parameters(), lr=train_config.lr, foreach=True)
 
 
 def learning_rate(train_config: TrainConfig, epoch: int) -> float:
@@ -241,6 +268,7 @@ def _train_epoch(model, optimizer, loader: WindowLoader, train_config: TrainConf
     loader.epoch = epoch  # the shuffle of epoch e depends on (seed, e) only: resumable
     progress.start(len(loader), f"epoch {epoch + 1}/{train_config.epochs}")
     model.train()
+    average_step = weight_average_step(average, model, train_config.ema_decay) if average is not None else None
     sums: dict[str, float] = {}
     steps = 0
     for batch, out in carried_windows(model, loader, train_config.device):
@@ -250,8 +278,8 @@ def _train_epoch(model, optimizer, loader: WindowLoader, train_config: TrainConf
         if train_config.grad_clip_norm > 0.0:
             torch.nn.utils.clip_grad_norm_(model.parameters(), train_config.grad_clip_norm)
         optimizer.step()
-        if average is not None:
-            average.update_parameters(model)
+        if average_step is not None:
+            average_step()
         steps += 1
         for name, value in {"loss": loss, **parts}.items():
             sums[name] = sums.get(name, 0.0) + float(value.detach())

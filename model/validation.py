@@ -62,7 +62,7 @@ def pairwise_team_counts(team_pred: Tensor, team_true: Tensor, observed: Tensor)
     return tally.agree, tally.pairs
 
 
-@torch.no_grad()
+@torch.inference_mode()  # no autograd and no view/version tracking: the same values, faster
 def validate(model: torch.nn.Module, scenarios: Iterable[ScenarioGraph], normalization: InputPipeline, *,
              model_config: ModelConfig,
              batch_size: int, observe: str, device: torch.device | str = "cpu") -> dict[str, float]:
