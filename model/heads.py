@@ -38,7 +38,19 @@ class TeamHead(nn.Module):
     def forward(self, z: Tensor, e: Tensor | None = None) -> Tensor:
         """z (..., N, D), e (..., N, N, E) (read only with an edge term) -> logits (..., N, N)."""
         logits = pair_logits(self.proj(z), self.beta, self.kind)
-        return logits if self.edge is None else logits + symmetric_edge_score(self.edge(e))
+        return logits if self.edge is None else logits + symmetric_edge_score(self._edge_score(e))
+
+    def _edge_score(self, e: Tensor) -> Tensor:
+        """``self.edge(e)``, g(e_ij) (..., N, N, 1). The last layer maps to one output, so its
+        input gradient is an outer product (one rounding per element): :class:`_OuterInputGrad`
+        forms it by broadcasting instead of a K = 1 matmul, the same values, several times faster."""
+        first, relu, last = self.edge
+        hidden = relu(first(e))
+        if not (torch.is_grad_enabled() and hidden.requires_grad):
+            return last(hidden)
+        # the weight and bias gradients come from the layer's own backward, as before
+        return _OuterInputGrad.apply(last(hidden.detach()), hidden, last.weight.detach())
+
 
     def plan(self) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
         """``forward`` as a numpy closure over host copies of the weights (the streaming
@@ -64,6 +76,21 @@ class TeamHead(nn.Module):
 
         return logits
 
+
+class _OuterInputGrad(torch.autograd.Function):
+    """Identity on y = Linear(H, 1)(x.detach()) whose backward adds x's gradient g W, computed
+    as the broadcast product g (..., 1) * W (1, H): equal element by element to the g @ W
+    (K = 1) of autograd's linear backward."""
+
+    @staticmethod
+    def forward(ctx, y: Tensor, x: Tensor, weight: Tensor) -> Tensor:
+        ctx.save_for_backward(weight)
+        return y.view_as(y)
+
+    @staticmethod
+    def backward(ctx, grad: Tensor) -> tuple[Tensor, Tensor, None]:
+        (weight,) = ctx.saved_tensors
+        return grad, grad * weight, None
 
 def symmetric_edge_score(score: Tensor) -> Tensor:
     """(..., N, N, 1) per-direction edge scores g(e_ij) -> (..., N, N) (g(e_ij) + g(e_ji)) / 2."""
