@@ -2,7 +2,6 @@
 
 import matplotlib.image as mpimg
 import numpy as np
-import pytest
 
 from mrtgn.eval import plots
 from mrtgn.labels import ROLE_NAMES
@@ -50,5 +49,8 @@ def test_scatter_is_deterministic(tmp_path):
     pts = {"K=4": [(1, 4), (2, 2), (None, None)]}
     a = plots.plot_ecs_vs_ttss(pts, tmp_path / "a.png").read_bytes()
     b = plots.plot_ecs_vs_ttss(pts, tmp_path / "b.png").read_bytes()
-    assert mpimg.imread(tmp_path / "a.png") == pytest.approx(mpimg.imread(tmp_path / "b.png"))
+    # pytest.approx's own tolerance (rel 1e-6, abs 1e-12), vectorised: approx walks a
+    # megapixel image element by element in Python for many seconds
+    np.testing.assert_allclose(mpimg.imread(tmp_path / "a.png"), mpimg.imread(tmp_path / "b.png"),
+                               rtol=1e-6, atol=1e-12)
     assert len(a) == len(b)
