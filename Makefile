@@ -12,8 +12,10 @@ $(STAMP): pyproject.toml
 .PHONY: setup test demo bench
 setup: $(STAMP)
 
+# two pytest workers (pytest-xdist), one per core of the CI machine; a test file stays on one
+# worker, so its module-scoped toys are built once
 test: $(STAMP)
-	$(VENV)/bin/python -m pytest -q
+	$(VENV)/bin/python -m pytest -q -n 2 --dist loadfile
 
 demo: $(STAMP)
 	$(VENV)/bin/mrtgn experiment scenarios/experiments/quickstart.toml --out out/default --workers 2

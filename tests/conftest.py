@@ -9,6 +9,22 @@ from pathlib import Path
 import pytest
 
 
+STUDY_TOY = dict(scenarios=8, seed=0, samples=24)
+"""The toy graph folder of the study tests: 8 scenarios (every split has one) of 24 samples, so
+each phase lasts a few samples and the toy study's trainings and evaluations take seconds."""
+
+
+@pytest.fixture(scope="session")
+def toy_graphs(tmp_path_factory) -> Path:
+    """One toy graph folder for every study test (``test_study_run``, ``test_study_variants``):
+    the studies only read it, their outputs go to their own folders."""
+    from mrtgn.dataset.synthetic import write_toy_dataset
+
+    root = tmp_path_factory.mktemp("toy")
+    write_toy_dataset(root / "raw", root / "graphs", **STUDY_TOY)
+    return root / "graphs"
+
+
 @pytest.fixture(scope="session")
 def ray_cluster():
     """One local Ray (2 CPUs, no dashboard) for every test that needs one: its start-up costs

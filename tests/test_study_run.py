@@ -46,15 +46,6 @@ team_dim = 4
 """
 
 
-@pytest.fixture(scope="module")
-def toy_graphs(tmp_path_factory) -> Path:
-    from mrtgn.dataset.synthetic import write_toy_dataset
-
-    root = tmp_path_factory.mktemp("toy")
-    write_toy_dataset(root / "raw", root / "graphs", scenarios=8, seed=0, samples=40)
-    return root / "graphs"
-
-
 def write_spec(folder: Path, text: str, name: str = "spec.toml") -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / name

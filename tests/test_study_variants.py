@@ -12,7 +12,7 @@ import pytest
 
 from mrtgn import study as ex
 from mrtgn.errors import MrtgnError
-from test_study_run import TOY_SPEC, toy_graphs, write_spec  # noqa: F401 - the module-scoped toy graph folder
+from test_study_run import TOY_SPEC, write_spec  # toy_graphs: conftest's shared toy graph folder
 
 REPO = Path(__file__).resolve().parent.parent
 
