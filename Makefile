@@ -3,10 +3,15 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
+# pip does not byte-compile all of torch, ray, ... (most of the install's time); Python writes the
+# .pyc of what the commands import on first use instead, even where the environment sets
+# PYTHONDONTWRITEBYTECODE (an empty value unsets it)
+export PYTHONDONTWRITEBYTECODE :=
+
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
-	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[dev]'
+	$(PY) -m pip install -q --no-compile --upgrade pip
+	$(PY) -m pip install -q --no-compile -e '.[dev]'
 	touch $(STAMP)
 
 .PHONY: setup test demo bench

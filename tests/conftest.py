@@ -9,6 +9,37 @@ from pathlib import Path
 import pytest
 
 
+SLOW_FIRST = ("test_study_run.py", "test_study_variants.py", "test_ray_executor.py", "test_model_train.py",
+              "test_eval_evaluate_e2e.py", "test_eval_replay.py", "test_eval_evaluate.py")
+"""The test files that take longest (``--durations``), run first: ``make test`` hands whole files
+to its two workers in collection order, so a long file started last would leave one worker idle."""
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """Move the files of ``SLOW_FIRST`` to the front, in that order; each file stays in one piece
+    and keeps its own order."""
+    rank = {name: i for i, name in enumerate(SLOW_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the rest keep theirs
+
+
+FIGURE_DPI = 40
+"""The resolution of the figures evaluations and studies draw in the tests (shipped: ``plots.DPI``)."""
+
+
+@pytest.fixture(scope="session", autouse=True)
+def small_figures():
+    """Draw every figure at ``FIGURE_DPI``: rendering the PNGs is most of a toy evaluation's time,
+    and what the tests check of one (a real PNG showing something, its name in metrics.json and
+    REPORT.md) does not depend on its resolution. Yields the shipped resolution, which
+    ``test_eval_metrics_plots`` draws at. Studies run in another process keep the shipped one."""
+    from mrtgn.eval import plots
+
+    shipped = plots.DPI
+    plots.DPI = FIGURE_DPI
+    yield shipped
+    plots.DPI = shipped
+
+
 STUDY_TOY = dict(scenarios=8, seed=0, samples=24)
 """The toy graph folder of the study tests: 8 scenarios (every split has one) of 24 samples, so
 each phase lasts a few samples and the toy study's trainings and evaluations take seconds."""

@@ -2,9 +2,16 @@
 
 import matplotlib.image as mpimg
 import numpy as np
+import pytest
 
 from mrtgn.eval import plots
 from mrtgn.labels import ROLE_NAMES
+
+
+@pytest.fixture(autouse=True)
+def shipped_dpi(small_figures, monkeypatch):
+    """These tests draw at the shipped resolution (conftest's ``small_figures`` lowers it)."""
+    monkeypatch.setattr(plots, "DPI", small_figures)
 
 
 def assert_png(path):
