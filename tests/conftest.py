@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 import tempfile
 from pathlib import Path
 
 import pytest
+
+# One intra-op thread per test process (torch reads this on import; subprocesses, pools and Ray
+# workers inherit it): the tests' tensors are tiny, and make test's two workers with two threads
+# each on two cores spin-wait on one another (test_model_overfit: 52 s with two, 14 s with one).
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
 SLOW_FIRST = ("test_study_run.py", "test_study_variants.py", "test_ray_executor.py", "test_model_train.py",

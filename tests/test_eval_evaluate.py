@@ -277,12 +277,19 @@ def test_threads_option_same_scores_and_restored(graphs, scripted, tmp_path):
     import torch
 
     run = scripted("ok", "oracle")
+    threads = torch.get_num_threads()
+    torch.set_num_threads(2)  # not the 1 asked for below (conftest starts the tests at 1)
     runner, before = CliRunner(), torch.get_num_threads()
-    res = runner.invoke(app, ["evaluate", str(run), "--data", str(graphs), "--threads", "1", "--out", str(tmp_path / "t1")])
+    try:
+        res = runner.invoke(app, ["evaluate", str(run), "--data", str(graphs), "--threads", "1",
+                                  "--out", str(tmp_path / "t1")])
+        after = torch.get_num_threads()
+        default = runner.invoke(app, ["evaluate", str(run), "--data", str(graphs), "--out", str(tmp_path / "t0")])
+    finally:
+        torch.set_num_threads(threads)
     assert res.exit_code == 0, res.output
-    assert torch.get_num_threads() == before  # set for the evaluation only
-    res = runner.invoke(app, ["evaluate", str(run), "--data", str(graphs), "--out", str(tmp_path / "t0")])
-    assert res.exit_code == 0, res.output
+    assert before == 2 and after == before  # set for the evaluation only
+    assert default.exit_code == 0, default.output
     one, default = (json.loads((tmp_path / d / "metrics.json").read_text()) for d in ("t1", "t0"))
     assert (one["ip"]["accuracy"], one["ta"]["accuracy"], one["ip"]["confusion"]) == \
         (default["ip"]["accuracy"], default["ta"]["accuracy"], default["ip"]["confusion"])
