@@ -8,6 +8,12 @@ from mrtgn.eval import plots
 from mrtgn.labels import ROLE_NAMES
 
 
+@pytest.fixture(autouse=True)
+def shipped_dpi(small_figures, monkeypatch):
+    """These tests draw at the shipped resolution (conftest's ``small_figures`` lowers it)."""
+    monkeypatch.setattr(plots, "DPI", small_figures)
+
+
 def assert_png(path):
     assert path.is_file() and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     img = mpimg.imread(path)
@@ -50,5 +56,8 @@ def test_scatter_is_deterministic(tmp_path):
     pts = {"K=4": [(1, 4), (2, 2), (None, None)]}
     a = plots.plot_ecs_vs_ttss(pts, tmp_path / "a.png").read_bytes()
     b = plots.plot_ecs_vs_ttss(pts, tmp_path / "b.png").read_bytes()
-    assert mpimg.imread(tmp_path / "a.png") == pytest.approx(mpimg.imread(tmp_path / "b.png"))
+    # pytest.approx's own tolerance (rel 1e-6, abs 1e-12), vectorised: approx walks a
+    # megapixel image element by element in Python for many seconds
+    np.testing.assert_allclose(mpimg.imread(tmp_path / "a.png"), mpimg.imread(tmp_path / "b.png"),
+                               rtol=1e-6, atol=1e-12)
     assert len(a) == len(b)
