@@ -36,21 +36,26 @@ RESULT_COLUMNS: tuple[str, ...] = columns.RESULTS_CSV
 (:data:`mrtgn.eval.columns.RESULTS_CSV`)."""
 
 
-def collect_results(plan: StudyPlan, study_dir: Path, journal: Journal) -> list[ResultRow]:
-    """One row per *finished* evaluation job, read from its metrics.json in today's layout
-    (:func:`mrtgn.eval.columns.read_metrics`; so re-running a study never duplicates or loses a
-    row: the set of rows is a function of the journal)."""
+def _finished_rows(plan: StudyPlan, study_dir: Path, journal: Journal, jobs: Sequence[Any]) -> list[tuple[Any, ResultRow]]:
+    """(job, row) per *finished* evaluation job of ``jobs``, read from its metrics.json in
+    today's layout (:func:`mrtgn.eval.columns.read_metrics`)."""
     by_name = {v.name: v for v in plan.variants}
     rows = []
-    for job in plan.eval_jobs():
+    for job in jobs:
         if not journal.is_done(job):
             continue
         metrics = columns.read_metrics(study_dir / job.folder / "metrics.json")
         v = by_name[job.variant]
-        rows.append(ResultRow(variant=v.name, model=v.model, seed=job.params["seed"], split=job.params["split"],
-                              observe=job.params["observe"], metrics=metrics, tables=v.tables,
-                              ablation=v.ablation, k=v.k))
+        rows.append((job, ResultRow(variant=v.name, model=v.model, seed=job.params["seed"], split=job.params["split"],
+                                    observe=job.params["observe"], metrics=metrics, tables=v.tables,
+                                    ablation=v.ablation, k=v.k)))
     return rows
+
+
+def collect_results(plan: StudyPlan, study_dir: Path, journal: Journal) -> list[ResultRow]:
+    """One row per *finished* evaluation job of the spec's splits (so re-running a study never
+    duplicates or loses a row: the set of rows is a function of the journal)."""
+    return [row for _, row in _finished_rows(plan, study_dir, journal, plan.eval_jobs())]
 
 
 def results_csv_text(rows: Sequence[ResultRow]) -> str:
@@ -194,17 +199,7 @@ def _study_plots(plan: StudyPlan, study_dir: Path, rows: Sequence[ResultRow],
 
 def collect_eval_set_results(plan: StudyPlan, study_dir: Path, journal: Journal) -> list[tuple[str, ResultRow]]:
     """(eval set name, row) per *finished* evaluation on an extra evaluation set (split ``all``)."""
-    by_name = {v.name: v for v in plan.variants}
-    rows = []
-    for job in plan.eval_set_jobs():
-        if not journal.is_done(job):
-            continue
-        metrics = columns.read_metrics(study_dir / job.folder / "metrics.json")
-        v = by_name[job.variant]
-        rows.append((job.eval_set, ResultRow(variant=v.name, model=v.model, seed=job.params["seed"],
-                                             split=job.params["split"], observe=job.params["observe"],
-                                             metrics=metrics, tables=v.tables, ablation=v.ablation, k=v.k)))
-    return rows
+    return [(job.eval_set, row) for job, row in _finished_rows(plan, study_dir, journal, plan.eval_set_jobs())]
 
 
 def study_csv_text(rows: Sequence[ResultRow], eval_sets: Sequence[str | None]) -> str:

@@ -29,4 +29,6 @@ def test_the_paper_preset_loads_and_every_field_it_sets_differs_from_the_default
 
 def test_the_preset_ships_with_the_package():
     pyproject = tomllib.loads((PRESET.parent.parent.parent / "pyproject.toml").read_text(encoding="utf-8"))
-    assert "scenarios/presets/*.toml" in pyproject["tool"]["setuptools"]["package-data"]["mrtgn"]
+    setuptools = pyproject["tool"]["setuptools"]
+    assert "mrtgn.scenarios.presets" in setuptools["packages"]
+    assert "*.toml" in setuptools["package-data"]["mrtgn.scenarios.presets"]
