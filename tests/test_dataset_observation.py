@@ -246,3 +246,13 @@ def test_shipped_specs_load():
     b = load_observation(SPECS / "tracker-50m-2s.toml")
     assert (b.position_sigma_h_m, b.update_interval_s, b.detection_probability) == (50.0, 2.0, 0.9)
     assert load_observation(SPECS / "tracker-25m-1hz.toml") == a  # frozen, comparable
+
+
+def test_held_observation_reads_back_as_a_raw_table(tmp_path):
+    from mrtgn.dataset.raw import read_mrtgn_parquet
+    from mrtgn.dataset.synthetic import toy_raw_scenario, write_raw_parquet
+    df = toy_raw_scenario("toy0", 1)
+    out = observe_trajectory(df, load_observation(SPECS / "tracker-25m-1hz.toml"), scenario_seed=1)
+    write_raw_parquet(out, tmp_path / "toy0.parquet", {})
+    dense = read_mrtgn_parquet(tmp_path / "toy0.parquet")
+    assert dense.active.sum() == len(out) <= len(df)
