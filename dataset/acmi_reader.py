@@ -155,11 +155,14 @@ def _parse(path: Path, text: str) -> pd.DataFrame:
     now: float | None = None
     first: float | None = None
 
+    def emit(oid: int) -> None:
+        s = state.get(oid)
+        if s is not None and None not in s[:3]:  # an object with no position yet is not a sample
+            rows.append((0.0 if now is None else now, oid, props[oid], s[0], s[1], s[2]))
+
     def flush() -> None:
         for oid in updated:
-            s = state.get(oid)
-            if s is not None and None not in s[:3]:
-                rows.append((0.0 if now is None else now, oid, props[oid], s[0], s[1], s[2]))
+            emit(oid)
         updated.clear()
 
     for line, rec in records:
@@ -173,8 +176,8 @@ def _parse(path: Path, text: str) -> pd.DataFrame:
             continue
         if stripped[0] == "-":
             oid = _object_id(stripped[1:], path, line)
-            if oid in updated:
-                flush()
+            if updated.pop(oid, 0) is None:  # updated in this frame, then removed: keep that sample
+                emit(oid)
             state.pop(oid, None)
             props.pop(oid, None)
             continue

@@ -84,6 +84,9 @@ b2,T=0.031||2100||
 d4,T=||4100||||||
 c3,T=0.051|0.061|3000|||
 #102.5
+a1,T=0.011|0.026|1009
+d4,T=0.07|0.08|4100
+-d4
 -b2
 a1,T=0.011|0.026|1010
 #103.5
@@ -106,7 +109,7 @@ def expect(t, oid, lon_off, lat_off, alt):
 HAND_ROWS = [
     expect(0.0, 0xA1, 0.01, 0.02, 1000.0), expect(0.0, 0xB2, 0.03, 0.04, 2000.0), expect(0.0, 0xD4, 0.07, 0.08, 4000.0),
     expect(1.0, 0xA1, 0.01, 0.025, 1000.0), expect(1.0, 0xB2, 0.031, 0.04, 2100.0), expect(1.0, 0xD4, 0.07, 0.08, 4100.0),
-    expect(2.0, 0xA1, 0.011, 0.026, 1010.0),
+    expect(2.0, 0xA1, 0.011, 0.026, 1010.0), expect(2.0, 0xD4, 0.07, 0.08, 4100.0),
     expect(3.0, 0xB2, 0.5, 0.5, 500.0),
 ]
 
@@ -115,7 +118,7 @@ def check_hand(got):
     cols = ["time", "agent_id", "lat", "lon", "alt_m", "x", "y", "z"]
     want = pd.DataFrame(HAND_ROWS, columns=cols)
     pd.testing.assert_frame_equal(got[cols], want, check_exact=False, rtol=0, atol=1e-9)
-    assert list(got.name) == ["Viper, lead", "Helo", "Eagle", "Viper, lead", "Helo", "Eagle", "Viper, lead", "Back"]
+    assert list(got.name) == ["Viper, lead", "Helo", "Eagle", "Viper, lead", "Helo", "Eagle", "Viper, lead", "Eagle", "Back"]
     assert got.attrs["origin"] == GeoOrigin(45.0, 10.0) and got.attrs["time_offset_s"] == 100.5
     assert got.attrs["reference_time"] == "2020-01-01T00:00:00Z"
 
