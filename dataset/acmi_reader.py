@@ -22,7 +22,6 @@ that (the caller that knows the source does).
 
 from __future__ import annotations
 
-import io
 import math
 import zipfile
 from pathlib import Path
@@ -109,13 +108,13 @@ def _split(rec: str) -> list[str]:
     return parts
 
 
-def _number(text: str, path: Path, line: int, field: str) -> float:
+def _number(text: str, path: Path, line: int | None, field: str) -> float:
     try:
         value = float(text)
     except ValueError:
         value = math.nan
     if not math.isfinite(value):
-        raise MrtgnError(f"bad number {text!r}", path=path, field=f"line {line}: {field}")
+        raise MrtgnError(f"bad number {text!r}", path=path, field=field if line is None else f"line {line}: {field}")
     return value
 
 
@@ -207,8 +206,8 @@ def _parse(path: Path, text: str) -> pd.DataFrame:
             updated[oid] = None
     flush()
 
-    ref_lon = _number(glob.get("ReferenceLongitude", "0"), path, 0, "ReferenceLongitude")
-    ref_lat = _number(glob.get("ReferenceLatitude", "0"), path, 0, "ReferenceLatitude")
+    ref_lon = _number(glob.get("ReferenceLongitude", "0"), path, None, "ReferenceLongitude")
+    ref_lat = _number(glob.get("ReferenceLatitude", "0"), path, None, "ReferenceLatitude")
     try:
         origin = GeoOrigin(ref_lat, ref_lon)
     except ValueError as err:

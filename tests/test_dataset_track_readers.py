@@ -230,7 +230,7 @@ ACMI_BAD = [
     ("FileType=text/acmi/tacview\nFileVersion=2.2\n#0\n1,T=1|2|3|4\n", ["line 4: T", "4 fields"]),
     ("FileType=text/acmi/tacview\nFileVersion=2.2\n#zero\n", ["line 3: frame time", "'zero'"]),
     ("FileType=text/acmi/tacview\nFileVersion=2.2\n#0\nzz,T=1|2|3\n", ["line 4: id", "'zz'"]),
-    ("FileType=text/acmi/tacview\nFileVersion=2.2\n0,ReferenceLatitude=north\n", ["ReferenceLatitude", "'north'"]),
+    ("FileType=text/acmi/tacview\nFileVersion=2.2\n0,ReferenceLatitude=north\n", ["bad.acmi: ReferenceLatitude: bad number 'north'"]),
 ]
 
 
