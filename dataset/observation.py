@@ -13,10 +13,11 @@ item 1). The spec is an ``[observation]`` TOML table (scenarios/README.md, "Obse
 from __future__ import annotations
 
 import hashlib
+import importlib
 import math
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import pandas as pd
@@ -24,7 +25,10 @@ import pandas as pd
 from mrtgn import tomlio
 from mrtgn.errors import MrtgnError
 
-LEVELS: tuple[str, ...] = ("noise",)
+LEVELS: dict[str, str] = {"noise": "mrtgn.dataset.observation:NoiseObservation"}
+"""Observation level -> ``module:SpecClass``; each spec class has a frozen-dataclass layout
+(read by :func:`load_observation`) and an ``observe(df, scenario_seed)`` method. Imported
+lazily, so a level whose optional dependency is missing fails only when it is used."""
 BETWEEN_REPORTS: tuple[str, ...] = ("hold", "mask")
 VELOCITY_SOURCES: tuple[str, ...] = ("kalman", "truth-plus-noise")
 INITIAL_VELOCITY_SIGMA_MPS = 300.0
@@ -69,7 +73,7 @@ class NoiseObservation:
                     raise MrtgnError(f"expected int, got {type(value).__name__} {value!r}", field=f.name)
                 if value < 0:
                     raise MrtgnError(f"must be >= 0, got {value!r}", field=f.name)
-        for name, choices in (("level", LEVELS), ("between_reports", BETWEEN_REPORTS),
+        for name, choices in (("level", ("noise",)), ("between_reports", BETWEEN_REPORTS),
                               ("velocity", VELOCITY_SOURCES)):
             if getattr(self, name) not in choices:
                 raise MrtgnError(f"unknown value {getattr(self, name)!r} (known: {', '.join(choices)})", field=name)
@@ -80,21 +84,46 @@ class NoiseObservation:
         if self.dropout_rate_per_s > 0 and self.dropout_mean_s <= 0:
             raise MrtgnError("must be > 0 when dropout_rate_per_s > 0", field="dropout_mean_s")
 
+    def observe(self, df: pd.DataFrame, scenario_seed: int = 0) -> pd.DataFrame:
+        return observe_trajectory(df, self, scenario_seed)
 
-def load_observation(path: str | Path) -> NoiseObservation:
-    """The ``[observation]`` table of a TOML file; errors name the file and the dotted key."""
+
+def spec_class(level: str) -> type:
+    """The spec class of an observation level (:data:`LEVELS`)."""
+    if level not in LEVELS:
+        raise MrtgnError(f"unknown value {level!r} (known: {', '.join(LEVELS)})", field="level")
+    module, name = LEVELS[level].split(":")
+    return getattr(importlib.import_module(module), name)
+
+
+def observe(df: pd.DataFrame, spec: Any, scenario_seed: int = 0) -> pd.DataFrame:
+    """The observed table of one scenario's truth table under ``spec`` (any level)."""
+    return spec.observe(df, scenario_seed)
+
+
+def _kind(annotation: Any) -> Callable[..., Any]:
+    return {"float": float, "int": int, "bool": bool}.get(getattr(annotation, "__name__", annotation), str)
+
+
+def load_observation(path: str | Path) -> Any:
+    """The ``[observation]`` table of a TOML file as its level's spec (``level``, default
+    ``noise``); errors name the file and the dotted key."""
     raw = tomlio.read_toml(path, "observation file")
     tomlio.check_keys(raw, ("observation",), path)
     if "observation" not in raw:
         raise MrtgnError("missing table", path=path, field="observation")
     table = tomlio.table(raw["observation"], path, "observation")
-    known = tuple(f.name for f in fields(NoiseObservation))
+    level = tomlio.typed(table.get("level", "noise"), str, path, "observation.level")
+    try:
+        cls = spec_class(level)
+    except MrtgnError as err:
+        raise MrtgnError(err.message, path=path, field="observation.level") from None
+    known = tuple(f.name for f in fields(cls))
     tomlio.check_keys(table, known, path, "observation")
-    kinds = {f.name: (float if f.type in ("float", float) else int if f.type in ("int", int) else str)
-             for f in fields(NoiseObservation)}
+    kinds = {f.name: _kind(f.type) for f in fields(cls)}
     values = {key: tomlio.typed(value, kinds[key], path, f"observation.{key}") for key, value in table.items()}
     try:
-        return NoiseObservation(**values)
+        return cls(**values)
     except MrtgnError as err:
         raise MrtgnError(err.message, path=path, field=f"observation.{err.field}") from None
 
