@@ -208,12 +208,15 @@ def build_graphs_command(
     split_seed: Annotated[int, typer.Option("--split-seed", help="Seed of the 70/15/15 scenario-level split.")] = 0,
     executor: ExecutorOption = "local",
     address: AddressOption = None,
+    observation: Annotated[Path | None, typer.Option("--observation", help="Observation spec (TOML): build what that sensor sees of the truth; labels stay the truth (scenarios/README.md).")] = None,
 ) -> None:
     """Build fully connected temporal interaction graphs and the scenario splits."""
     from mrtgn.dataset.build import BuildConfig, build_graphs
+    from mrtgn.dataset.observation import load_named_observation
     from mrtgn.dataset.splits import SplitConfig
 
-    config = BuildConfig(source_format=source_format, splits=SplitConfig(seed=split_seed))
+    observed = None if observation is None else load_named_observation(observation)
+    config = BuildConfig(source_format=source_format, splits=SplitConfig(seed=split_seed), observation=observed)
     with progress_bar() as bar:
         report = build_graphs(raw_dir, out, config, progress=bar, executor=_executor(executor, address, workers))
     typer.echo(f"{report.scenarios} scenario(s), {report.edges} directed edges: {len(report.built)} built, "

@@ -10,6 +10,13 @@ recorded as failed in the manifest, no graph file is written for it, and after t
 built the run raises one :class:`MrtgnError` naming the file and the problem (the splits are
 only written when every source built). The statistics that normalise a model's inputs are the
 run's (:mod:`mrtgn.dataset.pipeline`), fitted on the training split at train time.
+
+With an observation spec (:attr:`BuildConfig.observation`, ``build-graphs --observation``) each
+truth table goes through :func:`mrtgn.dataset.observation.observe` before the features; the
+labels stay the truth's. The spec's resolved fields are part of each source's hash (a changed
+spec rebuilds, the same one skips) and ``manifest.json`` records it (``observation``: name and
+fields). The draw's seed is the spec's ``seed`` with the source file's content hash, so the same
+spec on the same raw folder gives the same graphs.
 """
 
 from __future__ import annotations
@@ -17,12 +24,14 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from mrtgn.dataset.features import scenario_features
 from mrtgn.dataset.folder import LEGACY_NORMALIZATION, MANIFEST, SPLITS, read_manifest
 from mrtgn.dataset.graphs import GRAPH_FORMAT_VERSION, ScenarioGraph, save_scenario
+from mrtgn.dataset.observation import NamedObservation
 from mrtgn.dataset.raw import DenseScenario
 from mrtgn.dataset.sources import Source, source_format
 from mrtgn.dataset.splits import SplitConfig, make_splits, write_splits
@@ -41,6 +50,8 @@ class BuildConfig:
     """Processes building scenarios in parallel (1 = in this process), when ``build_graphs`` is
     given no executor."""
     splits: SplitConfig = field(default_factory=SplitConfig)
+    observation: NamedObservation | None = None
+    """What a sensor makes of the truth before the features (None: the perfect states)."""
 
 
 @dataclass(frozen=True)
@@ -69,17 +80,34 @@ def _masked(labels: np.ndarray, active: np.ndarray) -> np.ndarray:
     return out
 
 
-def source_hash(source: Source, fmt: str) -> str:
-    return spec_hash({"format": fmt, "version": GRAPH_FORMAT_VERSION,
-                      "files": {p.name: file_hash(p) for p in source.files}})
+def source_hash(source: Source, fmt: str, observation: NamedObservation | None = None) -> str:
+    identity: dict[str, Any] = {"format": fmt, "version": GRAPH_FORMAT_VERSION,
+                                "files": {p.name: file_hash(p) for p in source.files}}
+    if observation is not None:  # absent for perfect states: their hashes predate observation
+        identity["observation"] = observation.resolved_fields()
+    return spec_hash(identity)
+
+
+def scenario_seed(source: Source) -> int:
+    """The observation draw's per-scenario seed: the content hash of the source's main file
+    (scenarios with the same id in two raw folders get different draws)."""
+    return int(file_hash(source.path), 16) & 0xFFFFFFFF
+
+
+def _read(source: Source, fmt: str, observation: NamedObservation | None) -> Any:
+    if observation is None:
+        return source_format(fmt).read(source)
+    read_observed = source_format(fmt).read_observed
+    assert read_observed is not None  # checked by build_graphs
+    return read_observed(source, observation.spec, scenario_seed(source))
 
 
 def _build_one(source: Source, fmt: str, out_dir: OutputRef | Path, digest: str,
-               raw_dir: FolderRef | None = None) -> dict:
+               raw_dir: FolderRef | None = None, observation: NamedObservation | None = None) -> dict:
     """Task: build one scenario into ``out_dir``; returns its manifest entry (its graph file
     relative to ``out_dir``; status ``failed`` with the reason, naming the driver's file, on bad
     input). ``raw_dir``: where the source's files are (their paths are relative to its folder;
-    default: where ``source`` says)."""
+    default: where ``source`` says). ``observation``: observe the truth first."""
     entry = {"scenario_id": source.scenario_id, "source": source.path.name, "source_hash": digest}
     root = local = None
     if raw_dir is not None:
@@ -87,7 +115,7 @@ def _build_one(source: Source, fmt: str, out_dir: OutputRef | Path, digest: str,
         source = Source(source.scenario_id, local / source.path.relative_to(root),
                         tuple(local / p.relative_to(root) for p in source.files))
     try:
-        graph = graph_from_dense(source_format(fmt).read(source), fmt)
+        graph = graph_from_dense(_read(source, fmt, observation), fmt)
     except MrtgnError as err:
         reason = err if local is None else relocate_error(err, local, root)  # the driver's file, not the copy
         return {**entry, "status": "failed", "reason": str(reason)}
@@ -114,6 +142,9 @@ def build_graphs(
     sources = fmt.discover(raw_dir)
     if not sources:
         raise MrtgnError(f"no {config.source_format} trajectory files found", path=raw_dir)
+    if config.observation is not None and fmt.read_observed is None:
+        raise MrtgnError(f"an observation spec applies to simulator truth, not to {config.source_format!r} sources",
+                         field="format")
     with open_executor(executor or ExecutorConfig("local", workers=config.workers)) as ex:  # before writing
         return _build_graphs(raw_dir, out_dir, sources, config, progress, ex, start_s)
 
@@ -129,7 +160,7 @@ def _build_graphs(raw_dir: Path, out_dir: Path, sources: list[Source], config: B
             (out_dir / e["file"]).unlink()
     entries = {sid: e for sid, e in old.items() if sid in current}
 
-    digests = {s.scenario_id: source_hash(s, config.source_format) for s in sources}
+    digests = {s.scenario_id: source_hash(s, config.source_format, config.observation) for s in sources}
     todo = [s for s in sources if not _up_to_date(entries.get(s.scenario_id), digests[s.scenario_id], out_dir)]
     skipped = tuple(sorted(current - {s.scenario_id for s in todo}))
     if todo:  # the folder is unfinished until the splits are rewritten at the end
@@ -138,12 +169,13 @@ def _build_graphs(raw_dir: Path, out_dir: Path, sources: list[Source], config: B
     progress.start(len(todo), "building graphs")
     target = executor.receive(out_dir)
     tasks = ((s, config.source_format, target, digests[s.scenario_id],
-              executor.send(raw_dir, [p.relative_to(raw_dir).as_posix() for p in s.files])) for s in todo)
+              executor.send(raw_dir, [p.relative_to(raw_dir).as_posix() for p in s.files]), config.observation)
+             for s in todo)
     for entry in executor.map_unordered(_build_one, tasks, resources=Resources(cpus=1), count=len(todo)):
         entries[entry["scenario_id"]] = entry
-        _write_manifest(out_dir, entries)
+        _write_manifest(out_dir, entries, config.observation)
         progress.advance(1, scenario=entry["scenario_id"], status=entry["status"])
-    _write_manifest(out_dir, entries)
+    _write_manifest(out_dir, entries, config.observation)
 
     failed = [e for e in entries.values() if e["status"] != "ok"]
     if failed:
@@ -165,8 +197,10 @@ def _up_to_date(entry: dict | None, digest: str, out_dir: Path) -> bool:
             and (out_dir / entry["file"]).exists())
 
 
-def _write_manifest(out_dir: Path, entries: dict[str, dict]) -> None:
+def _write_manifest(out_dir: Path, entries: dict[str, dict], observation: NamedObservation | None = None) -> None:
+    observed = {} if observation is None else {"observation": observation.record()}
     atomic_write_json(out_dir / MANIFEST, {
         "format_version": GRAPH_FORMAT_VERSION,
+        **observed,
         "scenarios": [entries[k] for k in sorted(entries)],
     })

@@ -77,3 +77,14 @@ def load_graphs(root: str | Path) -> GraphDataset:
         raise MrtgnError(f"missing {SPLITS}: the last build-graphs run did not finish", path=root / SPLITS)
     scenarios = [load_scenario(root / e["file"]) for e in entries]
     return GraphDataset(scenarios, read_splits(root / SPLITS), root)
+
+
+PERFECT = "perfect"
+"""What a graph folder built from the simulator's exact states is observed as."""
+
+
+def observation_name(root: Path) -> str:
+    """The observation a graph folder was built under (its manifest's ``observation.name``,
+    ``build-graphs --observation``), or :data:`PERFECT`."""
+    observation = read_manifest(Path(root)).get("observation")
+    return PERFECT if observation is None else str(observation["name"])

@@ -12,6 +12,7 @@ item 1). The spec is an ``[observation]`` TOML table (scenarios/README.md, "Obse
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import importlib
 import math
@@ -126,6 +127,29 @@ def load_observation(path: str | Path) -> Any:
         return cls(**values)
     except MrtgnError as err:
         raise MrtgnError(err.message, path=path, field=f"observation.{err.field}") from None
+
+
+@dataclass(frozen=True)
+class NamedObservation:
+    """An observation spec of any level and the name results and reports call it by (the stem
+    of its file: ``tracker-25m-1hz``)."""
+
+    name: str
+    spec: Any
+
+    def resolved_fields(self) -> dict[str, Any]:
+        """The spec's resolved fields (every default filled in): what a graph built under it
+        depends on, so a changed field rebuilds and a renamed file does not."""
+        return dataclasses.asdict(self.spec)
+
+    def record(self) -> dict[str, Any]:
+        """What a graph folder's manifest records of the observation: ``name`` and ``spec``."""
+        return {"name": self.name, "spec": self.resolved_fields()}
+
+
+def load_named_observation(path: str | Path) -> NamedObservation:
+    """:func:`load_observation`, named by the file's stem."""
+    return NamedObservation(Path(path).stem, load_observation(path))
 
 
 def stable_hash(text: str) -> int:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -66,26 +67,8 @@ def check_numeric(df: pd.DataFrame, columns: tuple[str, ...], path: Path, *, int
                 raise MrtgnError(f"non-finite value {values[row]} at row {row}", path=path, field=col)
 
 
-def densify(
-    path: Path,
-    time: np.ndarray,
-    agent_id: np.ndarray,
-    columns: dict[str, np.ndarray],
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray], dict[str, np.ndarray]]:
-    """Validate a long table and scatter ``columns`` (row-aligned) onto the (T, N) grid.
-
-    Checks: non-empty, time never decreasing, one constant sampling step, no duplicate
-    (time, agent) row, at least two agents. Returns ``time (T,)``, ``agent_ids (N,)``,
-    ``active (T, N)``, the ``(t_index, agent_index)`` of every row, and each column densified
-    to ``(T, N, ...)`` (zeros where inactive).
-    """
-    if time.shape[0] == 0:
-        raise MrtgnError("empty file: no trajectory rows", path=path)
-    back = np.flatnonzero(np.diff(time) < 0)
-    if back.size:
-        row = int(back[0]) + 1
-        raise MrtgnError(f"time goes backwards at row {row} ({time[row - 1]} -> {time[row]})", path=path, field="time")
-    grid = np.unique(time)
+def check_sampling(grid: np.ndarray, path: Path) -> None:
+    """A sorted sample grid has one constant step (within :data:`SAMPLING_RTOL`)."""
     if grid.size >= 2:
         steps = np.diff(grid)
         dt = float(np.median(steps))
@@ -96,7 +79,42 @@ def densify(
                 f"irregular sampling: step {steps[k]:.6g} s at t={grid[k]:.6g} s, expected {dt:.6g} s",
                 path=path, field="time",
             )
-    ids = np.unique(agent_id)
+
+
+def densify(
+    path: Path,
+    time: np.ndarray,
+    agent_id: np.ndarray,
+    columns: dict[str, np.ndarray],
+    grid: np.ndarray | None = None,
+    ids: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray], dict[str, np.ndarray]]:
+    """Validate a long table and scatter ``columns`` (row-aligned) onto the (T, N) grid.
+
+    Checks: non-empty, time never decreasing, one constant sampling step, no duplicate
+    (time, agent) row, at least two agents. Returns ``time (T,)``, ``agent_ids (N,)``,
+    ``active (T, N)``, the ``(t_index, agent_index)`` of every row, and each column densified
+    to ``(T, N, ...)`` (zeros where inactive).
+
+    ``grid`` and ``ids``: the sample grid and agents of the truth table an *observed* table was
+    drawn from (:mod:`mrtgn.dataset.observation`), already checked; the observed table may miss
+    whole samples (reports are sparse), so its rows are only checked to lie on that grid.
+    """
+    if time.shape[0] == 0:
+        raise MrtgnError("empty file: no trajectory rows", path=path)
+    back = np.flatnonzero(np.diff(time) < 0)
+    if back.size:
+        row = int(back[0]) + 1
+        raise MrtgnError(f"time goes backwards at row {row} ({time[row - 1]} -> {time[row]})", path=path, field="time")
+    if grid is None:
+        grid = np.unique(time)
+        check_sampling(grid, path)
+    else:
+        on_grid = np.isin(time, grid)
+        if not on_grid.all():
+            row = int(np.flatnonzero(~on_grid)[0])
+            raise MrtgnError(f"time {time[row]} at row {row} is not a sample of the truth", path=path, field="time")
+    ids = np.unique(agent_id) if ids is None else ids
     if ids.size < 2:
         raise MrtgnError(f"fewer than two agents ({ids.size})", path=path, field="agent_id")
     t_idx = np.searchsorted(grid, time)
@@ -140,8 +158,13 @@ def _read_parquet(path: Path) -> pd.DataFrame:
     return table.to_pandas()
 
 
-def read_mrtgn_parquet(path: str | Path) -> DenseScenario:
-    """Read and validate one simulator parquet file (docs/architecture.md section 1)."""
+def read_mrtgn_parquet(path: str | Path, observation: Any = None, scenario_seed: int = 0) -> DenseScenario:
+    """Read and validate one simulator parquet file (docs/architecture.md section 1).
+
+    ``observation``: an observation spec of any level (:mod:`mrtgn.dataset.observation`); the
+    validated truth table is replaced by what that sensor observes of it (drawn with
+    ``scenario_seed``) on the truth's sample grid and agents, the labels staying the truth's.
+    """
     path = Path(path)
     df = _read_parquet(path)
     check_numeric(df, MRTGN_FLOAT_COLUMNS, path, integer=False)
@@ -159,6 +182,21 @@ def read_mrtgn_parquet(path: str | Path) -> DenseScenario:
     if len(ids_in_file) != 1:
         raise MrtgnError(f"{len(ids_in_file)} scenario ids in one file", path=path, field="scenario_id")
     scenario_id = str(ids_in_file[0])
+    grid, ids, active, _, dense = densify(path, *_mrtgn_columns(df, path))
+    if observation is not None:
+        from mrtgn.dataset.observation import observe
+
+        observed = observe(df, observation, scenario_seed)
+        grid, ids, active, _, dense = densify(path, *_mrtgn_columns(observed, path), grid=grid, ids=ids)
+    return DenseScenario(
+        scenario_id=scenario_id, time=grid, agent_ids=ids, active=active,
+        position=dense["position"], velocity=dense["velocity"], yaw=dense["yaw"],
+        team=dense["team"], intent=dense["intent"], phase=dense["phase"], role=dense["role"],
+    )
+
+
+def _mrtgn_columns(df: pd.DataFrame, path: Path) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+    """Time, agent ids and the encoded, checked columns of a simulator table (row-aligned)."""
     time = df["time"].to_numpy(dtype=np.float64)
     agent = df["agent_id"].to_numpy(dtype=np.int64)
     columns = {
@@ -174,10 +212,4 @@ def read_mrtgn_parquet(path: str | Path) -> DenseScenario:
     if bad_phase.any():
         row = int(np.flatnonzero(bad_phase)[0])
         raise MrtgnError(f"phase {columns['phase'][row]} at row {row} not in 0..3", path=path, field="phase")
-    grid, ids, active, _, dense = densify(path, time, agent, columns)
-    return DenseScenario(
-        scenario_id=scenario_id, time=grid, agent_ids=ids, active=active,
-        position=dense["position"], velocity=dense["velocity"], yaw=dense["yaw"],
-        team=dense["team"], intent=dense["intent"], phase=dense["phase"], role=dense["role"],
-    )
-
+    return time, agent, columns

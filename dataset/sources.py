@@ -1,14 +1,16 @@
 """Raw source formats that ``build-graphs`` reads, as a registry: name -> :class:`SourceFormat`.
 
 A format finds its scenarios in a folder (:attr:`SourceFormat.discover`) and reads one of them
-into a :class:`~mrtgn.dataset.raw.DenseScenario` (:attr:`SourceFormat.read`).
+into a :class:`~mrtgn.dataset.raw.DenseScenario` (:attr:`SourceFormat.read`); a format with
+per-sample truth can also read what a sensor observes of it (:attr:`SourceFormat.read_observed`,
+``build-graphs --observation``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 from mrtgn.dataset.htid import discover_htid, node_feature_path, read_htid_csv
 from mrtgn.dataset.raw import DenseScenario, read_mrtgn_parquet
@@ -29,6 +31,9 @@ class Source:
 class SourceFormat:
     discover: Callable[[Path], list[Source]]
     read: Callable[[Source], DenseScenario]
+    read_observed: Callable[[Source, Any, int], DenseScenario] | None = None
+    """``(source, observation spec, scenario seed)`` -> the observed scenario; None: the format
+    cannot be observed (its tables are not the simulator's truth)."""
 
 
 def _discover_mrtgn(raw_dir: Path) -> list[Source]:
@@ -37,7 +42,11 @@ def _discover_mrtgn(raw_dir: Path) -> list[Source]:
 
 
 def _read_mrtgn(source: Source) -> DenseScenario:
-    dense = read_mrtgn_parquet(source.path)
+    return _read_mrtgn_observed(source, None, 0)
+
+
+def _read_mrtgn_observed(source: Source, observation: Any, scenario_seed: int) -> DenseScenario:
+    dense = read_mrtgn_parquet(source.path, observation, scenario_seed)
     if dense.scenario_id != source.scenario_id:
         raise MrtgnError(
             f"scenario_id {dense.scenario_id!r} differs from the file name {source.scenario_id!r}",
@@ -59,7 +68,7 @@ def _read_htid(source: Source) -> DenseScenario:
 
 
 SOURCE_FORMATS: dict[str, SourceFormat] = {
-    "mrtgn": SourceFormat(_discover_mrtgn, _read_mrtgn),
+    "mrtgn": SourceFormat(_discover_mrtgn, _read_mrtgn, _read_mrtgn_observed),
     "htid": SourceFormat(_discover_htid, _read_htid),
 }
 
