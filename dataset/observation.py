@@ -164,7 +164,8 @@ def kalman_cv(time: np.ndarray, report: np.ndarray, z: np.ndarray, sigma_m: np.n
     ``time (T,)``, ``report (T, N)`` bool, ``z (T, N, 3)`` measured positions, ``sigma_m (3,)``
     measurement sigma per axis. With a diagonal measurement noise and a piecewise-constant
     acceleration (``Q = s^2 G G^T``, ``G = [dt^2/2, dt]``) the axes decouple into 2-state
-    filters (position, velocity). A track starts at its first report (``p = z, v = 0``,
+    filters (position, velocity), stepped report by report (the k-th report of every track at
+    once, so the loop runs over reports, not samples). A track starts at its first report (``p = z, v = 0``,
     ``P = diag(R, INITIAL_VELOCITY_SIGMA_MPS^2)``); each later report predicts over the time
     since the last one and updates. Returns position and velocity ``(T, N, 3)`` and the
     covariance ``(T, N, 3, 3)`` as ``[Ppp, Ppv, Pvv]`` on the last axis, valid at reports.
@@ -172,42 +173,50 @@ def kalman_cv(time: np.ndarray, report: np.ndarray, z: np.ndarray, sigma_m: np.n
     n_t, n = report.shape
     r = np.maximum(np.asarray(sigma_m, dtype=np.float64), MIN_POSITION_SIGMA_M) ** 2  # (3,)
     q = float(accel_sigma_mps2) ** 2
-    p = np.zeros((n, 3))
-    v = np.zeros((n, 3))
-    ppp = np.zeros((n, 3))
-    ppv = np.zeros((n, 3))
-    pvv = np.zeros((n, 3))
-    started = np.zeros(n, dtype=bool)
-    last_t = np.zeros(n)
     out_p = np.zeros((n_t, n, 3))
     out_v = np.zeros((n_t, n, 3))
     out_cov = np.zeros((n_t, n, 3, 3))
-    for i in range(n_t):
-        rep = report[i]
-        if not rep.any():
-            continue
-        new = (rep & ~started)[:, None]
-        upd = (rep & started)[:, None]
-        dt = (time[i] - last_t)[:, None]
+    t_idx, a_idx = np.nonzero(report)
+    if t_idx.size == 0:
+        return out_p, out_v, out_cov
+    # the k-th report of every track at once: (K, N) sample index of each, -1 past its last
+    rank = (np.cumsum(report, axis=0) - 1)[t_idx, a_idx]
+    at = np.full((int(rank.max()) + 1, n), -1, dtype=np.int64)
+    at[rank, a_idx] = t_idx
+    has = at >= 0
+    safe = np.maximum(at, 0)
+    t_k = time[safe]  # (K, N)
+    z_k = z[safe, np.arange(n)[None, :]]  # (K, N, 3)
+    p = z_k[0].copy()
+    v = np.zeros((n, 3))
+    ppp = np.broadcast_to(r, (n, 3)).copy()
+    ppv = np.zeros((n, 3))
+    pvv = np.full((n, 3), INITIAL_VELOCITY_SIGMA_MPS ** 2)
+    est = np.zeros((len(at), n, 3, 5))  # p, v, Ppp, Ppv, Pvv after each report
+    est[0] = np.stack([p, v, ppp, ppv, pvv], axis=-1)
+    for k in range(1, len(at)):
+        upd = has[k][:, None]
+        dt = (t_k[k] - t_k[k - 1])[:, None]
         # predict over dt
         pp = p + dt * v
         a = ppp + 2.0 * dt * ppv + dt * dt * pvv + q * dt ** 4 / 4.0
         b = ppv + dt * pvv + q * dt ** 3 / 2.0
         c = pvv + q * dt * dt
         # update with z
-        y = z[i] - pp
+        y = z_k[k] - pp
         s = a + r
         kp = a / s
         kv = b / s
-        p = np.where(upd, pp + kp * y, np.where(new, z[i], p))
-        v = np.where(upd, v + kv * y, np.where(new, 0.0, v))
-        ppp = np.where(upd, (1.0 - kp) * a, np.where(new, r, ppp))
-        ppv = np.where(upd, (1.0 - kp) * b, np.where(new, 0.0, ppv))
-        pvv = np.where(upd, c - kv * b, np.where(new, INITIAL_VELOCITY_SIGMA_MPS ** 2, pvv))
-        started |= rep
-        last_t = np.where(rep, time[i], last_t)
-        out_p[i], out_v[i] = p, v
-        out_cov[i, :, :, 0], out_cov[i, :, :, 1], out_cov[i, :, :, 2] = ppp, ppv, pvv
+        p = np.where(upd, pp + kp * y, p)
+        v = np.where(upd, v + kv * y, v)
+        ppp = np.where(upd, (1.0 - kp) * a, ppp)
+        ppv = np.where(upd, (1.0 - kp) * b, ppv)
+        pvv = np.where(upd, c - kv * b, pvv)
+        est[k] = np.stack([p, v, ppp, ppv, pvv], axis=-1)
+    done = est[rank, a_idx]  # (reports, 3, 5)
+    out_p[t_idx, a_idx] = done[..., 0]
+    out_v[t_idx, a_idx] = done[..., 1]
+    out_cov[t_idx, a_idx] = done[..., 2:]
     return out_p, out_v, out_cov
 
 

@@ -6,6 +6,12 @@ re-runs exactly what changed; the same spec gives the same hashes (``spec_hash``
 parameters' JSON). Variants that resolve to the same model configuration (the K sweep's
 ``K = 8`` and the full MR-TGN) are trained once and shared between the report's tables; a
 named ``[[variants]]`` entry always trains under its own name.
+
+Observation specs (issue 23): each spec a variant trains on or an evaluation set observes is one
+build job over the study's simulated trajectories (``data/observed/<stem>``, the study's split
+settings, the spec's resolved fields in its parameters); a spec-less study plans exactly the
+jobs and hashes it did before. Every evaluation job carries what its graphs are observed as,
+and the plan what each variant trained on (``perfect`` or a spec's stem), for ``results.csv``.
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
+from mrtgn.dataset.folder import PERFECT, observation_name
 from mrtgn.errors import MrtgnError
 from mrtgn.eval.evaluate import METRICS_VERSION
 from mrtgn.io import file_hash, spec_hash
@@ -39,6 +46,7 @@ class Variant:
     ablation: str | None = None
     k: int | None = None
     train: Mapping[str, Any] = field(default_factory=dict)
+    observation: Path | None = None  # the observation spec it trains on (None: the study's graphs)
 
 
 @dataclass(frozen=True)
@@ -54,6 +62,8 @@ class Job:
     hash: str = ""
     resume_key: str = ""  # hash of what partial output may be continued under (see JobKind)
     eval_set: str | None = None  # the extra evaluation set an evaluation scores (None: a split)
+    graphs: str | None = None  # the graph folder it reads, when not the study's or its eval set's
+    observation: str | None = None  # an evaluation's graphs are observed as (``perfect``, a spec's stem)
 
 
 @dataclass(frozen=True)
@@ -63,6 +73,8 @@ class StudyPlan:
     jobs: tuple[Job, ...]
     graph_dir: Path  # absolute, or relative to the study folder (data simulated by the study)
     eval_graph_dirs: Mapping[str, Path] = field(default_factory=dict)  # eval set -> its graph folder
+    trained_on: Mapping[str, str] = field(default_factory=dict)  # variant -> ``perfect`` or a spec's stem
+    observed: bool = False  # an observation spec or observed graphs anywhere in the study
 
     def job(self, job_id: str) -> Job:
         return next(j for j in self.jobs if j.job_id == job_id)
@@ -79,6 +91,8 @@ class StudyPlan:
 
     def graphs_for(self, job: Job) -> Path:
         """The graph folder ``job`` reads (absolute, or relative to the study folder)."""
+        if job.graphs is not None:
+            return Path(job.graphs)
         return self.eval_graph_dirs[job.eval_set] if job.eval_set is not None else self.graph_dir
 
 
@@ -133,7 +147,7 @@ def plan_variants(spec: ExperimentSpec) -> tuple[Variant, ...]:
         resolved = _resolved_model_config(spec, named.model_overrides)
         k = resolved.get("num_prototypes") if named.model == BASE_MODEL else None
         variants.append(Variant(named.name, named.model, dict(named.model_overrides), frozenset({"models"}),
-                                None, k, dict(named.train_overrides)))
+                                None, k, dict(named.train_overrides), named.observation))
     return tuple(variants)
 
 
@@ -161,21 +175,65 @@ def graph_fingerprint(graph_dir: Path, spec_path: Path, key: str = "data.graphs"
 
 
 def _data_jobs(prefix: str, raw: str, graphs: str, recipe: Path, count: int | None, seed: int | None,
-               split_seed: int | None) -> list[Job]:
+               split_seed: int | None, observation: Mapping[str, Any] | None = None) -> list[Job]:
     """Simulate ``recipe`` into ``raw`` and build it into ``graphs`` (workers are not
-    parameters: they change the wall time, not the result)."""
+    parameters: they change the wall time, not the result); ``observation``: the record of the
+    observation spec the graphs are built under (a key only when given, so spec-less plans keep
+    their hashes)."""
+    observed = {} if observation is None else {"observation": observation}
     return [Job(f"{prefix}/simulate", "simulate", raw,
                 {"recipe": str(recipe), "recipe_hash": file_hash(recipe) if recipe.is_file() else None,
                  "count": count, "seed": seed}),
-            Job(f"{prefix}/graphs", "build-graphs", graphs, {"split_seed": split_seed},
+            Job(f"{prefix}/graphs", "build-graphs", graphs, {"split_seed": split_seed, **observed},
                 depends=(f"{prefix}/simulate",))]
+
+
+OBSERVED_DIR = "data/observed"
+"""Where a study builds its trajectories as each observation spec sees them (``<stem>/``)."""
+
+
+def _observation_record(file: Path) -> dict[str, Any]:
+    from mrtgn.dataset.observation import load_named_observation
+
+    return load_named_observation(file).record()
+
+
+class _ObservedBuilds:
+    """The study's observed-graph build jobs, one per observation spec (by file stem)."""
+
+    def __init__(self, spec: ExperimentSpec, data_params: Mapping[str, Any] | None):
+        self.spec = spec
+        self.data_params = data_params  # the study's own build job's parameters (None: no recipe)
+        self.records: dict[str, dict[str, Any]] = {}
+        self.jobs: list[Job] = []
+
+    def folder(self, file: Path, key: str) -> str:
+        """The observed graph folder of ``file`` (planning its build job on first use)."""
+        if self.data_params is None:
+            raise MrtgnError("needs [data] recipe: the study observes the trajectories it simulates "
+                             "(or build observed graphs with `mrtgn build-graphs --observation`)",
+                             path=self.spec.path, field=key)
+        record = _observation_record(file)
+        stem = record["name"]
+        folder = f"{OBSERVED_DIR}/{stem}"
+        if stem in self.records:
+            if self.records[stem] != record:
+                raise MrtgnError(f"another observation spec named {stem!r} with other fields is used in this study",
+                                 path=self.spec.path, field=key)
+            return folder
+        self.records[stem] = record
+        params = {**{k: v for k, v in self.data_params.items() if k != "observation"}, "observation": record}
+        self.jobs.append(Job(folder, "build-graphs", folder, params, depends=("data/simulate",)))
+        return folder
 
 
 def _eval_set_data(spec: ExperimentSpec, i: int, es: EvalSetSpec) -> tuple[list[Job], Path, Any, tuple[str, ...]]:
     """An extra evaluation set's data jobs, graph folder, parameter naming it and dependency."""
     if es.recipe is not None:
         root = f"eval-sets/{es.name}"
-        return (_data_jobs(root, f"{root}/raw", f"{root}/graphs", es.recipe, es.count, es.seed, None),
+        data_observation = None if spec.data.observation is None else _observation_record(spec.data.observation)
+        return (_data_jobs(root, f"{root}/raw", f"{root}/graphs", es.recipe, es.count, es.seed, None,
+                           data_observation),
                 Path(root) / "graphs", None, (f"{root}/graphs",))
     assert es.graphs is not None
     fingerprint = graph_fingerprint(es.graphs, spec.path, f"eval_sets[{i}].graphs")
@@ -190,27 +248,46 @@ def plan_study(spec: ExperimentSpec) -> StudyPlan:
     data_dep: tuple[str, ...] = ()
     if spec.data.recipe is not None:
         d = spec.data
-        jobs += _data_jobs("data", "data/raw", "data/graphs", d.recipe, d.count, d.sim_seed, d.split_seed)
+        data_observation = None if d.observation is None else _observation_record(d.observation)
+        jobs += _data_jobs("data", "data/raw", "data/graphs", d.recipe, d.count, d.sim_seed, d.split_seed,
+                           data_observation)
         data_dep = ("data/graphs",)
         graph_dir = Path("data/graphs")
+        data_label = PERFECT if data_observation is None else data_observation["name"]
     else:
         graph_dir = spec.data.graphs  # type: ignore[assignment]
         data_fingerprint = graph_fingerprint(graph_dir, spec.path)
+        data_label = observation_name(graph_dir)
+    observed = _ObservedBuilds(spec, jobs[-1].params if data_dep else None)
     eval_sets = []
     for i, es in enumerate(spec.eval_sets):
+        if es.observation is not None:
+            folder = observed.folder(es.observation, f"eval_sets[{i}].observation")
+            eval_sets.append((es.name, Path(folder), None, (folder,), Path(folder).name))
+            continue
         es_jobs, es_dir, es_graphs, es_dep = _eval_set_data(spec, i, es)
         jobs += es_jobs
-        eval_sets.append((es.name, es_dir, es_graphs, es_dep))
+        label = data_label if es.recipe is not None else observation_name(es_dir)
+        eval_sets.append((es.name, es_dir, es_graphs, es_dep, label))
     variants = plan_variants(spec)
+    variant_graphs = {}
+    for v in variants:
+        if v.observation is not None:
+            index = [named.name for named in spec.variants].index(v.name)
+            variant_graphs[v.name] = observed.folder(v.observation, f"variants[{index}].observation")
+    jobs += observed.jobs
+    trained_on = {v.name: Path(variant_graphs[v.name]).name if v.name in variant_graphs else data_label
+                  for v in variants}
     for v in variants:
         for seed in spec.seeds:
             # resolved configs (every field): a changed default in the code is a changed job
             train_config = dataclasses.asdict(train_config_class()(**{**spec.train, **v.train, "seed": seed}))
+            own = variant_graphs.get(v.name)
             jobs.append(Job(f"train/{v.name}/seed-{seed}", "train", f"runs/{v.name}/seed-{seed}",
                             {"model": v.model, "model_config": _resolved_model_config(spec, v.overrides),
                              "train_config": train_config, "seed": seed,
                              "graphs": None if data_dep else {"dir": str(graph_dir), "fingerprint": data_fingerprint}},
-                            depends=data_dep, variant=v.name))
+                            depends=(own,) if own else data_dep, variant=v.name, graphs=own))
     for v in variants:
         for seed in spec.seeds:
             for split in spec.splits:
@@ -220,22 +297,28 @@ def plan_study(spec: ExperimentSpec) -> StudyPlan:
                     jobs.append(Job(f"eval/{v.name}/seed-{seed}/{split}-{protocol}", "evaluate",
                                     f"runs/{v.name}/seed-{seed}/eval/{split}-{protocol}",
                                     {"seed": seed, "split": split, "observe": protocol, "metrics": METRICS_VERSION},
-                                    depends=(train_id, *data_dep), variant=v.name))
-    for name, _dir, es_graphs, es_dep in eval_sets:
+                                    depends=(train_id, *data_dep), variant=v.name, observation=data_label))
+    for i, (name, _dir, es_graphs, es_dep, label) in enumerate(eval_sets):
+        # an observation of the study's own data is scored on the study's splits, not on `all`
+        splits = spec.splits if spec.eval_sets[i].observation is not None else (EVAL_SET_SPLIT,)
         for v in variants:
             for seed in spec.seeds:
-                for protocol in spec.protocols:
-                    jobs.append(Job(f"eval/{v.name}/seed-{seed}/{name}-{protocol}", "evaluate",
-                                    f"runs/{v.name}/seed-{seed}/eval/{name}-{protocol}",
-                                    {"seed": seed, "split": EVAL_SET_SPLIT, "observe": protocol,
-                                     "metrics": METRICS_VERSION, "eval_set": name, "graphs": es_graphs},
-                                    depends=(f"train/{v.name}/seed-{seed}", *es_dep), variant=v.name,
-                                    eval_set=name))
+                for split in splits:
+                    for protocol in spec.protocols:
+                        at = f"{name}-{protocol}" if split == EVAL_SET_SPLIT else f"{name}-{split}-{protocol}"
+                        jobs.append(Job(f"eval/{v.name}/seed-{seed}/{at}", "evaluate",
+                                        f"runs/{v.name}/seed-{seed}/eval/{at}",
+                                        {"seed": seed, "split": split, "observe": protocol,
+                                         "metrics": METRICS_VERSION, "eval_set": name, "graphs": es_graphs},
+                                        depends=(f"train/{v.name}/seed-{seed}", *es_dep), variant=v.name,
+                                        eval_set=name, observation=label))
     hashes: dict[str, str] = {}
     hashed = []
     for job in jobs:
         job = _with_hash(job, hashes)
         hashes[job.job_id] = job.hash
         hashed.append(job)
+    labels = {data_label, *trained_on.values(), *(label for *_, label in eval_sets)}
     return StudyPlan(spec, variants, tuple(hashed), Path(graph_dir),
-                     {name: Path(es_dir) for name, es_dir, _, _ in eval_sets})
+                     {name: Path(es_dir) for name, es_dir, *_ in eval_sets}, trained_on,
+                     observed=labels != {PERFECT})

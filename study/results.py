@@ -3,9 +3,11 @@ report (rendered by :mod:`mrtgn.eval.report`), all rebuilt from the finished job
 ``metrics.json`` files each time, so rows are never duplicated or lost.
 
 ``results.csv`` holds the rows of the spec's splits first, then those of the extra evaluation
-sets; its ``eval_set`` column names the set (a split's rows: the split's name). REPORT.md's
-tables score the default split; a section at its end gives each extra evaluation set's headline
-figures per variant and protocol.
+sets; its ``eval_set`` column names the set (a split's rows: the split's name). A study that
+involves an observation spec (or observed graphs) adds ``trained_on`` (what the run trained on)
+and ``observation`` (what the scored graphs are observed as) after it, each ``perfect`` or a
+spec's file stem. REPORT.md's tables score the default split; a section at its end gives each
+extra evaluation set's headline figures per variant and protocol.
 """
 
 from __future__ import annotations
@@ -202,14 +204,24 @@ def collect_eval_set_results(plan: StudyPlan, study_dir: Path, journal: Journal)
     return [(job.eval_set, row) for job, row in _finished_rows(plan, study_dir, journal, plan.eval_set_jobs())]
 
 
-def study_csv_text(rows: Sequence[ResultRow], eval_sets: Sequence[str | None]) -> str:
+OBSERVATION_COLUMNS: tuple[str, ...] = ("trained_on", "observation")
+"""The columns an observed study adds after ``eval_set``."""
+
+
+def study_csv_text(rows: Sequence[ResultRow], eval_sets: Sequence[str | None],
+                   observations: Sequence[tuple[str, str]] | None = None) -> str:
     """:func:`results_csv_text` with an ``eval_set`` column after ``split``: ``eval_sets[i]``
-    names row ``i``'s extra evaluation set (None: a row of the spec's splits, named by its split)."""
+    names row ``i``'s extra evaluation set (None: a row of the spec's splits, named by its split).
+    ``observations[i]``: row ``i``'s :data:`OBSERVATION_COLUMNS` values (None: no such columns)."""
     table = list(csv.reader(io.StringIO(results_csv_text(rows))))
     at = table[0].index("split") + 1
     table[0].insert(at, "eval_set")
     for line, row, name in zip(table[1:], rows, eval_sets, strict=True):
         line.insert(at, name or row.split)
+    if observations is not None:
+        table[0][at + 1:at + 1] = list(OBSERVATION_COLUMNS)
+        for line, cells in zip(table[1:], observations, strict=True):
+            line[at + 1:at + 1] = list(cells)
     buf = io.StringIO()
     csv.writer(buf, lineterminator="\n").writerows(table)
     return buf.getvalue()
@@ -226,16 +238,20 @@ def eval_sets_section(plan: StudyPlan, tagged: Sequence[tuple[str, ResultRow]]) 
     if not plan.spec.eval_sets:
         return ""
     out = ["## Extra evaluation sets", "",
-           "Every run scored on every scenario (split `all`) of each extra evaluation set of the spec; "
-           "cells as above.", ""]
+           "Every run scored on every scenario (split `all`) of each extra evaluation set of the spec "
+           "(an observation of the study's own data: on its split); cells as above.", ""]
+    split = "test" if "test" in plan.spec.splits else plan.spec.splits[0]
     for es in plan.spec.eval_sets:
         rows = [r for name, r in tagged if name == es.name]
-        source = f"graphs `{es.graphs}`" if es.graphs is not None else f"simulated from `{es.recipe}`"
+        if es.observation is not None:
+            source = f"the study's data observed through `{es.observation}`, split `{split}`"
+        else:
+            source = f"graphs `{es.graphs}`" if es.graphs is not None else f"simulated from `{es.recipe}`"
         out += [f"### {es.name} ({source})", ""]
         if not rows:
             out += ["No finished evaluation yet.", ""]
             continue
-        table = ResultTable(rows, "all")
+        table = ResultTable(rows, "all" if es.observation is None else split)
         body = []
         for v in plan.variants:
             for observe in plan.spec.protocols:
@@ -254,11 +270,15 @@ def write_study_report(plan: StudyPlan, study_dir: str | Path, *, command: str =
 
     study_dir = Path(study_dir)
     journal = Journal(study_dir)
-    rows = collect_results(plan, study_dir, journal)
-    tagged = collect_eval_set_results(plan, study_dir, journal)
+    on_splits = _finished_rows(plan, study_dir, journal, plan.eval_jobs())
+    on_sets = _finished_rows(plan, study_dir, journal, plan.eval_set_jobs())
+    rows = [row for _, row in on_splits]
+    tagged = [(job.eval_set, row) for job, row in on_sets]
+    observations = ([(plan.trained_on[job.variant], job.observation) for job, _ in [*on_splits, *on_sets]]
+                    if plan.observed else None)
     results_csv = study_dir / "results.csv"
     atomic_write_text(results_csv, study_csv_text([*rows, *(r for _, r in tagged)],
-                                                  [None] * len(rows) + [name for name, _ in tagged]))
+                                                  [None] * len(rows) + [name for name, _ in tagged], observations))
     spec = plan.spec
     split = "test" if "test" in spec.splits else spec.splits[0]
     runs = _finished_runs(plan, study_dir, journal)

@@ -106,9 +106,18 @@ def _kind_build_graphs(job: Job, ctx: JobContext) -> Sequence[str]:
     p = job.params
     assert ctx.inputs is not None  # the simulated raw folder
     splits = SplitConfig() if p["split_seed"] is None else SplitConfig(seed=p["split_seed"])
-    build_graphs(ctx.inputs, ctx.folder(job), BuildConfig(splits=splits), progress=ctx.progress,
-                 executor=ctx.executor)
+    observation = _observation(p["observation"]) if "observation" in p else None  # absent: perfect states
+    build_graphs(ctx.inputs, ctx.folder(job), BuildConfig(splits=splits, observation=observation),
+                 progress=ctx.progress, executor=ctx.executor)
     return GRAPH_FOLDER_FILES
+
+
+def _observation(record: Mapping[str, Any]) -> Any:
+    """The observation spec a build job's parameters record (:meth:`NamedObservation.record`)."""
+    from mrtgn.dataset.observation import NamedObservation, spec_class
+
+    fields = dict(record["spec"])
+    return NamedObservation(record["name"], spec_class(fields["level"])(**fields))
 
 
 def _kind_train(job: Job, ctx: JobContext) -> Sequence[str]:

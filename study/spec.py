@@ -51,6 +51,7 @@ class DataSpec:
     sim_seed: int | None = None  # None = the recipe's own seed
     workers: int = 1  # simulation / graph-building processes
     split_seed: int | None = None  # scenario-level split seed; None = the dataset stage default
+    observation: Path | None = None  # observation spec: the study's graphs are what it observes
 
 
 @dataclass(frozen=True)
@@ -71,19 +72,25 @@ class VariantSpec:
     config: Path | None = None
     model_overrides: Mapping[str, Any] = field(default_factory=dict)
     train_overrides: Mapping[str, Any] = field(default_factory=dict)
+    observation: Path | None = None
+    """Observation spec this variant trains on (the study builds the observed graphs once per
+    spec, ``DIR/data/observed/<stem>/``, from its simulated trajectories)."""
 
 
 @dataclass(frozen=True)
 class EvalSetSpec:
     """An extra evaluation set (``[[eval_sets]]``): every finished run is scored on it, split
     ``all``, under each protocol. Its graphs are an existing folder, or simulated from a recipe
-    and built by the study (``DIR/eval-sets/NAME/``)."""
+    and built by the study (``DIR/eval-sets/NAME/``), or the study's own trajectories seen
+    through an observation spec (``DIR/data/observed/<stem>/``), scored on the study's
+    ``splits`` since they are the same scenarios."""
 
     name: str
     graphs: Path | None = None
     recipe: Path | None = None
     count: int | None = None  # scenarios to simulate; None = the recipe's own count
     seed: int | None = None  # simulation seed; None = the recipe's own seed
+    observation: Path | None = None  # observation spec applied to the study's own data
 
 
 @dataclass(frozen=True)
@@ -138,8 +145,8 @@ _STUDY_OWNED: dict[str, dict[str, str]] = {
 """Config fields the study itself sets for each job (a [train] / [model] value would be ignored)."""
 _DATA_KEYS = tuple(f.name for f in dataclasses.fields(DataSpec))
 _OUTPUT_KEYS = tuple(f.name for f in dataclasses.fields(OutputSpec))
-_VARIANT_KEYS = ("name", "model", "config", "model_config", "train_config")
-_EVAL_SET_KEYS = ("name", "graphs", "recipe", "count", "seed")
+_VARIANT_KEYS = ("name", "model", "config", "model_config", "train_config", "observation")
+_EVAL_SET_KEYS = ("name", "graphs", "recipe", "count", "seed", "observation")
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 
 
@@ -155,6 +162,19 @@ def _folder_name(value: Any, path: Path, key: str) -> str:
     return name
 
 
+def _observation_file(value: Any, path: Path, key: str) -> Path:
+    """An observation spec file named at ``key``, resolved against the spec and checked now, so
+    a bad one fails before anything runs (its own errors name its file and key)."""
+    from mrtgn.dataset.observation import load_observation
+
+    file = _resolve_path(path.parent, tomlio.typed(value, str, path, key))
+    if not file.is_file():
+        raise _fail(path, key, f"observation spec not found: {file}")
+    _folder_name(file.stem, path, key)
+    load_observation(file)
+    return file
+
+
 def _load_data(table: Any, path: Path) -> DataSpec:
     if not isinstance(table, dict):
         raise _fail(path, "data", "expected a table [data]")
@@ -167,10 +187,12 @@ def _load_data(table: Any, path: Path) -> DataSpec:
     for key in ("count", "sim_seed", "workers", "split_seed"):
         if key in table:
             kw[key] = tomlio.typed(table[key], int, path, f"data.{key}")
+    if "observation" in table:
+        kw["observation"] = _observation_file(table["observation"], path, "data.observation")
     if ("graphs" in kw) == ("recipe" in kw):
         raise _fail(path, "data", "give exactly one of 'graphs' (a graph folder) or 'recipe' (a simulation recipe)")
     if "graphs" in kw:
-        for key in ("count", "sim_seed", "split_seed"):
+        for key in ("count", "sim_seed", "split_seed", "observation"):
             if key in kw:
                 raise _fail(path, f"data.{key}", "only applies with 'recipe' (the graphs already exist)")
     if kw.get("count", 1) < 1 or kw.get("workers", 1) < 1:
@@ -244,10 +266,12 @@ def _load_variants(value: Any, path: Path) -> tuple[VariantSpec, ...]:
                 raise _fail(path, f"{where}.config", f"run-config file not found: {config}")
             preset = _config_tables("", config_sections(read_toml(config), config), config)
         inline = _config_tables(where, table, path, _VARIANT_CONFIG_TABLES)
+        observation = (_observation_file(table["observation"], path, f"{where}.observation")
+                       if "observation" in table else None)
         variants.append(VariantSpec(
             name, model, config,
             model_overrides={**preset.get("model", {}), **inline.get("model", {})},
-            train_overrides={**preset.get("train", {}), **inline.get("train", {})}))
+            train_overrides={**preset.get("train", {}), **inline.get("train", {})}, observation=observation))
     return tuple(variants)
 
 
@@ -267,13 +291,16 @@ def _load_eval_sets(value: Any, path: Path) -> tuple[EvalSetSpec, ...]:
         for key in ("graphs", "recipe"):
             if key in table:
                 kw[key] = _resolve_path(path.parent, tomlio.typed(table[key], str, path, f"{where}.{key}"))
-        if ("graphs" in kw) == ("recipe" in kw):
-            raise _fail(path, where, "give exactly one of 'graphs' (a graph folder) or 'recipe' (a simulation recipe)")
+        if "observation" in table:
+            kw["observation"] = _observation_file(table["observation"], path, f"{where}.observation")
+        if sum(key in kw for key in ("graphs", "recipe", "observation")) != 1:
+            raise _fail(path, where, "give exactly one of 'graphs' (a graph folder), 'recipe' (a simulation recipe) "
+                                     "or 'observation' (an observation spec of the study's own data)")
         if "count" in table:
             kw["count"] = tomlio.typed(table["count"], int, path, f"{where}.count", minimum=1)
         if "seed" in table:
             kw["seed"] = tomlio.typed(table["seed"], int, path, f"{where}.seed")
-        if "graphs" in kw and ({"count", "seed"} & set(kw)):
+        if "recipe" not in kw and ({"count", "seed"} & set(kw)):
             raise _fail(path, f"{where}.{min({'count', 'seed'} & set(kw))}",
                         "only applies with 'recipe' (the graphs already exist)")
         sets.append(EvalSetSpec(name, **kw))
