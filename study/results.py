@@ -20,6 +20,7 @@ import platform
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
+from mrtgn.dataset.folder import PERFECT
 from mrtgn.errors import MrtgnError
 from mrtgn.eval import columns, plots
 from mrtgn.eval.evaluate import validation_curve
@@ -116,6 +117,9 @@ def _data_description(plan: StudyPlan, study_dir: Path, split: str) -> str:
     where = f"graphs `{graph_dir}`"
     if plan.spec.data.recipe is not None:
         where = f"simulated from `{plan.spec.data.recipe}` into `{graph_dir}`"
+    observed = next((j.observation for j in plan.eval_jobs()), None)
+    if observed is not None and observed != PERFECT:
+        where += f", observed through `{observed}`"
     splits_file = graph_dir / "splits.json"
     if splits_file.is_file():
         splits = _read_json(splits_file)
