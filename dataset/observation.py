@@ -5,8 +5,9 @@ docs/architecture.md section 1) into an observed table in the same layout: repor
 ``update_interval_s`` (each track with its own random phase), each detected with
 ``detection_probability`` and lost inside dropout bursts; Gaussian position noise at each
 report; velocities from a per-track constant-velocity Kalman filter (:func:`kalman_cv`) or
-the true velocity plus noise; between reports the last estimate is held, or the row dropped
-(the agent is masked). Labels stay the truth of the aircraft the track follows (issue 23,
+the true velocity plus noise; between reports the last estimate is held, extrapolated with the
+constant-velocity model (what a tracker outputs between updates), or the row dropped (the agent
+is masked). Labels stay the truth of the aircraft the track follows (issue 23,
 item 1). The spec is an ``[observation]`` TOML table (scenarios/README.md, "Observation spec").
 """
 
@@ -30,7 +31,10 @@ LEVELS: dict[str, str] = {"noise": "mrtgn.dataset.observation:NoiseObservation"}
 """Observation level -> ``module:SpecClass``; each spec class has a frozen-dataclass layout
 (read by :func:`load_observation`) and an ``observe(df, scenario_seed)`` method. Imported
 lazily, so a level whose optional dependency is missing fails only when it is used."""
-BETWEEN_REPORTS: tuple[str, ...] = ("hold", "mask")
+BETWEEN_REPORTS: tuple[str, ...] = ("hold", "mask", "predict")
+"""What a track shows at a sample between two reports: ``hold`` the last estimate, ``mask`` no
+row (the agent is inactive there), ``predict`` the last estimate moved on at its velocity,
+``p + (t - t_report) v`` (velocity, pitch and yaw held)."""
 VELOCITY_SOURCES: tuple[str, ...] = ("kalman", "truth-plus-noise")
 INITIAL_VELOCITY_SIGMA_MPS = 300.0
 """Prior velocity sigma of a new track (m/s): about the fastest aircraft, so the second report
@@ -282,6 +286,8 @@ def observe_trajectory(df: pd.DataFrame, spec: NoiseObservation, scenario_seed: 
     src = last[t_idx, a_idx]
     p_out = est_p[src, a_idx]
     v_out = est_v[src, a_idx]
+    if spec.between_reports == "predict":
+        p_out = p_out + (time[t_idx] - time[src])[:, None] * v_out
     out = df.iloc[row[t_idx, a_idx]].reset_index(drop=True)
     horiz = np.hypot(v_out[:, 0], v_out[:, 1])
     values: dict[str, Any] = {

@@ -256,3 +256,33 @@ def test_held_observation_reads_back_as_a_raw_table(tmp_path):
     write_raw_parquet(out, tmp_path / "toy0.parquet", {})
     dense = read_mrtgn_parquet(tmp_path / "toy0.parquet")
     assert dense.active.sum() == len(out) <= len(df)
+
+
+# -- between_reports = "predict" ----------------------------------------------------------------
+
+def test_predict_extrapolates_at_the_reported_velocity():
+    """Exact reports of straight tracks, true velocity: the constant-velocity prediction between
+    reports is the truth itself (x(t) = x0 + v t, by hand), where holding lags behind."""
+    df = straight_table(n_agents=3, n_samples=60)
+    spec = exact(update_interval_s=1.0, velocity="truth-plus-noise", between_reports="predict")
+    pred = observe_trajectory(df, spec).set_index(["time", "agent_id"])
+    held = observe_trajectory(df, dataclasses.replace(spec, between_reports="hold")).set_index(["time", "agent_id"])
+    truth = df.set_index(["time", "agent_id"]).loc[pred.index]
+    np.testing.assert_allclose(pred[["x", "y", "z"]].to_numpy(), truth[["x", "y", "z"]].to_numpy(), atol=1e-9)
+    lag = np.abs(held["x"].to_numpy() - truth["x"].to_numpy())
+    assert lag.max() == pytest.approx(0.9 * 120.0)  # agent 3 (vx 120 m/s), 0.9 s after a report
+    np.testing.assert_array_equal(pred[["vx", "vy", "vz", "yaw"]].to_numpy(), held[["vx", "vy", "vz", "yaw"]].to_numpy())
+
+
+def test_predict_moves_the_kalman_estimate_on_from_each_report():
+    df = straight_table(n_agents=2, n_samples=50)
+    spec = NoiseObservation(position_sigma_h_m=20.0, update_interval_s=1.0, between_reports="predict")
+    pred = observe_trajectory(df, spec)
+    reports = observe_trajectory(df, dataclasses.replace(spec, between_reports="mask"))
+    for agent, track in pred.groupby("agent_id"):
+        rep = reports[reports["agent_id"] == agent].set_index("time")
+        t = track["time"].to_numpy()
+        last = rep.index.to_numpy()[np.searchsorted(rep.index.to_numpy(), t + 1e-9) - 1]
+        for pos, vel in (("x", "vx"), ("y", "vy"), ("z", "vz")):
+            expected = rep[pos].loc[last].to_numpy() + (t - last) * rep[vel].loc[last].to_numpy()
+            np.testing.assert_allclose(track[pos].to_numpy(), expected, rtol=1e-12)
