@@ -157,8 +157,14 @@ def simulate(
 def plot_scenario(
     file: Annotated[Path, typer.Argument(help="A trajectory parquet written by `mrtgn simulate`.")],
     out: Annotated[Path, typer.Option("--out", help="PNG to write.")],
+    observation: Annotated[Optional[Path], typer.Option("--observation", help="Observation spec (TOML): draw what that sensor observes of each aircraft over the truth (dashed, a dot per row), the draw build-graphs --observation makes.")] = None,
 ) -> None:
     """Top view and altitude over time of one scenario, coloured by team, phase changes marked."""
+    if observation is not None:
+        from mrtgn.eval.plots import plot_observed_scenario
+
+        typer.echo(str(plot_observed_scenario(file, observation, out)))
+        return
     from mrtgn.sim.plots import plot_scenario as run_plot
 
     typer.echo(str(run_plot(file, out)))
@@ -208,7 +214,7 @@ def build_graphs_command(
     split_seed: Annotated[int, typer.Option("--split-seed", help="Seed of the 70/15/15 scenario-level split.")] = 0,
     executor: ExecutorOption = "local",
     address: AddressOption = None,
-    observation: Annotated[Path | None, typer.Option("--observation", help="Observation spec (TOML): build what that sensor sees of the truth; labels stay the truth (scenarios/README.md).")] = None,
+    observation: Annotated[Optional[Path], typer.Option("--observation", help="Observation spec (TOML): build what that sensor sees of the truth; labels stay the truth (scenarios/README.md).")] = None,
 ) -> None:
     """Build fully connected temporal interaction graphs and the scenario splits."""
     from mrtgn.dataset.build import BuildConfig, build_graphs

@@ -91,7 +91,12 @@ def source_hash(source: Source, fmt: str, observation: NamedObservation | None =
 def scenario_seed(source: Source) -> int:
     """The observation draw's per-scenario seed: the content hash of the source's main file
     (scenarios with the same id in two raw folders get different draws)."""
-    return int(file_hash(source.path), 16) & 0xFFFFFFFF
+    return file_seed(source.path)
+
+
+def file_seed(path: Path) -> int:
+    """:func:`scenario_seed` of a trajectory file."""
+    return int(file_hash(path), 16) & 0xFFFFFFFF
 
 
 def _read(source: Source, fmt: str, observation: NamedObservation | None) -> Any:

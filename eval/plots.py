@@ -219,3 +219,17 @@ def plot_ecs_vs_ttss(
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return _save(fig, path)
+
+
+def plot_observed_scenario(trajectory_file: str | Path, observation_file: str | Path, out_png: str | Path) -> Path:
+    """``plot-scenario --observation``: the truth of one trajectory file with what the sensor of
+    ``observation_file`` observes of it drawn over it, the same draw as ``build-graphs
+    --observation`` makes of that file."""
+    from mrtgn.dataset.build import file_seed
+    from mrtgn.dataset.observation import load_named_observation, observe
+    from mrtgn.sim.plots import plot_scenario, read_scenario_table
+
+    named = load_named_observation(observation_file)
+    df, _ = read_scenario_table(trajectory_file)
+    observed = observe(df, named.spec, file_seed(Path(trajectory_file)))
+    return plot_scenario(trajectory_file, out_png, overlay=observed, overlay_label=f"observed ({named.name})")
