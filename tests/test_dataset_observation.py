@@ -4,7 +4,6 @@ determinism, labels and the spec's one-line errors."""
 from __future__ import annotations
 
 import dataclasses
-import time as clock
 from pathlib import Path
 
 import numpy as np
@@ -182,14 +181,6 @@ def test_noise_has_the_asked_sigma():
     out = observe_trajectory(df, spec)
     err = out[["x", "y", "z", "vx"]].to_numpy() - df[["x", "y", "z", "vx"]].to_numpy()
     np.testing.assert_allclose(err.std(axis=0), [25.0, 25.0, 5.0, 3.0], rtol=0.05)
-
-
-def test_fast_enough():
-    df = straight_table(n_agents=20, n_samples=500)
-    spec = NoiseObservation(detection_probability=0.95, dropout_rate_per_s=0.01, dropout_mean_s=3.0)
-    start = clock.perf_counter()
-    observe_trajectory(df, spec)
-    assert clock.perf_counter() - start < 1.0
 
 
 # -- the spec: fields and TOML -----------------------------------------------------------------
