@@ -325,6 +325,45 @@ def plot_predictions_command(
                f"predictions from {res.predictions}")
 
 
+# predict
+
+
+@app.command("predict")
+def predict_command(
+    inputs: Annotated[list[Path], typer.Argument(metavar="INPUT...", help="Track files: mrtgn parquet, Tacview .acmi / .zip.acmi, CSV tracks, or the published CSVs.")],
+    out: Annotated[Path, typer.Option("--out", help="Output folder: predictions.parquet, summary.md, predict.json.")],
+    run: Annotated[Optional[Path], typer.Option("--run", metavar="RUN_DIR", help="A run folder written by train (default: the bundled model, models/mr-tgn-default).")] = None,
+    source_format: Annotated[str, typer.Option("--format", help="auto (by suffix; CSVs with Team_id / Intent_id columns are htid), mrtgn, acmi, csv or htid.")] = "auto",
+    units: Annotated[str, typer.Option("--units", help="CSV positions and altitude: m or ft.")] = "m",
+    speed_units: Annotated[str, typer.Option("--speed-units", help="CSV vx, vy, vz: mps or kt.")] = "mps",
+    origin: Annotated[Optional[str], typer.Option("--origin", metavar="LAT,LON", help="Origin of a lat/lon CSV in degrees (default: its first row).")] = None,
+    acmi: Annotated[bool, typer.Option("--acmi", help="Also write each source as ACMI: colour = predicted team, intent in the name.")] = False,
+    plot: Annotated[bool, typer.Option("--plot", help="Also draw each source's replay (PNG snapshots, no truth).")] = False,
+    strict: Annotated[bool, typer.Option("--strict", help="An input outside the model's training range is an error (exit 3, nothing written).")] = False,
+) -> None:
+    """Predict teams and intents of tracks the tool did not simulate: one row per source, sample
+    and aircraft in predictions.parquet (stable team labels), a summary, and warnings where an
+    input lies outside what the model was trained on."""
+    from mrtgn.eval.predict import OutOfRange, ReadOptions, parse_origin, predict
+
+    try:
+        options = ReadOptions(units=units, speed_units=speed_units, origin=parse_origin(origin))
+        with progress_bar() as bar:
+            result = predict(inputs, out, run_dir=run, fmt=source_format, options=options, acmi=acmi, plot=plot,
+                             strict=strict, progress=bar)
+    except OutOfRange as err:
+        for line in err.warnings:
+            console.print(escape(line), highlight=False, soft_wrap=True)
+        console.print(f"[red]error:[/red] {escape(str(err))}", highlight=False, soft_wrap=True)
+        raise typer.Exit(code=3) from None
+    except MrtgnError as err:
+        console.print(f"[red]error:[/red] {escape(str(err))}", highlight=False, soft_wrap=True)
+        raise typer.Exit(code=2) from None
+    for line in result.warnings:
+        console.print(escape(line), highlight=False, soft_wrap=True)
+    typer.echo(f"{len(result.sources)} source(s), {result.rows} rows -> {result.out}")
+
+
 # experiment
 
 

@@ -42,8 +42,9 @@ def read_acmi(path: str | Path) -> pd.DataFrame:
     """The aircraft tracks of an ACMI file (columns :data:`COLUMNS`, sorted by time, agent_id).
 
     ``df.attrs`` holds ``origin`` (:class:`GeoOrigin` of the reference point) and
-    ``reference_time`` (the ``ReferenceTime`` string or None) and ``time_offset_s`` (the first
-    frame's time, relative to ``ReferenceTime``)."""
+    ``reference_time`` (the ``ReferenceTime`` string or None), ``time_offset_s`` (the first
+    frame's time, relative to ``ReferenceTime``) and ``data_source`` (the ``DataSource`` global
+    property or None: mrtgn's own export names itself there)."""
     path = Path(path)
     return _parse(path, _text(path))
 
@@ -223,5 +224,6 @@ def _parse(path: Path, text: str) -> pd.DataFrame:
     df = pd.DataFrame(out, columns=COLUMNS)
     df = df.astype({"time": "float64", "agent_id": "int64", "name": "object"})
     df = df.sort_values(["time", "agent_id"], kind="stable").reset_index(drop=True)
-    df.attrs.update(origin=origin, reference_time=glob.get("ReferenceTime"), time_offset_s=t0)
+    df.attrs.update(origin=origin, reference_time=glob.get("ReferenceTime"), time_offset_s=t0,
+                    data_source=glob.get("DataSource"))
     return df

@@ -398,7 +398,8 @@ def evaluate_run(
     ``metrics_version``, ``run``, ``data`` (their ``dir`` relative to the output
     folder: :func:`mrtgn.io.resolve_stored`), ``split``, ``observe``, ``team_decoder`` (the one used;
     ``team_decoder`` replaces the run's own, e.g. ``average-linkage`` for a run trained with
-    ``components``). Accuracies are fractions in [0, 1]. Metric definitions:
+    ``components``), ``warnings`` (the scenarios' out-of-distribution lines against the run's
+    input profile, :func:`input_warnings`). Accuracies are fractions in [0, 1]. Metric definitions:
     :mod:`mrtgn.eval.metrics`, :mod:`mrtgn.eval.early`, :mod:`mrtgn.eval.roles`.
     """
     target = EvalTarget(split=split, observe=observe, team_decoder=team_decoder)
@@ -437,6 +438,7 @@ def evaluate_run(
         run=run_info(run, run_dir, ckpt_hash, out),
         evaluated_with=version,
         data={"dir": relative_path(graph_dir, out), "scenarios": [r.scenario_id for r in results]},
+        warnings=input_warnings(run_dir, scenarios),
     )
     table = predictions_table(results, active)
     with atomic_path(out / "predictions.parquet") as tmp:
@@ -446,6 +448,25 @@ def evaluate_run(
     atomic_write_json(out / "metrics.json", m)  # last: its presence means the evaluation is complete
     progress.log(f"{run_dir.name}: wrote {out}")
     return m
+
+
+def input_warnings(run_dir: Path, scenarios: Sequence["ScenarioGraph"]) -> list[str]:
+    """The out-of-distribution warnings of ``scenarios`` against the run's ``input_profile.json``
+    (:mod:`mrtgn.dataset.profile`), one line each; one line saying so for a run without one."""
+    from mrtgn.dataset.profile import PROFILE_FILE, graph_statistics, read_profile
+
+    path = Path(run_dir) / PROFILE_FILE
+    if not path.is_file():
+        return [no_profile_warning(run_dir)]
+    profile = read_profile(path)
+    return [w for sc in scenarios for w in profile.check(sc.scenario_id, graph_statistics(sc))]
+
+
+def no_profile_warning(run_dir: str | Path) -> str:
+    """The one warning of a run trained before runs stored their input profile."""
+    from mrtgn.dataset.profile import PROFILE_FILE
+
+    return f"warning: {Path(run_dir).name}: the run has no {PROFILE_FILE}; inputs are not checked against its training range"
 
 
 def _use_team_decoder(run: "Run", team_decoder: str | None) -> str:

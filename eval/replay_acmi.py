@@ -1,6 +1,8 @@
-"""``mrtgn export-acmi FILE --predictions P``: the Tacview export of a recording with a model's
-predicted team and intent beside the true ones, drawn from :mod:`mrtgn.eval.replay`'s replay of
-the recorded trajectory."""
+"""Tacview exports with a model's predictions: ``mrtgn export-acmi FILE --predictions P`` (a
+recording, predicted team and intent beside the true ones, drawn from :mod:`mrtgn.eval.replay`'s
+replay of the recorded trajectory) and ``mrtgn predict --acmi`` (tracks without truth,
+:func:`export_acmi_tracks`). Both write through :func:`mrtgn.sim.acmi.tracks_acmi_text` with an
+overlay whose names share :func:`intent_name`."""
 
 from __future__ import annotations
 
@@ -12,11 +14,17 @@ import numpy as np
 import pandas as pd
 
 from mrtgn.labels import INTENT_NAMES
+from mrtgn.sim.frames import GeoOrigin
 from mrtgn.eval.replay import (DEFAULT_EVAL, EXTRA_GROUP_BASE, Replay, build_replay, read_predictions,
                                resolve_predictions, truth_from_trajectory)
 
 if TYPE_CHECKING:
+    from mrtgn.eval.predict import SourcePrediction
     from mrtgn.sim.scenario import Scenario
+
+
+DEFAULT_ORIGIN = GeoOrigin(0.0, 0.0)
+"""The reference point of an ACMI written for tracks without one (x, y, z input)."""
 
 
 @dataclass(frozen=True)
@@ -56,6 +64,54 @@ def export_acmi_predictions(trajectory_file: str | Path, out_file: str | Path, p
     return AcmiExport(Path(out_file), count, pred_path, wrong)
 
 
+def intent_name(base: str, intent: str, prob: float) -> str:
+    """An aircraft's ACMI name with its predicted intent: ``<base> | <intent> <p>%``."""
+    return f"{base} | {intent} {100 * prob:.0f}%"
+
+
+def export_acmi_tracks(pred: "SourcePrediction", out_file: str | Path, origin: GeoOrigin | None = None) -> Path:
+    """``mrtgn predict --acmi``: one predicted source as ACMI, no truth. Each aircraft's colour
+    is its predicted team's (stable labels, :func:`mrtgn.eval.predict.stable_teams`; colours
+    cycle through :data:`mrtgn.sim.acmi.TEAM_COLOURS`), its name ``<name or #id> | <intent>
+    <p>%``; custom properties ``PredTeam``, ``PredIntent``, ``PredProb``. Positions are the
+    resampled ones, around ``origin`` (the source's own reference point where it has one, else
+    :data:`DEFAULT_ORIGIN`); roll and pitch 0, yaw the track's."""
+    from mrtgn.io import atomic_write_text
+    from mrtgn.sim.acmi import MRTGN_SOURCE_PREFIX, TEAM_COLOURS, tracks_acmi_text
+
+    res = pred.res
+    t, n = np.nonzero(res.active)
+    df = pd.DataFrame({"time": res.time[t], "agent_id": res.agent_ids[n], "x": res.position[t, n, 0],
+                       "y": res.position[t, n, 1], "z": res.position[t, n, 2], "roll": 0.0, "pitch": 0.0,
+                       "yaw": res.yaw[t, n]})
+    column = {int(a): k for k, a in enumerate(res.agent_ids)}
+    base = {int(a): (name or f"#{int(a)}") for a, name in zip(res.agent_ids, res.names)}
+    frames = np.unique(t)  # the grid samples that have an aircraft: ACMI frame k is sample frames[k]
+    prob = np.take_along_axis(pred.prob, np.maximum(pred.intent, 0)[..., None], axis=-1)[..., 0]
+
+    def colour(label: int) -> str:
+        return TEAM_COLOURS[label % len(TEAM_COLOURS)] if label >= 0 else "Grey"
+
+    def overlay(frame: int, agent: int) -> dict[str, str]:
+        s, c = int(frames[frame]), column[agent]
+        intent, label = INTENT_NAMES[int(pred.intent[s, c])], int(pred.team[s, c])
+        props = {"Name": intent_name(base[agent], intent, float(prob[s, c]))}
+        if label >= 0:
+            props.update(Color=colour(label), PredTeam=f"Team {label}")
+        props.update(PredIntent=intent, PredProb=f"{prob[s, c]:.2f}")
+        return props
+
+    def static(row) -> dict[str, str]:
+        return {"Type": "Air+FixedWing", "Name": base[int(row.agent_id)], "Color": "Grey"}
+
+    text, _ = tracks_acmi_text(df, origin or DEFAULT_ORIGIN, f"mrtgn predictions of {res.source}",
+                               f"{MRTGN_SOURCE_PREFIX}predict", static, overlay=overlay,
+                               comments="mrtgn predictions without truth. Color = predicted team; "
+                                        "Name = predicted intent and probability")
+    atomic_write_text(out_file, text)
+    return Path(out_file)
+
+
 class _AcmiOverlay:
     """The per-frame properties of :func:`export_acmi_predictions`."""
 
@@ -89,7 +145,7 @@ class _AcmiOverlay:
             return {"Name": f"{base} | not observed", "PredIntent": "", "PredProb": "", "PredCorrect": ""}
         intent = INTENT_NAMES[int(r.intent_pred[frame, n])]
         intent_ok, team_ok = bool(r.intent_ok[frame, n]), bool(r.team_ok[frame, n])
-        name = f"{base} | {intent} {100 * self.prob[frame, n]:.0f}%"
+        name = intent_name(base, intent, float(self.prob[frame, n]))
         if not intent_ok and not team_ok:
             name += " | WRONG team+intent"
         elif not intent_ok:

@@ -10,11 +10,11 @@ __all__ = ["MODELS", "ModelConfig", "ModelOutput", "RecurrentState", "TeamIntent
 
 # --- training, runs, streaming prediction (model/train.py, run.py, predictor.py) ---
 from mrtgn.model.predictor import AgentIntent, Predictor, PredictorOutput
-from mrtgn.model.run import Run, RunConfig, ScenarioPredictions, load_run
+from mrtgn.model.run import Run, RunConfig, ScenarioPredictions, default_run, load_run
 from mrtgn.model.seeding import seed_everything
 from mrtgn.model.train import TrainResult
 from mrtgn.model.trainconfig import TrainConfig
 
 __all__ += ["AgentIntent", "Predictor", "PredictorOutput", "Run", "RunConfig", "ScenarioPredictions",
-            "TrainConfig", "TrainResult", "load_run", "seed_everything"]
+            "TrainConfig", "TrainResult", "default_run", "load_run", "seed_everything"]
 # (the training function stays mrtgn.model.train.train: exporting it here would shadow the module)

@@ -34,7 +34,19 @@ from mrtgn.model.runfolder import RunConfig, RunPaths, load_run_config, read_run
 from mrtgn.model.trainingdata import dataset_fingerprint
 from mrtgn.model.windows import carried_windows
 
-__all__ = ["Run", "RunConfig", "ScenarioPredictions", "load_run"]
+__all__ = ["Run", "RunConfig", "ScenarioPredictions", "default_run", "load_run"]
+
+DEFAULT_RUN = Path(__file__).resolve().parent.parent / "models" / "mr-tgn-default"
+"""The bundled default model, a run folder shipped inside the package (``models/``)."""
+
+
+def default_run() -> Path:
+    """The folder of the bundled default model (``mrtgn predict`` without ``--run``): load it with
+    ``load_run(default_run())``; its ``MODEL_CARD.md`` says what it was trained on."""
+    if not (DEFAULT_RUN / "run.json").is_file():
+        raise MrtgnError("the bundled model is missing from this installation (give --run RUN_DIR)",
+                         path=DEFAULT_RUN, field="run.json")
+    return DEFAULT_RUN
 
 
 @dataclass(frozen=True)

@@ -6,6 +6,8 @@
     RUN_DIR/run.json               model name, seed, code version, dataset fingerprint, graph folder
                                    (relative to RUN_DIR: recorded_graph_dir reads it)
     RUN_DIR/normalization.json     copy of the graph folder's statistics (the Predictor needs them)
+    RUN_DIR/input_profile.json     the training split's kinematic ranges (mrtgn.dataset.profile:
+                                   predict and evaluate warn outside them)
     RUN_DIR/checkpoints/best.pt    best epoch on validation
     RUN_DIR/checkpoints/last.pt    last completed epoch (what --resume continues from)
     RUN_DIR/metrics.csv            one row per completed epoch, namespaced columns
@@ -31,6 +33,7 @@ import torch
 
 from mrtgn import __version__
 from mrtgn.dataset.pipeline import write_pipeline
+from mrtgn.dataset.profile import PROFILE_FILE, profile_graphs, write_profile
 from mrtgn.errors import MrtgnError
 from mrtgn.io import atomic_write_json, atomic_write_text, relative_path, resolve_stored
 from mrtgn.model.config import ModelConfig
@@ -79,6 +82,10 @@ class RunPaths:
     @property
     def calibration(self) -> Path:
         return self.root / "calibration.json"
+
+    @property
+    def input_profile(self) -> Path:
+        return self.root / PROFILE_FILE
 
 
 def code_version() -> str:
@@ -190,6 +197,7 @@ def prepare_run_folder(paths: RunPaths, *, model_name: str, model_config: ModelC
                              path=paths.root)
         paths.root.mkdir(parents=True, exist_ok=True)
         write_pipeline(paths.normalization, data.pipeline)
+        write_profile(paths.input_profile, profile_graphs(data.train))
         atomic_write_json(paths.run_json, {
             "format": RUN_FORMAT,
             "model": model_name,

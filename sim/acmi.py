@@ -33,6 +33,12 @@ from mrtgn.sim.scenario import Scenario, scenario_from_dict
 REFERENCE_TIME = "2026-01-01T00:00:00Z"
 """Fixed, so an export is a pure function of the recording."""
 
+DATA_SOURCE = "mrtgn simulate (JSBSim)"
+"""The export's ``DataSource`` global property."""
+MRTGN_SOURCE_PREFIX = "mrtgn "
+"""How every ``DataSource`` mrtgn writes starts: a reader knows the file is mrtgn's own, whose
+aircraft ids are agent id + 1."""
+
 TEAM_COLOURS = ("Red", "Blue", "Green", "Orange", "Violet", "Cyan", "Yellow")
 NM_COLOUR = "Grey"
 TARGET_TYPES = {"ground": "Ground+Static+Building", "ship": "Sea+Watercraft", "moving": "Ground+Vehicle"}
@@ -75,15 +81,49 @@ def acmi_text(df: pd.DataFrame, scenario: Scenario, overlay: AircraftOverlay | N
     mission_teams = [t.id for t in scenario.teams if t.mission != "NM"]
     colour = {tid: TEAM_COLOURS[k % len(TEAM_COLOURS)] for k, tid in enumerate(mission_teams)}
     tracks = [TargetTrack(t) for t in scenario.targets]
+    first_time = df.time.iloc[0]
 
+    def static(row) -> dict[str, str]:
+        team = int(row.team_id)
+        return {"Type": "Air+FixedWing", "Name": f"{row.airframe} {row.role} #{int(row.agent_id)}",
+                "Coalition": f"Team {team} {row.intent}", "Color": colour.get(team, NM_COLOUR),
+                "Group": f"{row.intent} {row.role}"}
+
+    def targets(time_s: float) -> list[str]:
+        lines = []
+        for k, track in enumerate(tracks):
+            x, y = track.position(float(time_s))
+            lat, lon, alt = projector.to_geodetic(x, y, 0.0)
+            line = f"{TARGET_ID_BASE + k:x},T={lon - o.lon_deg:.7f}|{lat - o.lat_deg:.7f}|{alt:.1f}"
+            if time_s == first_time:
+                line += f",Type={TARGET_TYPES[track.spec.kind]},Name=target {track.spec.id},Color=Grey"
+            lines.append(line)
+        return lines
+
+    return tracks_acmi_text(df, GeoOrigin(o.lat_deg, o.lon_deg, o.alt_m), f"mrtgn scenario {scenario.id}",
+                            DATA_SOURCE, static, overlay=overlay, comments=comments, objects=targets)
+
+
+def tracks_acmi_text(df: pd.DataFrame, origin: GeoOrigin, title: str, data_source: str,
+                     static: Callable[[object], Mapping[str, str]], overlay: AircraftOverlay | None = None,
+                     comments: str | None = None, objects: Callable[[float], list[str]] | None = None
+                     ) -> tuple[str, int]:
+    """(ACMI text, number of aircraft objects) of aircraft tracks: ``df`` with ``time,
+    agent_id, x, y, z, roll, pitch, yaw`` (project frame around ``origin``; m, rad), one row per
+    aircraft and sample, sorted by time. ``static(row)`` gives an aircraft's properties on its
+    first line (Type, Name, Color, ...), ``overlay`` per-frame ones (:data:`AircraftOverlay`),
+    ``objects(time_s)`` the lines of other objects in each frame (the targets of a scenario).
+    Aircraft ids are agent id + 1 (ACMI ids are non-zero); an aircraft absent from a frame is
+    removed (``-id``); coming back, it gets its overlay properties again, not its static ones."""
+    projector = EnuProjector(origin)
     lines = [
         "FileType=text/acmi/tacview",
         "FileVersion=2.2",
         f"0,ReferenceTime={REFERENCE_TIME}",
-        f"0,ReferenceLongitude={o.lon_deg:.6f}",
-        f"0,ReferenceLatitude={o.lat_deg:.6f}",
-        f"0,Title=mrtgn scenario {scenario.id}",
-        "0,DataSource=mrtgn simulate (JSBSim)",
+        f"0,ReferenceLongitude={origin.lon_deg:.6f}",
+        f"0,ReferenceLatitude={origin.lat_deg:.6f}",
+        f"0,Title={title}",
+        f"0,DataSource={data_source}",
     ]
     if comments is not None:
         lines.append(f"0,Comments={escape(comments)}")
@@ -100,16 +140,13 @@ def acmi_text(df: pd.DataFrame, scenario: Scenario, overlay: AircraftOverlay | N
             agent = int(row.agent_id)
             lat, lon, alt = projector.to_geodetic(row.x, row.y, row.z)
             line = (
-                f"{agent + 1:x},T={lon - o.lon_deg:.7f}|{lat - o.lat_deg:.7f}|{alt:.1f}|"
+                f"{agent + 1:x},T={lon - origin.lon_deg:.7f}|{lat - origin.lat_deg:.7f}|{alt:.1f}|"
                 f"{math.degrees(row.roll):.1f}|{math.degrees(row.pitch):.1f}|{math.degrees(row.yaw) % 360.0:.1f}"
             )
             extra = {} if overlay is None else {key: escape(str(v)) for key, v in overlay(k_frame, agent).items()}
             if agent not in seen:
                 seen.add(agent)
-                team = int(row.team_id)
-                own = {"Type": "Air+FixedWing", "Name": f"{row.airframe} {row.role} #{agent}",
-                       "Coalition": f"Team {team} {row.intent}", "Color": colour.get(team, NM_COLOUR),
-                       "Group": f"{row.intent} {row.role}"}
+                own = static(row)
                 line += "".join(f",{key}={extra.get(key, v)}" for key, v in own.items())
                 line += "".join(f",{key}={v}" for key, v in extra.items() if key not in own)
                 written[agent] = extra
@@ -118,13 +155,8 @@ def acmi_text(df: pd.DataFrame, scenario: Scenario, overlay: AircraftOverlay | N
                 line += "".join(f",{key}={v}" for key, v in extra.items() if last.get(key) != v)
                 last.update(extra)
             lines.append(line)
-        for k, track in enumerate(tracks):
-            x, y = track.position(float(time_s))
-            lat, lon, alt = projector.to_geodetic(x, y, 0.0)
-            line = f"{TARGET_ID_BASE + k:x},T={lon - o.lon_deg:.7f}|{lat - o.lat_deg:.7f}|{alt:.1f}"
-            if time_s == df.time.iloc[0]:
-                line += f",Type={TARGET_TYPES[track.spec.kind]},Name=target {track.spec.id},Color=Grey"
-            lines.append(line)
+        if objects is not None:
+            lines += objects(time_s)
         previous = now
     return "\n".join(lines) + "\n", len(seen)
 
