@@ -478,7 +478,7 @@ def predict(inputs: Sequence[str | Path], out: str | Path, run_dir: str | Path |
         from mrtgn.eval.replay_plot import plot_tracks
 
         for tracks, pred in preds:
-            written.append(plot_tracks(pred, out / f"{pred.res.source}.png"))
+            written.append(plot_tracks(pred, out / f"{pred.res.source}.png", run_dir.name))
     with atomic_path(out / "predictions.parquet") as tmp:
         table.to_parquet(tmp, index=False)
     atomic_write_text(out / "summary.md", "\n".join(summary))

@@ -187,6 +187,9 @@ class Replay:
     ttss: np.ndarray  # (N,) sample index or -1
     ecs_index: dict[int, int | None] = field(default_factory=dict)  # column -> observed-sample index
     ttss_index: dict[int, int | None] = field(default_factory=dict)
+    has_truth: bool = True
+    """False for tracks without labels (:func:`replay_without_truth`): the truth's team is the
+    predicted one, its intents unknown (-1), nothing is wrong and nothing is scored."""
 
     @property
     def scenario_id(self) -> str:
@@ -291,6 +294,28 @@ def build_replay(truth: Truth, rows: pd.DataFrame, source: str | Path, k: int = 
             ttss_t[col] = series.t[s]
     return Replay(truth, source, observed, team_pred, intent_pred, prob, head, shown, team_ok, intent_ok, k,
                   ecs_t, ttss_t, ecs_i, ttss_i)
+
+
+def replay_without_truth(source_id: str, time: np.ndarray, agent_ids: np.ndarray, active: np.ndarray,
+                         position: np.ndarray, team_pred: np.ndarray, intent_pred: np.ndarray,
+                         intent_prob: np.ndarray, source: str | Path) -> Replay:
+    """A :class:`Replay` of predicted tracks that have no labels (``mrtgn predict --plot``): every
+    active aircraft observed, shown in its predicted team (``team_pred``: labels kept stable over
+    time, -1 for a model without team head, where each aircraft is shown alone); the truth it
+    carries holds the predicted teams and unknown intents, phases and roles, so the drawing code
+    needs no second path for what it positions and colours."""
+    T, N = active.shape
+    unknown = np.full((T, N), -1, dtype=np.int64)
+    head = bool((team_pred[active] >= 0).any())
+    shown = team_pred if head else np.where(active, EXTRA_GROUP_BASE + np.asarray(agent_ids)[None, :], -1)
+    shown = np.where(active, shown, -1).astype(np.int64)
+    truth = Truth(source_id, np.asarray(time, dtype=np.float64), np.asarray(agent_ids), active, shown, unknown,
+                  unknown, unknown, np.where(active[..., None], position, 0.0), f"tracks {source_id}")
+    ok = np.ones((T, N), dtype=bool)
+    prob = np.where(active[..., None], intent_prob, np.nan)
+    never = np.full(N, -1, dtype=np.int64)
+    return Replay(truth, Path(source), active.copy(), np.where(active, team_pred, -1), np.where(active, intent_pred, -1),
+                  prob, head, shown, ok, ok.copy(), early.DEFAULT_K, never, never.copy(), has_truth=False)
 
 
 def _label(name: str, value: int) -> str:

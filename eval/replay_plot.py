@@ -18,7 +18,9 @@ writer when ffmpeg is installed):
   (right) their values in samples since the aircraft was first seen.
 
 ``.png`` gives a row of snapshots (top views at evenly spread samples, lettered) above the same
-altitude strip and timeline, where the snapshot samples are marked. Frames are drawn from
+altitude strip and timeline, where the snapshot samples are marked. :func:`plot_tracks` draws
+the same snapshots for tracks without truth (``mrtgn predict --plot``; a replay with
+``has_truth = False``: shape and fill are the predicted team, nothing is marked wrong). Frames are drawn from
 :class:`mrtgn.eval.replay.FrameData`, which :func:`plot_predictions` returns.
 """
 
@@ -81,8 +83,9 @@ class _Style:
     def __init__(self, replay: Replay):
         tr = replay.truth
         intent_of: dict[int, int] = {}
+        intents = tr.intent if replay.has_truth else replay.intent_pred  # without truth: the predicted team's
         for team in np.unique(tr.team[tr.active]):
-            intent_of[int(team)] = int(np.bincount(tr.intent[tr.active & (tr.team == team)].clip(0)).argmax())
+            intent_of[int(team)] = int(np.bincount(intents[tr.active & (tr.team == team)].clip(0)).argmax())
         nm = INTENT_NAMES.index("NM")
         self.mission = [t for t in sorted(intent_of) if intent_of[t] != nm]
         self.nm = [t for t in sorted(intent_of) if intent_of[t] == nm]
@@ -144,17 +147,40 @@ def plot_predictions(
     frames = tuple(frame_data(replay, int(s), events) for s in samples)
     style = _Style(replay)
     if suffix == ".png":
-        progress.start(1, f"snapshots of {scenario_id}")
-        fig = _snapshot_figure(replay, frames, events, targets, style)
-        with atomic_path(out, suffix=".tmp.png") as tmp:
-            fig.savefig(tmp, format="png", dpi=dpi, metadata={"Software": None})
-        plt.close(fig)
-        progress.advance(1)
-        with Image.open(out) as im:
-            size = im.size
+        size = _write_snapshots(replay, frames, events, targets, style, out, dpi, progress)
         return ReplayPlot(out, "snapshots", frames, replay.source, size)
     size = _animate(replay, frames, events, targets, style, out, suffix, dpi, playback_fps, progress)
     return ReplayPlot(out, "animation", frames, replay.source, size)
+
+
+def plot_tracks(pred, out: str | Path, run_name: str, snapshots: int = 4, dpi: int | None = None,
+                progress: Progress = NullProgress()) -> Path:
+    """``mrtgn predict --plot``: the snapshot grid (``.png``) of one predicted source without
+    truth (``pred``: :class:`mrtgn.eval.predict.SourcePrediction`), drawn by the same code as
+    :func:`plot_predictions`: shape and fill are the predicted team, labels its intent, the
+    timeline the predicted intent only; nothing is marked wrong and no earliness is scored."""
+    from mrtgn.eval.replay import replay_without_truth
+
+    out = Path(out)
+    res = pred.res
+    replay = replay_without_truth(res.source, res.time, res.agent_ids, res.active, res.position, pred.team,
+                                  pred.intent, pred.prob, run_name)
+    frames = tuple(frame_data(replay, int(s)) for s in snapshot_samples(res.time.size, snapshots))
+    _write_snapshots(replay, frames, [], [], _Style(replay), out, DEFAULT_DPI[".png"] if dpi is None else dpi,
+                     progress)
+    return out
+
+
+def _write_snapshots(replay, frames, events, targets, style, out: Path, dpi: int, progress: Progress) -> tuple[int, int]:
+    """Draw the snapshot grid into ``out`` (PNG, atomically); its size in pixels."""
+    progress.start(1, f"snapshots of {replay.scenario_id}")
+    fig = _snapshot_figure(replay, frames, events, targets, style)
+    with atomic_path(out, suffix=".tmp.png") as tmp:
+        fig.savefig(tmp, format="png", dpi=dpi, metadata={"Software": None})
+    plt.close(fig)
+    progress.advance(1)
+    with Image.open(out) as im:
+        return im.size
 
 
 # --- the figure parts ------------------------------------------------------------------------------
@@ -334,7 +360,7 @@ def _draw_timeline(ax, replay: Replay, style: _Style, fontsize: float) -> None:
     for r, n in enumerate(rows):
         base = SUBROWS * r
         for t in np.flatnonzero(tr.active[:, n]):
-            if tr.intent[t, n] >= 0:
+            if replay.has_truth and tr.intent[t, n] >= 0:
                 img[base + TRUE_BAND[0]:base + TRUE_BAND[1], t] = rgb[INTENT_NAMES[tr.intent[t, n]]]
             if replay.observed[t, n]:
                 img[base + PRED_BAND[0]:base + PRED_BAND[1], t] = rgb[INTENT_NAMES[replay.intent_pred[t, n]]]
@@ -349,6 +375,8 @@ def _draw_timeline(ax, replay: Replay, style: _Style, fontsize: float) -> None:
         team = int(tr.team[tr.active[:, n], n][0])
         role = int(tr.role[tr.active[:, n], n][0])
         labels.append(f"#{tr.agent_ids[n]} {style.team_name(team)} {ROLE_NAMES[role] if role >= 0 else ''}".strip())
+        if not replay.has_truth:
+            continue  # nothing to score
         if replay.ecs[n] >= 0:
             ax.scatter([tr.time[replay.ecs[n]]], [r + TRUE_BAND[1] / SUBROWS], marker="v", s=26, c="black", edgecolors="white",
                        linewidths=0.5, zorder=3)
@@ -358,14 +386,18 @@ def _draw_timeline(ax, replay: Replay, style: _Style, fontsize: float) -> None:
         e, s = replay.ecs_index.get(n), replay.ttss_index.get(n)
         text = "not scored" if n not in replay.ecs_index else f"{'never' if e is None else e} / {'never' if s is None else s}"
         ax.text(1.005, 1 - (r + 0.35) / len(rows), text, transform=ax.transAxes, fontsize=fontsize - 2, va="center")
-    ax.text(1.005, 1.0, f"ECS / TTSS@{replay.k}\n(samples)", transform=ax.transAxes, fontsize=fontsize - 2,
-            va="bottom")
+    if replay.has_truth:
+        ax.text(1.005, 1.0, f"ECS / TTSS@{replay.k}\n(samples)", transform=ax.transAxes, fontsize=fontsize - 2,
+                va="bottom")
     ax.set_yticks([r + TRUE_BAND[1] / SUBROWS for r in range(len(rows))], labels, fontsize=fontsize - 2)
     ax.tick_params(axis="y", length=0)
     ax.tick_params(axis="x", labelsize=fontsize - 1)
     ax.set_xlabel("time (s)", fontsize=fontsize)
-    ax.set_title("intent per aircraft: upper band true, lower band predicted (white: not observed), "
-                 f"red: wrong team;  \u25bc ECS, \u25c6 TTSS@{replay.k}", fontsize=fontsize, loc="left")
+    if replay.has_truth:
+        ax.set_title("intent per aircraft: upper band true, lower band predicted (white: not observed), "
+                     f"red: wrong team;  \u25bc ECS, \u25c6 TTSS@{replay.k}", fontsize=fontsize, loc="left")
+    else:
+        ax.set_title("predicted intent per aircraft (no truth: white where absent)", fontsize=fontsize, loc="left")
 
 
 def _legend(ax, replay: Replay, style: _Style, fontsize: float, has_targets: bool, has_engage: bool,
@@ -382,13 +414,15 @@ def _legend(ax, replay: Replay, style: _Style, fontsize: float, has_targets: boo
         labels.append(f"{style.team_name(t)} {INTENT_NAMES[style.intent_of[t]]} ({size(t)} aircraft)")
     if style.nm:
         handles.append(Line2D([], [], ls="", marker=NM_MARKER, mfc=style.colour(style.nm[0]), mec="black", ms=7))
-        labels.append(f"NM aircraft ({len(style.nm)}, each its own team)")
+        labels.append(f"NM aircraft ({len(style.nm)}, each its own team)" if replay.has_truth
+                      else f"predicted NM ({len(style.nm)} group(s))")
     if style.extras:
         handles.append(Line2D([], [], ls="", marker="o", mfc=EXTRA_PALETTE[0], mec="black", ms=7))
         labels.append("predicted group matching no true team")
-    handles += [Line2D([], [], ls="", marker="o", mfc="white", mec="#888888", ms=7),
-                Line2D([], [], ls="", marker="o", mfc="none", mec=WRONG, mew=1.6, ms=12)]
-    labels += ["not observed (yet)", "wrong predicted team or intent"]
+    if replay.has_truth:
+        handles += [Line2D([], [], ls="", marker="o", mfc="white", mec="#888888", ms=7),
+                    Line2D([], [], ls="", marker="o", mfc="none", mec=WRONG, mew=1.6, ms=12)]
+        labels += ["not observed (yet)", "wrong predicted team or intent"]
     if has_engage:
         handles.append(Line2D([], [], ls="", marker="*", mfc=WRONG, mec="black", ms=10))
         labels.append("weapon engagement")
@@ -396,8 +430,7 @@ def _legend(ax, replay: Replay, style: _Style, fontsize: float, has_targets: boo
         handles.append(Line2D([], [], ls="", marker=TARGET_MARKER, mfc="black", mec="black", ms=7))
         labels.append("target")
     first = ax.legend(handles, labels, loc="upper left", fontsize=fontsize - 1, frameon=False, ncol=ncol,
-                      title="shape: true team, fill: predicted team" if replay.has_team_head
-                      else "shape and fill: true team (the model has no team head)", title_fontsize=fontsize - 1,
+                      title=_legend_title(replay), title_fontsize=fontsize - 1,
                       alignment="left", borderaxespad=0.0)
     ax.add_artist(first)
     intents = [Patch(fc=INTENT_COLOURS[n], ec="none") for n in INTENT_NAMES]
@@ -406,10 +439,19 @@ def _legend(ax, replay: Replay, style: _Style, fontsize: float, has_targets: boo
               alignment="left", borderaxespad=0.0, handlelength=1.2, columnspacing=0.8)
 
 
-def _summary(frame: FrameData) -> str:
+def _legend_title(replay: Replay) -> str:
+    if not replay.has_truth:
+        return "shape and fill: predicted team (no truth)"
+    return "shape: true team, fill: predicted team" if replay.has_team_head \
+        else "shape and fill: true team (the model has no team head)"
+
+
+def _summary(frame: FrameData, truth: bool = True) -> str:
     seen = [a for a in frame.aircraft if a.observed]
     if not seen:
         return "no aircraft observed yet"
+    if not truth:
+        return f"{len(seen)} aircraft in {len({a.shown_team for a in seen})} predicted team(s)"
     ok_i = sum(a.intent_ok for a in seen)
     ok_t = sum(a.team_ok for a in seen)
     return f"intent right {ok_i}/{len(seen)} \u00b7 team right {ok_t}/{len(seen)}"
@@ -501,7 +543,7 @@ def _animate(replay, frames, events, targets, style, out, suffix, dpi, playback_
                 for c in cursors:
                     c.set_xdata([f.time_s, f.time_s])
                 clock.set_text(f"t = {f.time_s:6.1f} s")
-                score.set_text(f"sample {f.sample + 1} / {n_samples}   {_phases(f, style)}\n{_summary(f)}")
+                score.set_text(f"sample {f.sample + 1} / {n_samples}   {_phases(f, style)}\n{_summary(f, replay.has_truth)}")
                 lines = _wrong_lines(f, 7)
                 wrong.set_text("wrong now:\n" + "\n".join(lines) if lines else "")
                 canvas.restore_region(background)
@@ -551,7 +593,7 @@ def _snapshot_figure(replay, frames, events, targets, style):
         top.draw(f)
         if k:
             ax.set_ylabel("")
-        ax.set_title(f"{letters[k % 26]}   t = {f.time_s:.1f} s   {_phases(f, style)}\n{_summary(f)}",
+        ax.set_title(f"{letters[k % 26]}   t = {f.time_s:.1f} s   {_phases(f, style)}\n{_summary(f, replay.has_truth)}",
                      fontsize=fs + 0.5, loc="left")
         ax.text(0.0, -0.17, _wrong_ids(f, 10), transform=ax.transAxes, fontsize=fs - 1, va="top", color=WRONG)
     _legend(fig.add_subplot(gs[0, n]), replay, style, fs, bool(targets), any(e.kind == "engage" for e in events))
