@@ -326,7 +326,9 @@ def stable_teams(team: np.ndarray) -> np.ndarray:
         assigned: dict[int, int] = {}
         if prev is not None and (prev >= 0).any():
             old = np.unique(prev[prev >= 0])
-            overlap = np.array([[np.sum((row == g) & (prev == o)) for o in old] for g in groups])
+            both = (row >= 0) & (prev >= 0)
+            overlap = np.zeros((groups.size, old.size), dtype=np.int64)
+            np.add.at(overlap, (np.searchsorted(groups, row[both]), np.searchsorted(old, prev[both])), 1)
             r, c = linear_sum_assignment(-overlap)
             assigned = {int(groups[i]): int(old[j]) for i, j in zip(r, c) if overlap[i, j] > 0}
         for g in groups:  # lowest member first: fresh labels in a deterministic order
