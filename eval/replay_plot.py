@@ -543,7 +543,8 @@ def _animate(replay, frames, events, targets, style, out, suffix, dpi, playback_
                 for c in cursors:
                     c.set_xdata([f.time_s, f.time_s])
                 clock.set_text(f"t = {f.time_s:6.1f} s")
-                score.set_text(f"sample {f.sample + 1} / {n_samples}   {_phases(f, style)}\n{_summary(f, replay.has_truth)}")
+                score.set_text(f"sample {f.sample + 1} / {n_samples}   {_phases(f, style)}\n"
+                               f"{_summary(f, replay.has_truth)}")
                 lines = _wrong_lines(f, 7)
                 wrong.set_text("wrong now:\n" + "\n".join(lines) if lines else "")
                 canvas.restore_region(background)

@@ -180,6 +180,21 @@ def test_evaluate_records_the_warnings(toy, tmp_path):
     assert res.exit_code == 0, res.output
     m = json.loads((tmp_path / "e" / "metrics.json").read_text())
     assert m["warnings"] == []
+    # a run trained on slower aircraft: every test scenario's speed is outside its range
+    import shutil
+
+    slow = tmp_path / "slow-run"
+    shutil.copytree(toy / "run", slow)
+    profile = json.loads((slow / PROFILE_FILE).read_text())
+    profile["statistics"]["speed_mps"].update(lo=1.0, hi=10.0)
+    (slow / PROFILE_FILE).write_text(json.dumps(profile))
+    res = runner.invoke(app, ["evaluate", str(slow), "--data", str(toy / "graphs"), "--out", str(tmp_path / "s")])
+    assert res.exit_code == 0, res.output
+    m = json.loads((tmp_path / "s" / "metrics.json").read_text())
+    test_ids = load_graphs(toy / "graphs").splits["test"]
+    assert [w.split(":")[1].strip() for w in m["warnings"]] == list(test_ids)
+    assert all(" speed_mps " in w and w.endswith("outside the training range 1-10; predictions are unreliable")
+               for w in m["warnings"])
 
 
 # --- outputs ------------------------------------------------------------------------------------------
@@ -211,7 +226,13 @@ def test_predictions_of_a_parquet_at_its_own_samples(toy, tmp_path):
     assert "## toy_003" in (out / "summary.md").read_text()
     info = json.loads((out / "predict.json").read_text())
     assert info["model"] == "mr-tgn" and info["warnings"] == [] and info["version"]
-    assert (out / "toy_003.acmi").read_text().startswith("FileType=text/acmi/tacview")
+    # the ACMI written back: mrtgn's own (ids map back), predicted intent in each name
+    from mrtgn.dataset.acmi_reader import read_acmi
+
+    back = pr.read_tracks(out / "toy_003.acmi").rows
+    assert sorted(back.agent_id.unique()) == sorted(raw.agent_id.unique())
+    last = read_acmi(out / "toy_003.acmi").groupby("agent_id").name.last()
+    assert all(" | " in name and name.split(" | ")[1].split()[0] in INTENT_NAMES for name in last)
     assert (out / "toy_003.png").read_bytes()[:4] == b"\x89PNG"
 
 
