@@ -284,3 +284,26 @@ def test_bad_options_and_files_give_one_line(toy, tmp_path):
     _one_line(runner.invoke(app, ["predict", good, good, *base]), "INPUT", "toy_000")
     _one_line(runner.invoke(app, ["predict", good, "--out", str(out), "--run", str(tmp_path)]), "run.json")
     assert not out.exists()
+
+
+def test_foreign_acmi_keeps_hex_ids_and_is_resampled(toy, tmp_path):
+    """An ACMI of another tool (DataSource not mrtgn's) at 1 Hz: agent ids are the hex ids, the
+    tracks are put on the 10 Hz grid, an object not written in a frame keeps its state."""
+    lines = ["FileType=text/acmi/tacview", "FileVersion=2.1", "0,ReferenceLongitude=10", "0,ReferenceLatitude=45",
+             "0,DataSource=DCS 2.9"]
+    for k in range(3):
+        lines.append(f"#{k}")
+        lines.append(f"a1,T={0.002 * k}|0|3000,Type=Air+FixedWing,Name=F-16C")
+        if k != 1:  # b2 not written at 1 s: unchanged there
+            lines.append(f"b2,T=0|{0.002 * k}|4000,Type=Air+FixedWing,Name=MiG-29")
+    acmi = tmp_path / "dcs.acmi"
+    acmi.write_text("\n".join(lines) + "\n")
+    res = runner.invoke(app, ["predict", str(acmi), "--out", str(tmp_path / "p"), "--run", str(toy / "run")])
+    assert res.exit_code == 0, res.output
+    table = pd.read_parquet(tmp_path / "p" / "predictions.parquet")
+    assert sorted(table.agent_id.unique()) == [0xA1, 0xB2]
+    assert np.allclose(np.unique(table.time), np.arange(21) * 0.1)
+    a1 = table[table.agent_id == 0xA1]
+    assert (a1.name == "F-16C").all()
+    assert np.allclose(np.diff(a1.x), np.diff(a1.x)[0], rtol=1e-3) and a1.x.iloc[-1] > 300.0  # ~0.002 deg of lon
+    assert np.allclose(a1.z, 3000.0)
