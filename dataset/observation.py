@@ -15,6 +15,7 @@ from __future__ import annotations
 import hashlib
 import importlib
 import math
+import typing
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, Callable
@@ -25,7 +26,8 @@ import pandas as pd
 from mrtgn import tomlio
 from mrtgn.errors import MrtgnError
 
-LEVELS: dict[str, str] = {"noise": "mrtgn.dataset.observation:NoiseObservation"}
+LEVELS: dict[str, str] = {"noise": "mrtgn.dataset.observation:NoiseObservation",
+                          "radar": "mrtgn.dataset.radar:RadarObservation"}
 """Observation level -> ``module:SpecClass``; each spec class has a frozen-dataclass layout
 (read by :func:`load_observation`) and an ``observe(df, scenario_seed)`` method. Imported
 lazily, so a level whose optional dependency is missing fails only when it is used."""
@@ -121,7 +123,11 @@ def load_observation(path: str | Path) -> Any:
     known = tuple(f.name for f in fields(cls))
     tomlio.check_keys(table, known, path, "observation")
     kinds = {f.name: _kind(f.type) for f in fields(cls)}
-    values = {key: tomlio.typed(value, kinds[key], path, f"observation.{key}") for key, value in table.items()}
+    hints = typing.get_type_hints(cls)
+    values = {key: (tomlio.check_type(value, hints[key], path=path, field=f"observation.{key}")
+                    if typing.get_origin(hints[key]) is tuple
+                    else tomlio.typed(value, kinds[key], path, f"observation.{key}"))
+              for key, value in table.items()}
     try:
         return cls(**values)
     except MrtgnError as err:
