@@ -385,8 +385,7 @@ def run_tracker(scans: list[Scan], time: np.ndarray, spec: RadarObservation) -> 
     steps: list[tuple[int, datetime, set]] = []
     for scan in scans:
         stamp = EPOCH + timedelta(seconds=float(time[scan.sample]))
-        if not steps or steps[-1][0] != scan.sample:
-            steps.append((scan.sample, stamp, set()))
+        steps.append((scan.sample, stamp, set()))  # one step per scan: one detection per aircraft
         radar = spec.radar_positions_m[scan.radar]
         where = np.concatenate([cartesian(scan.z, spec.altitude_source) + np.asarray(radar),
                                 scan.z[:, 2 if spec.altitude_source == "elevation" else 1, None]], axis=1)
