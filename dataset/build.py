@@ -59,7 +59,7 @@ def graph_from_dense(dense: DenseScenario, source_format_name: str) -> ScenarioG
     return ScenarioGraph(
         scenario_id=dense.scenario_id, time=dense.time, agent_ids=dense.agent_ids,
         node_features=feats.node_features, edge_features=feats.edge_features, active=dense.active,
-        first_sample=feats.first_sample, source_format=source_format_name, **labels,
+        first_sample=feats.first_sample, source_format=source_format_name, track_start=dense.track_start, **labels,
     )
 
 

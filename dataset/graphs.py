@@ -35,6 +35,9 @@ _ARRAY_FIELDS: dict[str, tuple[int, str]] = {
     "role": (2, "int64"),
 }
 
+TRACK_START = "track_start"
+"""Optional array of a graph file: written only when the scenario has track starts."""
+
 
 @dataclass
 class ScenarioGraph:
@@ -62,6 +65,10 @@ class ScenarioGraph:
     intent_names: tuple[str, ...] = INTENT_NAMES
     role_names: tuple[str, ...] = ROLE_NAMES
     path: Path | None = field(default=None, compare=False)
+    track_start: np.ndarray | None = None
+    """``(T, N)`` bool or None: True where a new track starts in a reused agent slot (observed
+    tables of the ``radar`` level), so a model resets that agent's memory there; None (files
+    without it) means no resets beyond the scenario's start."""
 
     @property
     def num_samples(self) -> int:
@@ -102,6 +109,8 @@ def save_scenario(graph: ScenarioGraph, path: str | Path) -> None:
         intent_names=np.array(graph.intent_names),
         role_names=np.array(graph.role_names),
     )
+    if graph.track_start is not None:
+        arrays[TRACK_START] = np.ascontiguousarray(graph.track_start, dtype=bool)
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as fh:
             np.savez(fh, **arrays)
@@ -162,6 +171,10 @@ def load_scenario(path: str | Path, mmap: bool = True) -> ScenarioGraph:
     for name, shape in expected.items():
         if raw[name].shape != shape:
             raise MrtgnError(f"shape {raw[name].shape}, expected {shape}", path=path, field=name)
+    track_start = raw.get(TRACK_START)
+    if track_start is not None and (track_start.dtype != np.dtype(bool) or track_start.shape != (t, n)):
+        raise MrtgnError(f"expected ({t}, {n}) bool, got {track_start.shape} {track_start.dtype}", path=path,
+                         field=TRACK_START)
     names = {key: tuple(str(s) for s in raw[key]) for key in
              ("node_feature_names", "edge_feature_names", "intent_names", "role_names")}
     if names["intent_names"] != INTENT_NAMES:
@@ -170,6 +183,7 @@ def load_scenario(path: str | Path, mmap: bool = True) -> ScenarioGraph:
         scenario_id=str(raw["scenario_id"]),
         source_format=str(raw["source_format"]),
         path=path,
+        track_start=track_start,
         **{name: raw[name] for name in _ARRAY_FIELDS},
         **names,
     )

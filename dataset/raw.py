@@ -25,6 +25,9 @@ from mrtgn.labels import INTENT_INDEX, ROLE_INDEX
 MRTGN_FLOAT_COLUMNS: tuple[str, ...] = ("time", "x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw")
 MRTGN_INT_COLUMNS: tuple[str, ...] = ("agent_id", "team_id", "phase")
 MRTGN_STR_COLUMNS: tuple[str, ...] = ("scenario_id", "intent", "role", "airframe")
+TRACK_START_COLUMN = "track_start"
+"""Optional bool column of an observed table (the ``radar`` observation level): True on the first
+row of a new track in its slot, whose recurrent memory a model resets there."""
 
 SAMPLING_RTOL = 1e-3
 """Allowed relative deviation of a time step from the scenario's step (float round-off)."""
@@ -46,6 +49,7 @@ class DenseScenario:
     phase: np.ndarray  # (T, N) int64, -1 inactive / unknown
     role: np.ndarray  # (T, N) int64, -1 inactive / unknown
     node_override: np.ndarray | None = None  # (T, N, 4) speed, heading, turn rate, accel or None
+    track_start: np.ndarray | None = None  # (T, N) bool: a new track starts in this slot, or None
 
 
 def check_numeric(df: pd.DataFrame, columns: tuple[str, ...], path: Path, *, integer: bool) -> None:
@@ -174,10 +178,18 @@ def read_mrtgn_parquet(path: str | Path) -> DenseScenario:
     if bad_phase.any():
         row = int(np.flatnonzero(bad_phase)[0])
         raise MrtgnError(f"phase {columns['phase'][row]} at row {row} not in 0..3", path=path, field="phase")
-    grid, ids, active, _, dense = densify(path, time, agent, columns)
+    grid, ids, active, (t_idx, a_idx), dense = densify(path, time, agent, columns)
+    track_start = None
+    if TRACK_START_COLUMN in df.columns:
+        if not pd.api.types.is_bool_dtype(df[TRACK_START_COLUMN].dtype):
+            raise MrtgnError(f"expected bool, got dtype {df[TRACK_START_COLUMN].dtype}", path=path,
+                             field=TRACK_START_COLUMN)
+        track_start = np.zeros(active.shape, dtype=bool)
+        track_start[t_idx, a_idx] = df[TRACK_START_COLUMN].to_numpy(dtype=bool)
     return DenseScenario(
         scenario_id=scenario_id, time=grid, agent_ids=ids, active=active,
         position=dense["position"], velocity=dense["velocity"], yaw=dense["yaw"],
         team=dense["team"], intent=dense["intent"], phase=dense["phase"], role=dense["role"],
+        track_start=track_start,
     )
 

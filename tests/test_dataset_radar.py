@@ -289,3 +289,53 @@ def test_elevation_or_altitude_sigma_needed_for_its_source():
     with pytest.raises(MrtgnError, match="altitude_sigma_m"):
         RadarObservation(altitude_source="transponder", altitude_sigma_m=0.0)
     RadarObservation(altitude_source="transponder", elevation_sigma_deg=0.0)  # not used there
+
+
+# -- track_start through the raw reader and the graph file -------------------------------------
+
+def _graph_of(df: pd.DataFrame, tmp_path: Path):
+    from mrtgn.dataset.build import graph_from_dense
+    from mrtgn.dataset.graphs import load_scenario, save_scenario
+    from mrtgn.dataset.raw import read_mrtgn_parquet
+    from mrtgn.dataset.synthetic import write_raw_parquet
+    write_raw_parquet(df, tmp_path / "s.parquet", {})
+    save_scenario(graph_from_dense(read_mrtgn_parquet(tmp_path / "s.parquet"), "mrtgn"), tmp_path / "s.npz")
+    return load_scenario(tmp_path / "s.npz")
+
+
+def test_track_start_round_trips_into_the_graph(tmp_path):
+    df = flights(duration_s=3.0)
+    start = (df["time"] == 0.0) | ((df["agent_id"] == 2) & (df["time"] == 1.5))
+    graph = _graph_of(df.assign(track_start=start.to_numpy()), tmp_path)
+    assert graph.track_start is not None and graph.track_start.dtype == bool
+    expect = np.zeros((30, 4), dtype=bool)
+    expect[0, :] = True
+    expect[15, 1] = True
+    np.testing.assert_array_equal(graph.track_start, expect)
+
+
+def test_a_table_without_track_start_gives_the_same_graph_file_as_before(tmp_path):
+    graph = _graph_of(flights(duration_s=3.0), tmp_path)
+    assert graph.track_start is None
+    assert "track_start" not in np.load(tmp_path / "s.npz").files
+
+
+def test_track_start_must_be_bool(tmp_path):
+    from mrtgn.dataset.raw import read_mrtgn_parquet
+    from mrtgn.dataset.synthetic import write_raw_parquet
+    df = flights(duration_s=1.0)
+    write_raw_parquet(df.assign(track_start=1), tmp_path / "s.parquet", {})
+    with pytest.raises(MrtgnError) as err:
+        read_mrtgn_parquet(tmp_path / "s.parquet")
+    assert err.value.field == "track_start" and "\n" not in str(err.value)
+
+
+@needs_stonesoup
+def test_radar_table_builds_a_graph_with_its_slots(tmp_path):
+    df = flights(gap=(2, 10.0, 20.0))
+    out = observe(df, clean(), 0)
+    graph = _graph_of(out, tmp_path)
+    assert graph.num_agents == out["agent_id"].nunique() == 4
+    assert int(graph.track_start.sum()) == int(out["track_start"].sum()) == 5
+    # the features restart at every new track: first_sample wherever a track starts
+    assert graph.first_sample[graph.track_start].all()
