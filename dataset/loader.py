@@ -45,6 +45,9 @@ class WindowBatch:
     time_index: torch.Tensor  # (B, L) int64: sample index t, -1 for time padding
     agent_ids: torch.Tensor  # (B, N) int64, -1 for padding agents
     scenario_ids: list[str]
+    track_start: torch.Tensor | None = None
+    """(B, L, N) bool: a new track starts in the agent slot at that sample (its memory is reset
+    there); None when no scenario of the batch has track starts (graph ``track_start``)."""
 
     def to(self, device: torch.device | str) -> "WindowBatch":
         moved = {f.name: getattr(self, f.name) for f in fields(self)}
@@ -65,6 +68,8 @@ def _window(group: Sequence[ScenarioInputs], t0: int, length: int, n_max: int, r
     valid_time = np.zeros((b, length), dtype=bool)
     time_index = np.full((b, length), -1, dtype=np.int64)
     agent_ids = np.full((b, n_max), -1, dtype=np.int64)
+    starts = (np.zeros((b, length, n_max), dtype=bool)
+              if any(inputs.scenario.track_start is not None for inputs in group) else None)
     for k, inputs in enumerate(group):
         sc = inputs.scenario
         n = sc.num_agents
@@ -80,6 +85,8 @@ def _window(group: Sequence[ScenarioInputs], t0: int, length: int, n_max: int, r
         for name in LABELS:
             labels[name][k, :span, :n] = np.where(obs, getattr(sc, name)[t0:t1], -1)
         valid_time[k, :span] = True
+        if starts is not None and sc.track_start is not None:
+            starts[k, :span, :n] = sc.track_start[t0:t1]
         time_index[k, :span] = np.arange(t0, t1)
     return WindowBatch(
         node_features=torch.from_numpy(nodes), edge_features=torch.from_numpy(edges),
@@ -87,6 +94,7 @@ def _window(group: Sequence[ScenarioInputs], t0: int, length: int, n_max: int, r
         valid_time=torch.from_numpy(valid_time), reset=torch.full((b,), reset, dtype=torch.bool),
         time_index=torch.from_numpy(time_index), agent_ids=torch.from_numpy(agent_ids),
         scenario_ids=[inputs.scenario.scenario_id for inputs in group],
+        track_start=torch.from_numpy(starts) if starts is not None else None,
     )
 
 

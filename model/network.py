@@ -23,6 +23,7 @@ Decoder design (the partition is not differentiable):
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any, Callable, NamedTuple
 
@@ -68,6 +69,29 @@ class ModelOutput:
         return self.role_balance_weight * role_balance_penalty(self.role_probs, self.observed)
 
 
+TIME_FIELDS: tuple[str, ...] = ("node_features", "edge_features", "observed", "team", "intent", "phase", "role",
+                                 "valid_time", "time_index", "track_start")
+"""Window fields with a time axis (axis 1), cut by :func:`window_part`."""
+
+
+def window_part(window: Any, lo: int, hi: int) -> Any:
+    """Samples ``[lo, hi)`` of a window (a ``WindowBatch``); only the first part keeps ``reset``."""
+    parts = {name: getattr(window, name)[:, lo:hi] for name in TIME_FIELDS if getattr(window, name) is not None}
+    if lo > 0:
+        parts["reset"] = torch.zeros_like(window.reset)
+    return dataclasses.replace(window, **parts)
+
+
+def concat_outputs(outs: list[ModelOutput]) -> ModelOutput:
+    """The outputs of consecutive window parts as one window's (time axis 1)."""
+    def cat(name: str) -> Tensor | None:
+        values = [getattr(o, name) for o in outs]
+        return None if values[0] is None else torch.cat(values, dim=1)
+
+    return ModelOutput(cat("team_logits"), cat("intent_logits"), cat("role_probs"), cat("embeddings"),
+                       cat("observed"), outs[0].role_balance_weight, cat("role_logits"))
+
+
 class StreamOutput(NamedTuple):
     """``TeamIntentModel.stream_plan``'s result for the n agents of one sample (numpy)."""
 
@@ -107,7 +131,25 @@ class TeamIntentModel(nn.Module):
         return RecurrentState.zeros(specs, batch_size, num_agents, device)
 
     def forward(self, window: Any, state: RecurrentState) -> tuple[ModelOutput, RecurrentState]:
-        """One window (a ``WindowBatch`` or any object with its fields) -> outputs, new state."""
+        """One window (a ``WindowBatch`` or any object with its fields) -> outputs, new state.
+
+        Where the window has track starts (``track_start`` (B, L, N), a new track in a reused
+        agent slot) it runs in consecutive parts cut at those samples, with the state of the
+        starting agents zeroed before each part: that slot is a new agent from then on. Without
+        track starts (``None``, or none True) it is one pass, as before."""
+        starts = window.track_start
+        if starts is None or not bool(starts.any()):
+            return self._forward(window, state)
+        length = starts.shape[1]
+        cuts = sorted({0, *torch.nonzero(starts.any(dim=(0, 2))).flatten().tolist()})
+        outs = []
+        for lo, hi in zip(cuts, [*cuts[1:], length]):
+            state = state.reset_agents(starts[:, lo])
+            out, state = self._forward(window_part(window, lo, hi), state)
+            outs.append(out)
+        return concat_outputs(outs), state
+
+    def _forward(self, window: Any, state: RecurrentState) -> tuple[ModelOutput, RecurrentState]:
         state = state.reset(window.reset)
         observed = label_mask(window)
         z, state = self.encoder(window.node_features, window.edge_features, observed, state)

@@ -98,6 +98,12 @@ class WindowEngine:
         self.state = self.state.select_agents(torch.tensor(index, dtype=torch.long))
         self.num_slots = len(index)
 
+    def restart(self, slots: np.ndarray) -> None:
+        """Zero the state of ``slots``: a new track starts there."""
+        mask = torch.zeros((1, self.num_slots), dtype=torch.bool)
+        mask[0, torch.from_numpy(slots)] = True
+        self.state = self.state.reset_agents(mask)
+
     def step(self, x: np.ndarray, e: np.ndarray, slots: np.ndarray, slot_ids: list[int], sample: int,
              ordered: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
         """x (n, F), e (n, n, E) normalised, in the order of ``slots`` (n,; ``ordered`` when they
@@ -158,6 +164,11 @@ class DenseEngine:
     def keep(self, index: list[int]) -> None:
         self.rows = {name: v[index] for name, v in self.rows.items()}
         self.num_slots = len(index)
+
+    def restart(self, slots: np.ndarray) -> None:
+        """Zero the rows of ``slots``: a new track starts there."""
+        for value in self.rows.values():
+            value[slots] = 0
 
     def step(self, x: np.ndarray, e: np.ndarray, slots: np.ndarray, slot_ids: list[int], sample: int,
              ordered: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
@@ -228,8 +239,11 @@ class Predictor:
         return len(self._slot_ids)
 
     @torch.inference_mode()
-    def step(self, time_s: float, agent_ids, states) -> PredictorOutput:
-        """Feed the sample at ``time_s`` (s, increasing): ``agent_ids (n,)`` and ``states (n, 6|7)``."""
+    def step(self, time_s: float, agent_ids, states, track_start=None) -> PredictorOutput:
+        """Feed the sample at ``time_s`` (s, increasing): ``agent_ids (n,)`` and ``states (n, 6|7)``;
+        ``track_start (n,)`` bool, where given, marks the agents whose id is a new track from this
+        sample on (a tracker's reused slot): their memory is reset first, as in batch windows
+        with the graph's ``track_start``."""
         ids = np.asarray(agent_ids, dtype=np.int64).reshape(-1)
         states = np.asarray(states, dtype=np.float64)
         n = ids.shape[0]
@@ -246,6 +260,12 @@ class Predictor:
         except ValueError as err:
             raise MrtgnError(str(err), field="time_s") from None
         slots, ordered = self._assign_slots(id_list)  # (n,), whether the slots increase
+        if track_start is not None:
+            starts = np.asarray(track_start, dtype=bool).reshape(-1)
+            if starts.shape[0] != n:
+                raise MrtgnError(f"expected {n} track_start flags, got {starts.shape[0]}", field="track_start")
+            if starts.any():
+                self._engine.restart(slots[starts])
         x, e = self.normalization.apply(nodes, edges)  # the run's feature set, normalised
         e.reshape(n * n, e.shape[-1])[:: n + 1] = 0.0  # no self-edges, as in the graph files
         team, intent, prob, role = self._engine.step(x, e, slots, self._slot_ids, self._samples, ordered)

@@ -74,6 +74,17 @@ class RecurrentState:
             out[name] = value & keep if value.dtype == torch.bool else value * keep.to(value.dtype)
         return RecurrentState(out)
 
+    def reset_agents(self, mask: Tensor) -> "RecurrentState":
+        """Zero the state of the (batch, agent) rows where ``mask`` (B, N) is True: a new track
+        starts in that agent slot, which from then on is a new agent."""
+        if not bool(mask.any()):
+            return self
+        out = {}
+        for name, value in self.tensors.items():
+            keep = ~mask.to(value.device).view(*mask.shape, *([1] * (value.dim() - 2)))
+            out[name] = value & keep if value.dtype == torch.bool else value * keep.to(value.dtype)
+        return RecurrentState(out)
+
     def to(self, device: torch.device | str) -> "RecurrentState":
         return RecurrentState({k: v.to(device) for k, v in self.tensors.items()})
 

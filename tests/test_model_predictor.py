@@ -3,6 +3,8 @@ registered model, with agents that appear late, leave early, and leave and come 
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -65,11 +67,11 @@ def _stream(predictor, df: pd.DataFrame, shuffle_seed: int):
         yield t, predictor.step(time_s, rows.agent_id.to_numpy(), rows[STATE_COLUMNS].to_numpy())
 
 
-def _assert_stream_equals_batch(run: Run, scenario, df: pd.DataFrame, engine: str = "auto") -> int:
+def _assert_stream_equals_batch(run: Run, scenario, df: pd.DataFrame, engine: str = "auto", stream=None) -> int:
     batch = run.predict_scenario(scenario)
     col = {int(a): k for k, a in enumerate(scenario.agent_ids)}
     compared = 0
-    for t, out in _stream(run.predictor(engine=engine), df, shuffle_seed=t_seed(scenario)):
+    for t, out in (stream or _stream)(run.predictor(engine=engine), df, shuffle_seed=t_seed(scenario)):
         cols = np.array([col[int(a)] for a in out.agent_ids])
         assert batch.observed[t, cols].all() and batch.observed[t].sum() == len(cols)
         np.testing.assert_allclose(out.intent_prob, batch.intent_prob[t, cols], rtol=0, atol=2e-5)
@@ -236,3 +238,67 @@ def test_predictor_rejects_bad_samples(toy):
     empty = predictor.step(0.2, [], np.zeros((0, 6)))
     assert empty.intent_prob.shape == (0, 5) and empty.teams == {}
     assert predictor.num_slots == 3
+
+
+# -- track starts: a tracker's reused slot resets that agent's memory ---------------------------
+
+def _with_starts(toy):
+    """The toy scenario with track starts (a tracker's slot taken by a new track): the gap
+    agent's return at sample 9, and the blink agent at sample 15 without a gap; with windows of
+    6 samples both fall inside a window, not at its start."""
+    _, dataset, scenario, edited = toy
+    ids = np.sort(edited.agent_id.unique())
+    times = np.sort(edited.time.unique())
+    gap, blink = ids[1], ids[2]
+    start = ((edited.agent_id == gap) & (edited.time == times[9])) | \
+            ((edited.agent_id == blink) & (edited.time == times[15]))
+    col = {int(a): k for k, a in enumerate(scenario.agent_ids)}
+    starts = np.zeros(scenario.active.shape, dtype=bool)
+    starts[9, col[int(gap)]] = starts[15, col[int(blink)]] = True
+    return dataset, dataclasses.replace(scenario, track_start=starts), edited.assign(track_start=start.to_numpy())
+
+
+def _stream_with_starts(predictor, df: pd.DataFrame, shuffle_seed: int):
+    rng = np.random.default_rng(shuffle_seed)
+    for t, (time_s, rows) in enumerate(df.groupby("time", sort=True)):
+        rows = rows.iloc[rng.permutation(len(rows))]
+        yield t, predictor.step(time_s, rows.agent_id.to_numpy(), rows[STATE_COLUMNS].to_numpy(),
+                                track_start=rows.track_start.to_numpy())
+
+
+@pytest.mark.parametrize("name", sorted(MODELS))
+def test_stream_with_track_starts_equals_batch_for_every_model(toy, name):
+    dataset, scenario, edited = _with_starts(toy)
+    torch.manual_seed(0)
+    model = build_model(name, SMALL).eval()
+    run = Run(None, name, model, RunConfig(model.config, TrainConfig()), _norm(dataset, model), {}, 0)
+    engines = ("dense", "window") if run.predictor().engine_name == "dense" else ("window",)
+    for engine in engines:
+        compared = _assert_stream_equals_batch(run, scenario, edited, engine, stream=_stream_with_starts)
+        assert compared == int(scenario.active.sum())
+
+
+def test_track_starts_reset_the_agent_and_no_starts_change_nothing(toy):
+    dataset, scenario, _ = _with_starts(toy)
+    torch.manual_seed(0)
+    model = build_model("mr-tgn", SMALL).eval()
+    run = Run(None, "mr-tgn", model, RunConfig(model.config, TrainConfig()), _norm(dataset, model), {}, 0)
+    plain = run.predict_scenario(dataclasses.replace(scenario, track_start=None))
+    none_true = run.predict_scenario(dataclasses.replace(scenario, track_start=np.zeros_like(scenario.track_start)))
+    np.testing.assert_array_equal(plain.intent_prob, none_true.intent_prob)
+    np.testing.assert_array_equal(plain.team_pred, none_true.team_pred)
+    reset = run.predict_scenario(scenario)
+    blink = int(np.flatnonzero(scenario.track_start[15])[0])
+    # before the first start nothing changes; from the blink agent's restart its output does
+    np.testing.assert_array_equal(reset.intent_prob[:9], plain.intent_prob[:9])
+    assert not np.allclose(reset.intent_prob[15:, blink], plain.intent_prob[15:, blink], atol=1e-6)
+
+
+def test_track_start_flags_must_match_the_agents(toy):
+    _, dataset, scenario, edited = toy
+    model = build_model("mr-tgn", SMALL).eval()
+    run = Run(None, "mr-tgn", model, RunConfig(model.config, TrainConfig()), _norm(dataset, model), {}, 0)
+    rows = edited[edited.time == edited.time.min()]
+    with pytest.raises(MrtgnError) as err:
+        run.predictor().step(0.0, rows.agent_id.to_numpy(), rows[STATE_COLUMNS].to_numpy(), track_start=[True])
+    assert err.value.field == "track_start"
