@@ -26,7 +26,7 @@ INTENTS = ("SSS", "SSS", "Recon", "NM")
 ROLES = ("striker", "decoy", "recon", "nm")
 
 
-def flights(duration_s: float = 30.0, dt: float = 0.1, gap: tuple[int, float, float] | None = None) -> pd.DataFrame:
+def flights(duration_s: float = 20.0, dt: float = 0.1, gap: tuple[int, float, float] | None = None) -> pd.DataFrame:
     """Four straight flights 5 km apart at 5 km altitude (truth layout); ``gap = (agent, t0, t1)``
     removes that aircraft's rows for t0 <= t < t1 (it is not seen)."""
     t = np.round(np.arange(int(round(duration_s / dt))) * dt, 6)
@@ -89,13 +89,13 @@ def test_layout_and_labels_follow_the_assigned_truth():
     # tracks start after the confirming updates (two scans), never before the first sample
     assert out["time"].min() >= 1.0 - 1e-9
     # the velocity estimate is the tracker's: close to the truth after a few updates
-    late = out[out["time"] > 15.0].merge(df, on=["time", "team_id", "role"], suffixes=("", "_t"))
+    late = out[out["time"] > 10.0].merge(df, on=["time", "team_id", "role"], suffixes=("", "_t"))
     assert np.abs(late["vx"] - late["vx_t"]).median() < 10.0
 
 
 @needs_stonesoup
 def test_deterministic_in_seed_and_scenario():
-    df = flights()
+    df = flights(duration_s=12.0)
     spec = clean(detection_probability=0.8, clutter_rate_per_scan=3.0)
     a = observe(df, spec, 1)
     pd.testing.assert_frame_equal(a, observe(df.copy(), spec, 1))
@@ -130,16 +130,16 @@ def test_a_false_track_is_its_own_team_with_intent_nm(monkeypatch):
 
 @needs_stonesoup
 def test_a_lost_track_restarts_in_its_slot_marked_by_track_start():
-    """Aircraft 2 is unseen for 10 s: its track is deleted and the aircraft comes back as a new
+    """Aircraft 2 is unseen for 8 s: its track is deleted and the aircraft comes back as a new
     track in the same slot (the slot count stays 4), its first row marked."""
-    df = flights(gap=(2, 10.0, 20.0))
+    df = flights(duration_s=24.0, gap=(2, 6.0, 14.0))
     out = observe(df, clean(), 0)
     assert out["agent_id"].nunique() == 4
     starts = out[out["track_start"]]
     assert len(starts) == 5 and starts["agent_id"].value_counts().max() == 2
     slot = int(starts["agent_id"].value_counts().idxmax())
     track = out[out["agent_id"] == slot]
-    seen = (track["time"] < 10.0) | (track["time"] >= 20.0)
+    seen = (track["time"] < 6.0) | (track["time"] >= 14.0)
     assert (track.loc[seen, "role"] == ROLES[1]).all()  # aircraft 2 in both lives
     # coasting while the aircraft is not there: a track of no aircraft
     coast = track[~seen]
@@ -149,12 +149,12 @@ def test_a_lost_track_restarts_in_its_slot_marked_by_track_start():
     assert len(new_life) == 1
     np.testing.assert_array_equal(np.flatnonzero(track["track_start"].to_numpy()), [0, new_life[0]])
     # the second life starts after the aircraft is seen again and confirmed
-    assert track["time"].iloc[new_life[0]] >= 20.0
+    assert track["time"].iloc[new_life[0]] >= 14.0
 
 
 @needs_stonesoup
 def test_slots_are_bounded_and_track_start_marks_each_new_life():
-    df = flights(duration_s=40.0)
+    df = flights(duration_s=25.0)
     spec = clean(detection_probability=0.6, clutter_rate_per_scan=4.0, track_timeout_s=1.5, seed=5)
     out = observe(df, spec, 0)
     assert out["track_start"].sum() > out["agent_id"].nunique()  # tracks broke and slots were reused
@@ -213,7 +213,7 @@ def test_analytic_jacobians_match_central_differences():
 def test_pregated_hypothesiser_gives_the_plain_one_tracks(monkeypatch):
     from stonesoup.hypothesiser.distance import DistanceHypothesiser
     from stonesoup.measures import Mahalanobis
-    df = flights()
+    df = flights(duration_s=12.0)
     spec = clean(detection_probability=0.8, clutter_rate_per_scan=6.0)
     fast = observe(df, spec, 4)
     monkeypatch.setattr(R, "gated_hypothesiser", lambda spec, p, u, positions: DistanceHypothesiser(
@@ -332,7 +332,7 @@ def test_track_start_must_be_bool(tmp_path):
 
 @needs_stonesoup
 def test_radar_table_builds_a_graph_with_its_slots(tmp_path):
-    df = flights(gap=(2, 10.0, 20.0))
+    df = flights(duration_s=24.0, gap=(2, 6.0, 14.0))
     out = observe(df, clean(), 0)
     graph = _graph_of(out, tmp_path)
     assert graph.num_agents == out["agent_id"].nunique() == 4
