@@ -302,3 +302,21 @@ def test_track_start_flags_must_match_the_agents(toy):
     with pytest.raises(MrtgnError) as err:
         run.predictor().step(0.0, rows.agent_id.to_numpy(), rows[STATE_COLUMNS].to_numpy(), track_start=[True])
     assert err.value.field == "track_start"
+
+
+def test_training_windows_with_track_starts_back_propagate(toy):
+    from mrtgn.dataset.loader import WindowLoader
+    from mrtgn.model.windows import carried_windows
+    dataset, scenario, _ = _with_starts(toy)
+    torch.manual_seed(0)
+    model = build_model("mr-tgn", SMALL).train()
+    loader = WindowLoader([scenario], _norm(dataset, model), window=6, batch_size=1, shuffle=False)
+    windows = 0
+    for batch, out in carried_windows(model, loader):
+        assert batch.track_start is not None and out.intent_logits.shape[1] == batch.observed.shape[1]
+        loss, _ = model.loss(out, batch)
+        loss.backward()
+        windows += 1
+    assert windows == 4
+    grads = [p.grad for p in model.parameters() if p.grad is not None]
+    assert grads and all(torch.isfinite(g).all() for g in grads)
