@@ -319,12 +319,13 @@ def gated_hypothesiser(spec: RadarObservation, predictor: Any, updater: Any, pos
                        ) -> Any:
     """Stone Soup's :class:`DistanceHypothesiser` (Mahalanobis) behind a cheap Cartesian pre-gate.
 
-    A detection can pass the Mahalanobis gate ``g`` only if its Cartesian position (``positions``,
-    keyed by ``id(detection)``, with the range to its radar as a fourth value) lies within ``g * sqrt(lambda_max(P_pos) + sigma_max^2)`` of the
-    track's predicted position (``P_pos`` the predicted position covariance, ``sigma_max`` the
-    largest Cartesian measurement sigma at the detection's range), so only those are handed to
-    the exact hypothesiser; the result is the same, without a measurement prediction per
-    track-detection pair. ``PREGATE_SAFETY`` covers the linearisation.
+    A detection can pass the Mahalanobis gate ``g`` only if its Cartesian position lies within
+    ``g * sqrt(lambda_max(P_pos) + sigma_max^2)`` of the track's predicted position (``P_pos``
+    the predicted position covariance, ``sigma_max`` the largest Cartesian measurement sigma at
+    the detection's range; ``PREGATE_SAFETY`` on top covers the linearisation). Only those
+    detections go to the exact hypothesiser, so the hypotheses are the same without a
+    measurement prediction for every track-detection pair. ``positions`` maps ``id(detection)``
+    to its x, y, z and its range to its radar.
     """
     from stonesoup.hypothesiser.distance import DistanceHypothesiser
     from stonesoup.measures import Mahalanobis
