@@ -339,3 +339,14 @@ def test_radar_table_builds_a_graph_with_its_slots(tmp_path):
     assert int(graph.track_start.sum()) == int(out["track_start"].sum()) == 5
     # the features restart at every new track: first_sample wherever a track starts
     assert graph.first_sample[graph.track_start].all()
+
+
+@needs_stonesoup
+def test_transponder_altitude_tracks_the_reported_altitude():
+    df = flights(duration_s=12.0)
+    spec = clean(altitude_source="transponder", altitude_sigma_m=10.0, elevation_sigma_deg=0.0)
+    out = observe(df, spec, 0)
+    assert sorted(out["agent_id"].unique()) == [1, 2, 3, 4]
+    truth, dist = nearest_truth(out, df)
+    np.testing.assert_array_equal(out["role"].to_numpy(), truth["role"].to_numpy())
+    assert np.abs(out["z"] - 5000.0).max() < 40.0  # 10 m altitude reports, level flight
