@@ -98,7 +98,7 @@ class RadarObservation:
     clutter_margin_m: float = 5_000.0
     tracker_accel_density_m2ps3: float = 100.0
     gate_sigmas: float = 4.0
-    confirm_updates: int = 2
+    confirm_updates: int = 3
     track_timeout_s: float = 3.0
     association_gate_m: float = 1_000.0
     between_reports: str = "hold"
