@@ -26,6 +26,9 @@ from mrtgn.labels import INTENT_INDEX, ROLE_INDEX
 MRTGN_FLOAT_COLUMNS: tuple[str, ...] = ("time", "x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw")
 MRTGN_INT_COLUMNS: tuple[str, ...] = ("agent_id", "team_id", "phase")
 MRTGN_STR_COLUMNS: tuple[str, ...] = ("scenario_id", "intent", "role", "airframe")
+TRACK_START_COLUMN = "track_start"
+"""Optional bool column of an observed table (the ``radar`` observation level): True on the first
+row of a new track in its slot, whose recurrent memory a model resets there."""
 
 SAMPLING_RTOL = 1e-3
 """Allowed relative deviation of a time step from the scenario's step (float round-off)."""
@@ -47,6 +50,7 @@ class DenseScenario:
     phase: np.ndarray  # (T, N) int64, -1 inactive / unknown
     role: np.ndarray  # (T, N) int64, -1 inactive / unknown
     node_override: np.ndarray | None = None  # (T, N, 4) speed, heading, turn rate, accel or None
+    track_start: np.ndarray | None = None  # (T, N) bool: a new track starts in this slot, or None
 
 
 def check_numeric(df: pd.DataFrame, columns: tuple[str, ...], path: Path, *, integer: bool) -> None:
@@ -182,16 +186,21 @@ def read_mrtgn_parquet(path: str | Path, observation: Any = None, scenario_seed:
     if len(ids_in_file) != 1:
         raise MrtgnError(f"{len(ids_in_file)} scenario ids in one file", path=path, field="scenario_id")
     scenario_id = str(ids_in_file[0])
-    grid, ids, active, _, dense = densify(path, *_mrtgn_columns(df, path))
+    grid, ids, active, rows, dense = densify(path, *_mrtgn_columns(df, path))
+    track_start = _track_start(df, path, active.shape, rows)
     if observation is not None:
         from mrtgn.dataset.observation import observe
 
-        observed = observe(df, observation, scenario_seed)
-        grid, ids, active, _, dense = densify(path, *_mrtgn_columns(observed, path), grid=grid, ids=ids)
+        df = observe(df, observation, scenario_seed)
+        # a tracker's slots need not be the truth's agent ids: the union holds both
+        ids = np.union1d(ids, df["agent_id"].to_numpy(dtype=np.int64))
+        grid, ids, active, rows, dense = densify(path, *_mrtgn_columns(df, path), grid=grid, ids=ids)
+        track_start = _track_start(df, path, active.shape, rows)
     return DenseScenario(
         scenario_id=scenario_id, time=grid, agent_ids=ids, active=active,
         position=dense["position"], velocity=dense["velocity"], yaw=dense["yaw"],
         team=dense["team"], intent=dense["intent"], phase=dense["phase"], role=dense["role"],
+        track_start=track_start,
     )
 
 
@@ -213,3 +222,16 @@ def _mrtgn_columns(df: pd.DataFrame, path: Path) -> tuple[np.ndarray, np.ndarray
         row = int(np.flatnonzero(bad_phase)[0])
         raise MrtgnError(f"phase {columns['phase'][row]} at row {row} not in 0..3", path=path, field="phase")
     return time, agent, columns
+
+
+def _track_start(df: pd.DataFrame, path: Path, shape: tuple[int, int], rows: tuple[np.ndarray, np.ndarray],
+                 ) -> np.ndarray | None:
+    """``(T, N)`` the optional ``track_start`` column (a new track in a reused slot), or None."""
+    if TRACK_START_COLUMN not in df.columns:
+        return None
+    if not pd.api.types.is_bool_dtype(df[TRACK_START_COLUMN].dtype):
+        raise MrtgnError(f"expected bool, got dtype {df[TRACK_START_COLUMN].dtype}", path=path,
+                         field=TRACK_START_COLUMN)
+    track_start = np.zeros(shape, dtype=bool)
+    track_start[rows] = df[TRACK_START_COLUMN].to_numpy(dtype=bool)
+    return track_start
