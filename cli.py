@@ -208,12 +208,13 @@ def build_graphs_command(
     split_seed: Annotated[int, typer.Option("--split-seed", help="Seed of the 70/15/15 scenario-level split.")] = 0,
     executor: ExecutorOption = "local",
     address: AddressOption = None,
+    split_by: Annotated[str, typer.Option("--split-by", help="Split method: random (seeded shuffle) or mission (stratified on each mission's teams).")] = "random",
 ) -> None:
     """Build fully connected temporal interaction graphs and the scenario splits."""
     from mrtgn.dataset.build import BuildConfig, build_graphs
     from mrtgn.dataset.splits import SplitConfig
 
-    config = BuildConfig(source_format=source_format, splits=SplitConfig(seed=split_seed))
+    config = BuildConfig(source_format=source_format, splits=SplitConfig(seed=split_seed, by=split_by))
     with progress_bar() as bar:
         report = build_graphs(raw_dir, out, config, progress=bar, executor=_executor(executor, address, workers))
     typer.echo(f"{report.scenarios} scenario(s), {report.edges} directed edges: {len(report.built)} built, "

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mrtgn.dataset.composition import scenario_mission_teams
 from mrtgn.dataset.features import scenario_features
 from mrtgn.dataset.folder import LEGACY_NORMALIZATION, MANIFEST, SPLITS, read_manifest
 from mrtgn.dataset.graphs import GRAPH_FORMAT_VERSION, ScenarioGraph, save_scenario
@@ -151,7 +152,8 @@ def _build_graphs(raw_dir: Path, out_dir: Path, sources: list[Source], config: B
         raise MrtgnError(failed[0]["reason"] + more)
 
     ok_ids = sorted(entries)
-    splits = make_splits(ok_ids, config.splits)
+    teams = scenario_mission_teams(out_dir) if config.splits.by == "mission" else None  # read only when stratifying
+    splits = make_splits(ok_ids, config.splits, teams)
     write_splits(out_dir / SPLITS, splits)
     progress.log(f"splits: {len(splits.train)} train / {len(splits.val)} val / {len(splits.test)} test")
     return BuildReport(
