@@ -1,15 +1,16 @@
 """The results schema: the layout of ``metrics.json`` and the one registry of its columns.
 
-``metrics.json`` holds each figure once, nested by concern (version 4)::
+``metrics.json`` holds each figure once, nested by concern (version 5)::
 
-    {"metrics_version": 4,
+    {"metrics_version": 5,
      "ta": {"accuracy", "precision", "recall", "f1", "ari", "exact_match", "pairs", "samples", ...} | null,
      "ip": {"accuracy", "macro_f1", "f1": {intent: F1}, "scored", "confusion", "confusion_labels"},
      "ip_mission": {...}, "ip_unambiguous": {...},
      "by_phase": {"1": {"ta_accuracy", "ip_accuracy", "ta_pair_f1", ...}, ...},
      "early": {"ecs": {"within_5", ..., "agents"}, "ttss@3": {...}, ...},
      "per_scenario": [{"scenario_id", "ip_correct", "ip_total", "ta_correct", "ta_total",
-                       "pair_tp", "pair_fp", "pair_fn"}, ...],
+                       "pair_tp", "pair_fp", "pair_fn",
+                       "by_phase": {"1": {"ip_correct", "ip_total"}, ...}}, ...],
      "reference", "roles", "counts", "accuracy_by_observed_index", run / data provenance}
 
 A :class:`Column` names one figure (the ``results.csv`` header, e.g. ``ta_pair_f1`` or
@@ -30,10 +31,11 @@ from typing import Any, Mapping, Sequence
 
 from mrtgn.errors import MrtgnError
 
-METRICS_VERSION = 4
+METRICS_VERSION = 5
 """Bumped when metrics.json gains or changes scores or layout (2: same-team pair precision /
 recall / F1, ARI, mission-only IP and the reference rows; 3: unambiguous IP; 4: each figure once,
-nested by concern, plus ``per_scenario`` counts); a study re-runs its evaluations (never its
+nested by concern, plus ``per_scenario`` counts; 5: the phase-wise IP counts in ``per_scenario``,
+for the phase IP intervals of :mod:`mrtgn.eval.intervals`); a study re-runs its evaluations (never its
 trainings) when it changes, so every REPORT.md row has the new scores."""
 
 KINDS = ("percent", "fraction", "count", "number")

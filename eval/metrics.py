@@ -251,18 +251,21 @@ def per_scenario(results: Iterable[ScenarioResult]) -> list[dict]:
     resamples): ``ip_correct`` / ``ip_total`` scored agent-samples, ``ta_correct`` (tp + tn) /
     ``ta_total`` pairs and the same-team ``pair_tp`` / ``pair_fp`` / ``pair_fn``, over the masks
     and pairs of :func:`intent_prediction` and :func:`team_assignment` (their sums over the
-    scenarios are the pooled counts); the TA counts are None without a team head."""
+    scenarios are the pooled counts); the TA counts are None without a team head. ``by_phase``:
+    per phase key ("1", "2", "3", "NM") the ``ip_correct`` / ``ip_total`` of the phase-wise IP."""
     out = []
     for r in results:
         mask = r.ip_mask
-        row: dict = {"scenario_id": r.scenario_id, "ip_correct": int((r.intent[mask] == r.intent_pred[mask]).sum()),
-                     "ip_total": int(mask.sum())}
+        hit = r.intent == r.intent_pred
+        row: dict = {"scenario_id": r.scenario_id, "ip_correct": int(hit[mask].sum()), "ip_total": int(mask.sum())}
         if r.team_pred is None:
             row.update(ta_correct=None, ta_total=None, pair_tp=None, pair_fp=None, pair_fn=None)
         else:
             c = pair_counts(r.team, r.team_pred, r.ta_mask)
             tp, fp, fn, tn = (int(x.sum()) for x in (c.tp, c.fp, c.fn, c.tn))
             row.update(ta_correct=tp + tn, ta_total=tp + fp + fn + tn, pair_tp=tp, pair_fp=fp, pair_fn=fn)
+        phases = {key: mask & (r.phase == label) for key, label in PHASE_KEYS.items()}
+        row["by_phase"] = {key: {"ip_correct": int(hit[m].sum()), "ip_total": int(m.sum())} for key, m in phases.items()}
         out.append(row)
     return out
 

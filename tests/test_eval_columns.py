@@ -1,6 +1,7 @@
 """The results schema (eval/columns.py): registry lookups, the old metrics.json layout, the
 per-scenario counts and the integer ECS / TTSS cells, on hand-made inputs."""
 
+import dataclasses
 import json
 import math
 
@@ -168,11 +169,14 @@ def test_per_scenario_counts_by_hand():
     s1 = _result("s1", [[0, 1, 1], [0, 1, 1]], [[5, 5, 6], [5, 6, 6]], [[SSS, NM, SSS], [SSS, SSS, NM]],
                  [[1, 1, 1], [1, 1, 0]])
     rows = metrics.per_scenario([s0, s1])
+    # every agent of _result is in phase 1: the phase-1 IP counts are the overall ones
+    phases = [{"1": {"ip_correct": c, "ip_total": n}, "2": {"ip_correct": 0, "ip_total": 0},
+               "3": {"ip_correct": 0, "ip_total": 0}, "NM": {"ip_correct": 0, "ip_total": 0}} for c, n in ((3, 4), (4, 5))]
     assert rows == [
         {"scenario_id": "s0", "ip_correct": 3, "ip_total": 4, "ta_correct": 2, "ta_total": 6,
-         "pair_tp": 2, "pair_fp": 0, "pair_fn": 4},
+         "pair_tp": 2, "pair_fp": 0, "pair_fn": 4, "by_phase": phases[0]},
         {"scenario_id": "s1", "ip_correct": 4, "ip_total": 5, "ta_correct": 2, "ta_total": 4,
-         "pair_tp": 0, "pair_fp": 1, "pair_fn": 1},
+         "pair_tp": 0, "pair_fp": 1, "pair_fn": 1, "by_phase": phases[1]},
     ]
     m = evaluate.score([s0, s1])
     assert m["per_scenario"] == rows
@@ -181,7 +185,23 @@ def test_per_scenario_counts_by_hand():
     assert m["ta"]["f1"] == pytest.approx(2 * 2 / (2 * 2 + 1 + 5))
     no_head = _result("s2", [[0, 0]], None, [[SSS, SSS]], [[1, 1]])
     assert metrics.per_scenario([no_head]) == [{"scenario_id": "s2", "ip_correct": 2, "ip_total": 2, "ta_correct": None,
-                                               "ta_total": None, "pair_tp": None, "pair_fp": None, "pair_fn": None}]
+                                               "ta_total": None, "pair_tp": None, "pair_fp": None, "pair_fn": None,
+                                               "by_phase": {**phases[0], "1": {"ip_correct": 2, "ip_total": 2}}}]
+
+
+def test_per_scenario_phase_counts_sum_to_the_phase_ip():
+    s0 = _result("s0", [[0, 0, 1, 2], [0, 0, 1, 2]], [[0, 0, 1, 2], [0, 0, 1, 2]],
+                 [[SSS, NM, SSS, NM], [SSS, SSS, NM, NM]], [[1, 1, 1, 1], [1, 1, 1, 0]])
+    s0 = dataclasses.replace(s0, phase=np.array([[1, 1, 2, 0], [2, 2, 3, 0]]),
+                             intent=np.array([[SSS, SSS, SSS, NM], [SSS, SSS, SSS, NM]]))
+    row = metrics.per_scenario([s0])[0]["by_phase"]
+    # phase 1: agents 0, 1 at t0 (1 right); phase 2: agent 2 at t0, agents 0, 1 at t1 (3 right);
+    # phase 3: agent 2 at t1 (wrong); NM: agent 3 at t0 (right; unobserved at t1)
+    assert row == {"1": {"ip_correct": 1, "ip_total": 2}, "2": {"ip_correct": 3, "ip_total": 3},
+                   "3": {"ip_correct": 0, "ip_total": 1}, "NM": {"ip_correct": 1, "ip_total": 1}}
+    by_phase = metrics.by_phase([s0])
+    for key, counts in row.items():
+        assert by_phase[key]["ip_accuracy"] == pytest.approx(counts["ip_correct"] / counts["ip_total"])
 
 
 def test_score_holds_each_figure_once_with_the_values_of_the_scoring_functions():
