@@ -27,6 +27,7 @@ the same metrics give the same intervals.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Sequence
 
@@ -175,7 +176,12 @@ def _finite(x: float) -> float | None:
 
 def _bootstrap(data: tuple[np.ndarray, ...], statistic: Callable[..., np.ndarray], confidence: float,
                n_resamples: int, random_state: int) -> tuple[float | None, float | None]:
-    with threadpool_limits(limits=1, user_api="blas"):  # small products: threads only contend
+    if min(len(d) for d in data) < 2:  # one scenario: nothing to resample
+        return None, None
+    # one BLAS thread: the products are small, and threads only contend on shared cores; a figure
+    # undefined in some draws (no sample of its phase drawn) has no interval: None, not a warning
+    with threadpool_limits(limits=1, user_api="blas"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", stats.DegenerateDataWarning)
         res = stats.bootstrap(data, statistic, n_resamples=n_resamples, batch=BATCH, vectorized=True, paired=False,
                               confidence_level=confidence, method="percentile",
                               random_state=np.random.default_rng(random_state))

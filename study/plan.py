@@ -161,14 +161,15 @@ def graph_fingerprint(graph_dir: Path, spec_path: Path, key: str = "data.graphs"
 
 
 def _data_jobs(prefix: str, raw: str, graphs: str, recipe: Path, count: int | None, seed: int | None,
-               split_seed: int | None) -> list[Job]:
+               split_seed: int | None, split_by: str | None = None) -> list[Job]:
     """Simulate ``recipe`` into ``raw`` and build it into ``graphs`` (workers are not
-    parameters: they change the wall time, not the result)."""
+    parameters: they change the wall time, not the result). ``split_by`` is a parameter only
+    when given, so the default split's jobs keep their hashes."""
+    build = {"split_seed": split_seed, **({"split_by": split_by} if split_by is not None else {})}
     return [Job(f"{prefix}/simulate", "simulate", raw,
                 {"recipe": str(recipe), "recipe_hash": file_hash(recipe) if recipe.is_file() else None,
                  "count": count, "seed": seed}),
-            Job(f"{prefix}/graphs", "build-graphs", graphs, {"split_seed": split_seed},
-                depends=(f"{prefix}/simulate",))]
+            Job(f"{prefix}/graphs", "build-graphs", graphs, build, depends=(f"{prefix}/simulate",))]
 
 
 def _eval_set_data(spec: ExperimentSpec, i: int, es: EvalSetSpec) -> tuple[list[Job], Path, Any, tuple[str, ...]]:
@@ -190,7 +191,7 @@ def plan_study(spec: ExperimentSpec) -> StudyPlan:
     data_dep: tuple[str, ...] = ()
     if spec.data.recipe is not None:
         d = spec.data
-        jobs += _data_jobs("data", "data/raw", "data/graphs", d.recipe, d.count, d.sim_seed, d.split_seed)
+        jobs += _data_jobs("data", "data/raw", "data/graphs", d.recipe, d.count, d.sim_seed, d.split_seed, d.split_by)
         data_dep = ("data/graphs",)
         graph_dir = Path("data/graphs")
     else:

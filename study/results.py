@@ -11,6 +11,7 @@ figures per variant and protocol.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 import os
@@ -19,10 +20,10 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from mrtgn.errors import MrtgnError
-from mrtgn.eval import columns, plots
+from mrtgn.eval import columns, interval_report, plots
 from mrtgn.eval.evaluate import validation_curve
-from mrtgn.eval.report import (ReportContext, ResultRow, ResultTable, display_name, fmt_stat, md_table,
-                               render_report)
+from mrtgn.eval.report import (PROTOCOL_LABELS, ReportContext, ResultRow, ResultTable, display_name, fmt_stat,
+                               md_table, render_report)
 from mrtgn.io import atomic_write_text
 from mrtgn.study.journal import Journal, _now
 from mrtgn.study.plan import StudyPlan, Variant
@@ -278,7 +279,43 @@ def write_study_report(plan: StudyPlan, study_dir: str | Path, *, command: str =
         plots=figures,
         pending_jobs=sum(not journal.is_done(j) for j in plan.jobs),
     )
+    sets = [interval_report.EvalSetRows(split, [r for r in rows if r.split == split])]
+    sets += [interval_report.EvalSetRows(es.name, [r for name, r in tagged if name == es.name]) for es in spec.eval_sets]
+    found = interval_report.compute(sets, spec.protocols)
+    atomic_write_text(study_dir / INTERVALS_CSV, interval_report.intervals_csv_text(found))
+    notes = [composition_table(plan, study_dir, split), interval_report.resolution_note(found, split)]
+    ctx = dataclasses.replace(ctx, notes=tuple(n for n in notes if n))
     report = study_dir / spec.output.report
-    extra = eval_sets_section(plan, tagged)
+    extra = "\n".join(part for part in (interval_report.intervals_section(sets, spec.protocols, found, PROTOCOL_LABELS),
+                                          eval_sets_section(plan, tagged)) if part)
     atomic_write_text(report, render_report(rows, ctx) + (extra + "\n" if extra else ""))
     return report, results_csv
+
+
+INTERVALS_CSV = "intervals.csv"
+"""The study's intervals beside results.csv (:func:`mrtgn.eval.interval_report.intervals_csv_text`)."""
+
+
+def composition_table(plan: StudyPlan, study_dir: Path, split: str) -> str:
+    """What each evaluation set holds (the report's split of the study's graphs, then every
+    extra set): scenarios, teams of each mission, aircraft and agent-samples (full history),
+    counted from the graph files; a set not built yet says so."""
+    from mrtgn.dataset.composition import composition
+    from mrtgn.dataset.splits import read_splits
+    from mrtgn.labels import MISSION_INTENTS
+
+    def folder(path: Path) -> Path:
+        return path if path.is_absolute() else study_dir / path
+
+    body = []
+    entries = [(f"`{split}` split", folder(plan.graph_dir), split)]
+    entries += [(f"`{name}` (all)", folder(path), None) for name, path in plan.eval_graph_dirs.items()]
+    for name, graph_dir, which in entries:
+        if not (graph_dir / "splits.json").is_file():
+            body.append([name, "not built yet"] + [""] * (len(MISSION_INTENTS) + 2))
+            continue
+        ids = None if which is None or which == "all" else read_splits(graph_dir / "splits.json")[which]
+        c = composition(graph_dir, ids)
+        body.append([name, str(c.scenarios), *map(str, c.mission_teams), str(c.agents), str(c.agent_samples)])
+    header = ["Evaluation set", "Scenarios", *(f"{m} teams" for m in MISSION_INTENTS), "Aircraft", "Agent-samples"]
+    return "What each evaluation set holds (from its graph files; agent-samples under full history):\n\n" + md_table(header, body)

@@ -105,7 +105,8 @@ def _kind_build_graphs(job: Job, ctx: JobContext) -> Sequence[str]:
 
     p = job.params
     assert ctx.inputs is not None  # the simulated raw folder
-    splits = SplitConfig() if p["split_seed"] is None else SplitConfig(seed=p["split_seed"])
+    splits = SplitConfig(**({} if p["split_seed"] is None else {"seed": p["split_seed"]}),
+                         **({"by": p["split_by"]} if "split_by" in p else {}))
     build_graphs(ctx.inputs, ctx.folder(job), BuildConfig(splits=splits), progress=ctx.progress,
                  executor=ctx.executor)
     return GRAPH_FOLDER_FILES

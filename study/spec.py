@@ -51,6 +51,7 @@ class DataSpec:
     sim_seed: int | None = None  # None = the recipe's own seed
     workers: int = 1  # simulation / graph-building processes
     split_seed: int | None = None  # scenario-level split seed; None = the dataset stage default
+    split_by: str | None = None  # split method (mrtgn.dataset.splits.SPLIT_METHODS); None = random
 
 
 @dataclass(frozen=True)
@@ -167,15 +168,26 @@ def _load_data(table: Any, path: Path) -> DataSpec:
     for key in ("count", "sim_seed", "workers", "split_seed"):
         if key in table:
             kw[key] = tomlio.typed(table[key], int, path, f"data.{key}")
+    if "split_by" in table:
+        kw["split_by"] = _split_by(table["split_by"], path)
     if ("graphs" in kw) == ("recipe" in kw):
         raise _fail(path, "data", "give exactly one of 'graphs' (a graph folder) or 'recipe' (a simulation recipe)")
     if "graphs" in kw:
-        for key in ("count", "sim_seed", "split_seed"):
+        for key in ("count", "sim_seed", "split_seed", "split_by"):
             if key in kw:
                 raise _fail(path, f"data.{key}", "only applies with 'recipe' (the graphs already exist)")
     if kw.get("count", 1) < 1 or kw.get("workers", 1) < 1:
         raise _fail(path, "data", "count and workers must be >= 1")
     return DataSpec(**kw)
+
+
+def _split_by(value: Any, path: Path) -> str:
+    from mrtgn.dataset.splits import SPLIT_METHODS
+
+    name = tomlio.typed(value, str, path, "data.split_by")
+    if name not in SPLIT_METHODS:
+        raise _fail(path, "data.split_by", f"unknown split method {name!r} (known: {', '.join(SPLIT_METHODS)})")
+    return name
 
 
 def _load_output(table: Any, path: Path) -> OutputSpec:
