@@ -1,6 +1,7 @@
 """The mission-stratified split (``build-graphs --split-by mission``) and the team counts it uses."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -108,3 +109,21 @@ def test_build_graphs_split_by_mission_cli(tmp_path):
     bad = CliRunner().invoke(app, ["build-graphs", str(raw), "--out", str(tmp_path / "h"), "--split-by", "bogus"])
     assert bad.exit_code == 2 and "split_by: unknown split method 'bogus'" in bad.stderr
     assert not (tmp_path / "h").exists()
+
+
+def test_study_data_split_by(tmp_path):
+    from mrtgn import study as ex
+
+    recipe = Path(__file__).resolve().parent.parent / "scenarios" / "default.toml"
+    text = f'name = "r"\nmodels = ["tgn"]\n[data]\nrecipe = "{recipe}"\ncount = 4\n'
+    (tmp_path / "a.toml").write_text(text)
+    (tmp_path / "b.toml").write_text(text + 'split_by = "mission"\n')
+    (tmp_path / "c.toml").write_text(text + 'split_by = "bogus"\n')
+    plain, mission = (ex.plan_study(ex.load_spec(tmp_path / f"{k}.toml")) for k in "ab")
+    # the default split's build job keeps its parameters (and so its hash and every later job's)
+    assert plain.job("data/graphs").params == {"split_seed": None}
+    assert mission.job("data/graphs").params == {"split_seed": None, "split_by": "mission"}
+    assert plain.job("data/simulate").hash == mission.job("data/simulate").hash
+    assert plain.job("train/tgn/seed-0").hash != mission.job("train/tgn/seed-0").hash
+    with pytest.raises(MrtgnError, match=r"c.toml: data.split_by: unknown split method 'bogus'"):
+        ex.load_spec(tmp_path / "c.toml")
