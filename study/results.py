@@ -5,7 +5,10 @@ report (rendered by :mod:`mrtgn.eval.report`), all rebuilt from the finished job
 ``results.csv`` holds the rows of the spec's splits first, then those of the extra evaluation
 sets; its ``eval_set`` column names the set (a split's rows: the split's name). REPORT.md's
 tables score the default split; a section at its end gives each extra evaluation set's headline
-figures per variant and protocol.
+figures per variant and protocol. The confidence intervals of every evaluation set (the default
+split and each extra set) go into a section of REPORT.md and into ``intervals.csv``
+(:mod:`mrtgn.eval.interval_report`); a table of what each set holds and a note on what the
+default split can resolve open the report.
 """
 
 from __future__ import annotations
