@@ -18,7 +18,7 @@ from typing import Any, Mapping, Sequence
 
 from mrtgn.eval import columns
 from mrtgn.eval.intervals import FIGURES, Interval, counts_array, difference_interval, figure_interval
-from mrtgn.eval.paper import ABLATION_LABELS
+from mrtgn.eval.paper import ABLATION_LABELS, MODEL_LABELS
 from mrtgn.eval.resulttable import ResultRow, display_name, md_table
 
 BASE = "mr-tgn"
@@ -228,7 +228,8 @@ def resolution_note(found: Sequence[IntervalRow], split: str, observe: str = "fu
     others = [r for r in found if r.eval_set != split and r.observe == observe and r.minus == pick.minus
               and r.variant == pick.variant and r.figure == "ip_accuracy"]
     text = (f"**What the `{split}` split can resolve:** on its {iv.scenarios} scenarios the paired 95 % interval "
-            f"of {pick.variant} − {pick.minus} IP ({observe}, {iv.seeds} seed(s)) is "
+            f"of {MODEL_LABELS.get(pick.variant, pick.variant)} − {MODEL_LABELS.get(pick.minus, pick.minus)} IP "
+            f"({observe}, {iv.seeds} seed(s)) is "
             f"{_pp(iv.estimate, sign=True)} [{_pp(iv.low)}, {_pp(iv.high)}] pp, a half-width of "
             f"{_pp(iv.half_width)} pp: an IP difference smaller than about that is not decided on it.")
     for r in others:

@@ -63,7 +63,7 @@ def test_report_shows_intervals_and_paired_comparisons(tmp_path, toy_graphs):
     mr = next(l for l in lines if l.startswith("| MR-TGN |"))
     assert mr.split("|")[2].strip().startswith("81.8 [")
     # the note on what the split resolves, and the composition table from the graph files
-    assert "**What the `test` split can resolve:** on its 6 scenarios the paired 95 % interval of mr-tgn − tgn" in report
+    assert "**What the `test` split can resolve:** on its 6 scenarios the paired 95 % interval of MR-TGN − TGN" in report
     assert "a half-width of 0.0 pp" in report
     comp = next(l for l in report.splitlines() if l.startswith("| `test` split |"))
     assert comp.split("|")[2].strip() == str(len(test_ids))
