@@ -17,7 +17,8 @@ from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
 from mrtgn.eval import columns
-from mrtgn.eval.intervals import FIGURES, Interval, counts_array, difference_interval, figure_interval
+from mrtgn.eval.intervals import (FIGURES, N_RESAMPLES, Interval, counts_array, difference_interval,
+                                  figure_interval)
 from mrtgn.eval.paper import ABLATION_LABELS, MODEL_LABELS
 from mrtgn.eval.resulttable import ResultRow, display_name, md_table
 
@@ -185,7 +186,7 @@ def intervals_section(sets: Sequence[EvalSetRows], protocols: Sequence[str], fou
     heads = [columns.column(f).label for f in REPORT_FIGURES]
     out = ["## Confidence intervals (95 %)", "",
            "Each figure: its mean over seeds, the 95 % scenario-bootstrap interval in brackets (the set's "
-           "scenarios resampled 9999 times with every seed kept in each draw, each seed's figure pooled from "
+           f"scenarios resampled {N_RESAMPLES} times with every seed kept in each draw, each seed's figure pooled from "
            "the drawn scenarios' counts, then averaged over the seeds: how far the figure moves on other "
            "scenarios from the same distribution), then the t-interval over the seeds. Comparisons are "
            "paired: the two variants' runs of the same seeds on the same scenarios, one draw of scenarios for "
@@ -231,8 +232,8 @@ def resolution_note(found: Sequence[IntervalRow], split: str, observe: str = "fu
             f"of {MODEL_LABELS.get(pick.variant, pick.variant)} − {MODEL_LABELS.get(pick.minus, pick.minus)} IP "
             f"({observe}, {iv.seeds} seed(s)) is "
             f"{_pp(iv.estimate, sign=True)} [{_pp(iv.low)}, {_pp(iv.high)}] pp, a half-width of "
-            f"{_pp(iv.half_width)} pp: an IP difference smaller than about that is not decided on it.")
+            f"{100 * (iv.half_width or 0.0):.2f} pp: an IP difference smaller than about that is not decided on it.")
     for r in others:
         text += (f" On `{r.eval_set}` ({r.interval.scenarios} scenarios) the same interval's half-width is "
-                 f"{_pp(r.interval.half_width)} pp.")
+                 f"{100 * (r.interval.half_width or 0.0):.2f} pp.")
     return text

@@ -64,7 +64,7 @@ def test_report_shows_intervals_and_paired_comparisons(tmp_path, toy_graphs):
     assert mr.split("|")[2].strip().startswith("81.8 [")
     # the note on what the split resolves, and the composition table from the graph files
     assert "**What the `test` split can resolve:** on its 6 scenarios the paired 95 % interval of MR-TGN − TGN" in report
-    assert "a half-width of 0.0 pp" in report
+    assert "a half-width of 0.00 pp" in report
     comp = next(l for l in report.splitlines() if l.startswith("| `test` split |"))
     assert comp.split("|")[2].strip() == str(len(test_ids))
     rows = list(csv.DictReader(open(out / "intervals.csv")))
