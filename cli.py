@@ -215,6 +215,7 @@ def build_graphs_command(
     executor: ExecutorOption = "local",
     address: AddressOption = None,
     observation: Annotated[Optional[Path], typer.Option("--observation", help="Observation spec (TOML): build what that sensor sees of the truth; labels stay the truth (scenarios/README.md).")] = None,
+    split_by: Annotated[str, typer.Option("--split-by", help="Split method: random (seeded shuffle) or mission (stratified on each mission's teams).")] = "random",
 ) -> None:
     """Build fully connected temporal interaction graphs and the scenario splits."""
     from mrtgn.dataset.build import BuildConfig, build_graphs
@@ -222,7 +223,8 @@ def build_graphs_command(
     from mrtgn.dataset.splits import SplitConfig
 
     observed = None if observation is None else load_named_observation(observation)
-    config = BuildConfig(source_format=source_format, splits=SplitConfig(seed=split_seed), observation=observed)
+    config = BuildConfig(source_format=source_format, splits=SplitConfig(seed=split_seed, by=split_by),
+                         observation=observed)
     with progress_bar() as bar:
         report = build_graphs(raw_dir, out, config, progress=bar, executor=_executor(executor, address, workers))
     typer.echo(f"{report.scenarios} scenario(s), {report.edges} directed edges: {len(report.built)} built, "

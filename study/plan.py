@@ -175,17 +175,18 @@ def graph_fingerprint(graph_dir: Path, spec_path: Path, key: str = "data.graphs"
 
 
 def _data_jobs(prefix: str, raw: str, graphs: str, recipe: Path, count: int | None, seed: int | None,
-               split_seed: int | None, observation: Mapping[str, Any] | None = None) -> list[Job]:
+               split_seed: int | None, observation: Mapping[str, Any] | None = None,
+               split_by: str | None = None) -> list[Job]:
     """Simulate ``recipe`` into ``raw`` and build it into ``graphs`` (workers are not
     parameters: they change the wall time, not the result); ``observation``: the record of the
-    observation spec the graphs are built under (a key only when given, so spec-less plans keep
-    their hashes)."""
-    observed = {} if observation is None else {"observation": observation}
+    observation spec the graphs are built under; ``split_by``: the split method. Each is a key
+    only when given, so plans without them keep their hashes."""
+    build = {"split_seed": split_seed, **({"observation": observation} if observation is not None else {}),
+             **({"split_by": split_by} if split_by is not None else {})}
     return [Job(f"{prefix}/simulate", "simulate", raw,
                 {"recipe": str(recipe), "recipe_hash": file_hash(recipe) if recipe.is_file() else None,
                  "count": count, "seed": seed}),
-            Job(f"{prefix}/graphs", "build-graphs", graphs, {"split_seed": split_seed, **observed},
-                depends=(f"{prefix}/simulate",))]
+            Job(f"{prefix}/graphs", "build-graphs", graphs, build, depends=(f"{prefix}/simulate",))]
 
 
 OBSERVED_DIR = "data/observed"
@@ -250,7 +251,7 @@ def plan_study(spec: ExperimentSpec) -> StudyPlan:
         d = spec.data
         data_observation = None if d.observation is None else _observation_record(d.observation)
         jobs += _data_jobs("data", "data/raw", "data/graphs", d.recipe, d.count, d.sim_seed, d.split_seed,
-                           data_observation)
+                           data_observation, d.split_by)
         data_dep = ("data/graphs",)
         graph_dir = Path("data/graphs")
         data_label = PERFECT if data_observation is None else data_observation["name"]
