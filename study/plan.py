@@ -302,7 +302,14 @@ def plan_study(spec: ExperimentSpec) -> StudyPlan:
     for i, (name, _dir, es_graphs, es_dep, label) in enumerate(eval_sets):
         # an observation of the study's own data is scored on the study's splits, not on `all`
         splits = spec.splits if spec.eval_sets[i].observation is not None else (EVAL_SET_SPLIT,)
+        chosen = spec.eval_sets[i].variants
+        unknown = sorted(set(chosen) - {v.name for v in variants})
+        if unknown:
+            raise MrtgnError(f"unknown variant {unknown[0]!r} (trained: {', '.join(v.name for v in variants)})",
+                             path=spec.path, field=f"eval_sets[{i}].variants")
         for v in variants:
+            if chosen and v.name not in chosen:
+                continue
             for seed in spec.seeds:
                 for split in splits:
                     for protocol in spec.protocols:

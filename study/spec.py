@@ -92,6 +92,7 @@ class EvalSetSpec:
     count: int | None = None  # scenarios to simulate; None = the recipe's own count
     seed: int | None = None  # simulation seed; None = the recipe's own seed
     observation: Path | None = None  # observation spec applied to the study's own data
+    variants: tuple[str, ...] = ()  # the trained variants scored on it (their names); () = every one
 
 
 @dataclass(frozen=True)
@@ -147,7 +148,7 @@ _STUDY_OWNED: dict[str, dict[str, str]] = {
 _DATA_KEYS = tuple(f.name for f in dataclasses.fields(DataSpec))
 _OUTPUT_KEYS = tuple(f.name for f in dataclasses.fields(OutputSpec))
 _VARIANT_KEYS = ("name", "model", "config", "model_config", "train_config", "observation")
-_EVAL_SET_KEYS = ("name", "graphs", "recipe", "count", "seed", "observation")
+_EVAL_SET_KEYS = ("name", "graphs", "recipe", "count", "seed", "observation", "variants")
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 
 
@@ -312,6 +313,8 @@ def _load_eval_sets(value: Any, path: Path) -> tuple[EvalSetSpec, ...]:
             kw["count"] = tomlio.typed(table["count"], int, path, f"{where}.count", minimum=1)
         if "seed" in table:
             kw["seed"] = tomlio.typed(table["seed"], int, path, f"{where}.seed")
+        if "variants" in table:
+            kw["variants"] = tuple(tomlio.typed_list(table["variants"], str, path, f"{where}.variants"))
         if "recipe" not in kw and ({"count", "seed"} & set(kw)):
             raise _fail(path, f"{where}.{min({'count', 'seed'} & set(kw))}",
                         "only applies with 'recipe' (the graphs already exist)")

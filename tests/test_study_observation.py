@@ -97,6 +97,17 @@ def test_plan_builds_each_spec_once_and_keeps_other_hashes(tmp_path):
                        "eval/tgn-obs/seed-0/test-full", "eval/tgn/seed-0/seen-test-full", "train/tgn-obs/seed-0"]
 
 
+def test_an_eval_set_scores_only_the_variants_it_names(tmp_path):
+    text = BASE + OBSERVED + 'variants = ["tgn-obs"]\n'
+    plan = ex.plan_study(ex.load_spec(spec_folder(tmp_path, text)))
+    full = {j.job_id: j.hash for j in ex.plan_study(ex.load_spec(spec_folder(tmp_path, BASE + OBSERVED, "all.toml"))).jobs}
+    assert [j.job_id for j in plan.eval_set_jobs()] == ["eval/tgn-obs/seed-0/seen-test-full"]
+    assert all(full[j.job_id] == j.hash for j in plan.jobs)  # the same jobs, fewer of them
+    assert len(full) == len(plan.jobs) + 1
+    with pytest.raises(MrtgnError, match=r"eval_sets\[0\]\.variants: unknown variant 'gat'"):
+        ex.plan_study(ex.load_spec(spec_folder(tmp_path, BASE + OBSERVED + 'variants = ["gat"]\n', "bad.toml")))
+
+
 def test_whole_study_observed(tmp_path):
     text = BASE.replace('recipe = "recipe.toml"', 'recipe = "recipe.toml"\nobservation = "obs/tracker.toml"')
     plan = ex.plan_study(ex.load_spec(spec_folder(tmp_path, text)))
