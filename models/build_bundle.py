@@ -3,14 +3,16 @@
 ::
 
     .venv/bin/python -m mrtgn.models.build_bundle RUN_DIR --val VAL_EVAL_DIR --test TEST_EVAL_DIR \\
-        --card-intro INTRO.md [--graphs GRAPH_DIR] [--out models/mr-tgn-default]
+        [--eval NAME=EVAL_DIR ...] --card-intro INTRO.md [--graphs GRAPH_DIR] [--out models/mr-tgn-default]
 
 The bundle holds what ``load_run`` and ``mrtgn predict`` need, nothing more: ``config.toml``,
 ``run.json``, ``normalization.json``, ``calibration.json`` (where the run has one),
 ``checkpoints/best.pt`` (copied byte for byte: the calibration names its hash),
 ``input_profile.json`` (the run's, or computed from the training split of ``--graphs`` / the
 run's recorded graph folder for a run trained before runs stored one), the evaluations'
-``metrics.json`` as ``eval/val/metrics.json`` and ``eval/test/metrics.json``, and
+``metrics.json`` as ``eval/val/metrics.json``, ``eval/test/metrics.json`` and
+``eval/<NAME>/metrics.json`` for each ``--eval`` (e.g. the splits seen through an observation
+spec), and
 ``MODEL_CARD.md``: ``--card-intro`` (the data, recipe, count, seed and the exact commands, as the
 maintainer writes them), then the code version, the figures table (:func:`figures_table`, from
 the stored metrics, so the card cannot drift from them) and the intended use and known limits.
@@ -56,19 +58,25 @@ def _pct(value) -> str:
     return "--" if value is None else f"{100 * float(value):.1f} %"
 
 
+def evaluations(bundle: str | Path) -> list[str]:
+    """The bundle's evaluation names: ``val``, ``test``, then the extra ones by name."""
+    names = [p.name for p in (Path(bundle) / "eval").iterdir() if (p / "metrics.json").is_file()]
+    return sorted(names, key=lambda name: (SPLITS.index(name) if name in SPLITS else len(SPLITS), name))
+
+
 def figures_table(bundle: str | Path) -> str:
-    """The card's figures: per split, TA and IP next to their label-only floors (every agent
-    alone; the training split's majority class), from ``eval/<split>/metrics.json``."""
+    """The card's figures: per evaluation, TA and IP next to their label-only floors (every agent
+    alone; the training split's majority class), from ``eval/<name>/metrics.json``."""
     bundle = Path(bundle)
-    lines = ["| split | scenarios | agent-samples | TA accuracy | TA floor (every agent alone) | IP accuracy | "
-             "IP floor (majority class) | IP macro-F1 | IP mission | IP mission floor |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
-    for split in SPLITS:
-        m = json.loads((bundle / "eval" / split / "metrics.json").read_text(encoding="utf-8"))
+    lines = ["| evaluation | split | scenarios | agent-samples | TA accuracy | TA floor (every agent alone) | "
+             "IP accuracy | IP floor (majority class) | IP macro-F1 | IP mission | IP mission floor |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for name in evaluations(bundle):
+        m = json.loads((bundle / "eval" / name / "metrics.json").read_text(encoding="utf-8"))
         ref = m["reference"]
         ta = m["ta"] or {}
         lines.append(
-            f"| {m['split']} | {m['counts']['scenarios']} | {m['counts']['agent_samples']} | {_pct(ta.get('accuracy'))} "
+            f"| {name} | {m['split']} | {m['counts']['scenarios']} | {m['counts']['agent_samples']} | {_pct(ta.get('accuracy'))} "
             f"| {_pct(ref['every_agent_alone']['ta_accuracy'])} | {_pct(m['ip']['accuracy'])} "
             f"| {_pct(ref['majority_class']['ip_accuracy'])} ({ref['majority_class']['intent']}) "
             f"| {_pct(m['ip']['macro_f1'])} | {_pct(m['ip_mission']['accuracy'])} "
@@ -90,8 +98,9 @@ def card_text(bundle: Path, intro: str) -> str:
         "## Figures",
         "",
         "Validation and test splits of the training data (`mrtgn evaluate`, protocol "
-        f"`{test.get('observe', 'full')}`), next to their label-only floors. Rendered from "
-        "`eval/<split>/metrics.json` by `mrtgn.models.build_bundle.figures_table`.",
+        f"`{test.get('observe', 'full')}`), as they are and as the observation specs named in the "
+        "evaluation column see them, next to their label-only floors. Rendered from "
+        "`eval/<evaluation>/metrics.json` by `mrtgn.models.build_bundle.figures_table`.",
         "",
         figures_table(bundle),
         LIMITS,
@@ -99,7 +108,8 @@ def card_text(bundle: Path, intro: str) -> str:
 
 
 def build_bundle(run_dir: str | Path, val: str | Path, test: str | Path, intro: str,
-                 out: str | Path = BUNDLE, graphs: str | Path | None = None) -> Path:
+                 out: str | Path = BUNDLE, graphs: str | Path | None = None,
+                 extra: dict[str, Path] | None = None) -> Path:
     """Write the bundle of ``run_dir`` (see the module docstring) into ``out``; returns it."""
     from mrtgn.dataset.profile import PROFILE_FILE, profile_graphs, write_profile
 
@@ -107,12 +117,12 @@ def build_bundle(run_dir: str | Path, val: str | Path, test: str | Path, intro: 
     for name in REQUIRED:
         if not (run_dir / name).is_file():
             raise MrtgnError("missing from the run folder", path=run_dir / name)
-    evals = {"val": Path(val), "test": Path(test)}
+    evals = {"val": Path(val), "test": Path(test), **{k: Path(v) for k, v in (extra or {}).items()}}
     for split, folder in evals.items():
         if not (folder / "metrics.json").is_file():
             raise MrtgnError(f"no metrics.json: not an evaluation folder of `mrtgn evaluate` ({split})", path=folder)
         m = json.loads((folder / "metrics.json").read_text(encoding="utf-8"))
-        if m.get("split") != split:
+        if split in SPLITS and m.get("split") != split:
             raise MrtgnError(f"evaluation of split {m.get('split')!r}, expected {split!r}", path=folder / "metrics.json",
                              field="split")
     tmp = Path(tempfile.mkdtemp(prefix=".bundle-", dir=out.parent if out.parent.exists() else None))
@@ -148,13 +158,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("run_dir", type=Path)
     parser.add_argument("--val", type=Path, required=True, help="evaluation folder of the val split")
     parser.add_argument("--test", type=Path, required=True, help="evaluation folder of the test split")
+    parser.add_argument("--eval", action="append", default=[], metavar="NAME=DIR",
+                        help="a further evaluation folder, shown as row NAME (repeatable)")
     parser.add_argument("--card-intro", type=Path, required=True, help="markdown: data, recipe, count, seed, commands")
     parser.add_argument("--graphs", type=Path, default=None, help="graph folder for the input profile (default: the run's)")
     parser.add_argument("--out", type=Path, default=BUNDLE)
     args = parser.parse_args(argv)
     try:
+        extra = {}
+        for item in args.eval:
+            name, sep, folder = item.partition("=")
+            if not sep or not name:
+                raise MrtgnError(f"expected NAME=DIR, got {item!r}", field="--eval")
+            extra[name] = Path(folder)
         out = build_bundle(args.run_dir, args.val, args.test, args.card_intro.read_text(encoding="utf-8"), args.out,
-                           args.graphs)
+                           args.graphs, extra)
     except MrtgnError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
