@@ -46,6 +46,16 @@ def small_figures():
     plots.DPI = shipped
 
 
+@pytest.fixture()
+def no_evaluation_figures(monkeypatch):
+    """Evaluations draw none of their figures (``metrics.json`` lists none): for the tests whose
+    subject is not the figures (observation plumbing, warnings), where drawing them is most of
+    an evaluation's time. ``test_eval_evaluate_e2e`` checks the figures an evaluation draws."""
+    from mrtgn.eval import evaluate
+
+    monkeypatch.setattr(evaluate, "_write_plots", lambda m, out_dir, label: [])
+
+
 STUDY_TOY = dict(scenarios=8, seed=0, samples=24)
 """The toy graph folder of the study tests: 8 scenarios (every split has one) of 24 samples, so
 each phase lasts a few samples and the toy study's trainings and evaluations take seconds."""

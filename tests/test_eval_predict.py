@@ -175,7 +175,7 @@ def test_strict_exits_3_and_writes_nothing(toy, tmp_path):
     assert clean.exit_code == 0 and "warning" not in clean.output, clean.output
 
 
-def test_evaluate_records_the_warnings(toy, tmp_path):
+def test_evaluate_records_the_warnings(toy, tmp_path, no_evaluation_figures):
     res = runner.invoke(app, ["evaluate", str(toy / "run"), "--data", str(toy / "graphs"), "--out", str(tmp_path / "e")])
     assert res.exit_code == 0, res.output
     m = json.loads((tmp_path / "e" / "metrics.json").read_text())

@@ -67,8 +67,11 @@ def _stream(predictor, df: pd.DataFrame, shuffle_seed: int):
         yield t, predictor.step(time_s, rows.agent_id.to_numpy(), rows[STATE_COLUMNS].to_numpy())
 
 
-def _assert_stream_equals_batch(run: Run, scenario, df: pd.DataFrame, engine: str = "auto", stream=None) -> int:
-    batch = run.predict_scenario(scenario)
+def _assert_stream_equals_batch(run: Run, scenario, df: pd.DataFrame, engine: str = "auto", stream=None,
+                                batch=None) -> int:
+    """Stream ``df`` through ``run``'s predictor and compare each sample with ``batch`` (the run's
+    batch prediction of ``scenario``, computed here unless given); return the outputs compared."""
+    batch = run.predict_scenario(scenario) if batch is None else batch
     col = {int(a): k for k, a in enumerate(scenario.agent_ids)}
     compared = 0
     for t, out in (stream or _stream)(run.predictor(engine=engine), df, shuffle_seed=t_seed(scenario)):
@@ -129,8 +132,9 @@ def test_dense_and_window_engines_equal_batch(toy, variant):
     model = build_model("mr-tgn", SMALL.replace(**DENSE_VARIANTS[variant])).eval()
     run = Run(None, "mr-tgn", model, RunConfig(model.config, TrainConfig()), _norm(dataset, model), {}, 0)
     assert run.predictor().engine_name == "dense"
+    batch = run.predict_scenario(scenario)  # one batch prediction, both engines compared with it
     for engine in ("dense", "window"):
-        assert _assert_stream_equals_batch(run, scenario, edited, engine) == int(scenario.active.sum())
+        assert _assert_stream_equals_batch(run, scenario, edited, engine, batch=batch) == int(scenario.active.sum())
 
 
 @pytest.mark.parametrize("variant", ["mr-tgn", "edge-team-head"])
@@ -273,8 +277,9 @@ def test_stream_with_track_starts_equals_batch_for_every_model(toy, name):
     model = build_model(name, SMALL).eval()
     run = Run(None, name, model, RunConfig(model.config, TrainConfig()), _norm(dataset, model), {}, 0)
     engines = ("dense", "window") if run.predictor().engine_name == "dense" else ("window",)
+    batch = run.predict_scenario(scenario)
     for engine in engines:
-        compared = _assert_stream_equals_batch(run, scenario, edited, engine, stream=_stream_with_starts)
+        compared = _assert_stream_equals_batch(run, scenario, edited, engine, stream=_stream_with_starts, batch=batch)
         assert compared == int(scenario.active.sum())
 
 

@@ -15,7 +15,6 @@ import json
 import shutil
 import socket
 import sys
-import time
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -224,7 +223,13 @@ def test_ray_not_installed_says_how_to_install_it(tmp_path, monkeypatch):
     assert not (tmp_path / "out").exists()
 
 
-def test_unreachable_address_exits_2_fast_and_writes_nothing(toy, tmp_path):
+def test_unreachable_address_exits_2_fast_and_writes_nothing(toy, tmp_path, monkeypatch):
+    """Refused before Ray is asked to connect (``ray.init`` may retry for ever): fast by
+    construction, checked without timing it."""
+    def no_init(*args, **kwargs):
+        raise AssertionError("ray.init was called for an unreachable address")
+
+    monkeypatch.setattr(ray, "init", no_init)
     with socket.socket() as s:  # a loopback port nothing listens on
         s.bind(("127.0.0.1", 0))
         address = f"127.0.0.1:{s.getsockname()[1]}"
@@ -237,13 +242,11 @@ def test_unreachable_address_exits_2_fast_and_writes_nothing(toy, tmp_path):
         "graphs": ["build-graphs", str(toy / "raw"), "--out", str(tmp_path / "graphs"), *ray_args],
         "study": ["experiment", str(spec), "--out", str(tmp_path / "study"), *ray_args],
     }.items():
-        t0 = time.monotonic()
         res = CliRunner().invoke(app, argv)
-        seconds = time.monotonic() - t0
-        assert res.exit_code == 2, (name, res.output)
+        assert res.exit_code == 2, (name, res.output, res.exception)
         line = res.output.strip()
         assert "\n" not in line and address in line and "--address" in line, (name, line)
-        assert "no Ray cluster answers" in line and seconds < 5, (name, seconds)
+        assert "no Ray cluster answers" in line, (name, line)
         assert not (tmp_path / name).exists()
 
 

@@ -160,7 +160,7 @@ def _toy_simulate(job, ctx):
     return ("manifest.json",)
 
 
-def test_observed_study_end_to_end(tmp_path, monkeypatch):
+def test_observed_study_end_to_end(tmp_path, monkeypatch, no_evaluation_figures):
     monkeypatch.setitem(runner.JOB_KINDS, "simulate",
                         runner.JobKind(_toy_simulate, can_continue=lambda job, folder: True, on_driver=True))
     spec = ex.load_spec(spec_folder(tmp_path, BASE + OBSERVED))
