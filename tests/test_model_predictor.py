@@ -59,19 +59,28 @@ def toy(tmp_path_factory):
     return root, dataset, scenario, edited
 
 
+def _samples(df: pd.DataFrame, shuffle_seed: int, columns=("agent_id", *STATE_COLUMNS)):
+    """The raw rows sample by sample in time order, each sample's rows (in table order) in a
+    shuffled order: yield (time_s, that sample's ``columns`` as arrays). NumPy, not a pandas
+    groupby: the streaming tests feed thousands of samples and only the order matters."""
+    rng = np.random.default_rng(shuffle_seed)
+    time = df["time"].to_numpy()
+    values = [df[c].to_numpy() for c in columns]
+    order = np.argsort(time, kind="stable")
+    starts = np.flatnonzero(np.r_[True, time[order][1:] != time[order][:-1]])
+    for rows in np.split(order, starts[1:]):
+        rows = rows[rng.permutation(len(rows))]
+        yield time[rows[0]], [v[rows] for v in values]
+
+
 def _stream(predictor, df: pd.DataFrame, shuffle_seed: int):
     """Feed the raw rows sample by sample, agents in a shuffled order; yield (t, output)."""
-    rng = np.random.default_rng(shuffle_seed)
-    for t, (time_s, rows) in enumerate(df.groupby("time", sort=True)):
-        rows = rows.iloc[rng.permutation(len(rows))]
-        yield t, predictor.step(time_s, rows.agent_id.to_numpy(), rows[STATE_COLUMNS].to_numpy())
+    for t, (time_s, (ids, *states)) in enumerate(_samples(df, shuffle_seed)):
+        yield t, predictor.step(time_s, ids, np.stack(states, axis=1))
 
 
-def _assert_stream_equals_batch(run: Run, scenario, df: pd.DataFrame, engine: str = "auto", stream=None,
-                                batch=None) -> int:
-    """Stream ``df`` through ``run``'s predictor and compare each sample with ``batch`` (the run's
-    batch prediction of ``scenario``, computed here unless given); return the outputs compared."""
-    batch = run.predict_scenario(scenario) if batch is None else batch
+def _assert_stream_equals_batch(run: Run, scenario, df: pd.DataFrame, engine: str = "auto", stream=None) -> int:
+    batch = run.predict_scenario(scenario)
     col = {int(a): k for k, a in enumerate(scenario.agent_ids)}
     compared = 0
     for t, out in (stream or _stream)(run.predictor(engine=engine), df, shuffle_seed=t_seed(scenario)):
@@ -132,9 +141,8 @@ def test_dense_and_window_engines_equal_batch(toy, variant):
     model = build_model("mr-tgn", SMALL.replace(**DENSE_VARIANTS[variant])).eval()
     run = Run(None, "mr-tgn", model, RunConfig(model.config, TrainConfig()), _norm(dataset, model), {}, 0)
     assert run.predictor().engine_name == "dense"
-    batch = run.predict_scenario(scenario)  # one batch prediction, both engines compared with it
     for engine in ("dense", "window"):
-        assert _assert_stream_equals_batch(run, scenario, edited, engine, batch=batch) == int(scenario.active.sum())
+        assert _assert_stream_equals_batch(run, scenario, edited, engine) == int(scenario.active.sum())
 
 
 @pytest.mark.parametrize("variant", ["mr-tgn", "edge-team-head"])
@@ -263,11 +271,9 @@ def _with_starts(toy):
 
 
 def _stream_with_starts(predictor, df: pd.DataFrame, shuffle_seed: int):
-    rng = np.random.default_rng(shuffle_seed)
-    for t, (time_s, rows) in enumerate(df.groupby("time", sort=True)):
-        rows = rows.iloc[rng.permutation(len(rows))]
-        yield t, predictor.step(time_s, rows.agent_id.to_numpy(), rows[STATE_COLUMNS].to_numpy(),
-                                track_start=rows.track_start.to_numpy())
+    columns = ("agent_id", "track_start", *STATE_COLUMNS)
+    for t, (time_s, (ids, starts, *states)) in enumerate(_samples(df, shuffle_seed, columns)):
+        yield t, predictor.step(time_s, ids, np.stack(states, axis=1), track_start=starts)
 
 
 @pytest.mark.parametrize("name", sorted(MODELS))
@@ -277,9 +283,8 @@ def test_stream_with_track_starts_equals_batch_for_every_model(toy, name):
     model = build_model(name, SMALL).eval()
     run = Run(None, name, model, RunConfig(model.config, TrainConfig()), _norm(dataset, model), {}, 0)
     engines = ("dense", "window") if run.predictor().engine_name == "dense" else ("window",)
-    batch = run.predict_scenario(scenario)
     for engine in engines:
-        compared = _assert_stream_equals_batch(run, scenario, edited, engine, stream=_stream_with_starts, batch=batch)
+        compared = _assert_stream_equals_batch(run, scenario, edited, engine, stream=_stream_with_starts)
         assert compared == int(scenario.active.sum())
 
 
