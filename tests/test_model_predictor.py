@@ -59,12 +59,24 @@ def toy(tmp_path_factory):
     return root, dataset, scenario, edited
 
 
+def _samples(df: pd.DataFrame, shuffle_seed: int, columns=("agent_id", *STATE_COLUMNS)):
+    """The raw rows sample by sample in time order, each sample's rows (in table order) in a
+    shuffled order: yield (time_s, that sample's ``columns`` as arrays). NumPy, not a pandas
+    groupby: the streaming tests feed thousands of samples and only the order matters."""
+    rng = np.random.default_rng(shuffle_seed)
+    time = df["time"].to_numpy()
+    values = [df[c].to_numpy() for c in columns]
+    order = np.argsort(time, kind="stable")
+    starts = np.flatnonzero(np.r_[True, time[order][1:] != time[order][:-1]])
+    for rows in np.split(order, starts[1:]):
+        rows = rows[rng.permutation(len(rows))]
+        yield time[rows[0]], [v[rows] for v in values]
+
+
 def _stream(predictor, df: pd.DataFrame, shuffle_seed: int):
     """Feed the raw rows sample by sample, agents in a shuffled order; yield (t, output)."""
-    rng = np.random.default_rng(shuffle_seed)
-    for t, (time_s, rows) in enumerate(df.groupby("time", sort=True)):
-        rows = rows.iloc[rng.permutation(len(rows))]
-        yield t, predictor.step(time_s, rows.agent_id.to_numpy(), rows[STATE_COLUMNS].to_numpy())
+    for t, (time_s, (ids, *states)) in enumerate(_samples(df, shuffle_seed)):
+        yield t, predictor.step(time_s, ids, np.stack(states, axis=1))
 
 
 def _assert_stream_equals_batch(run: Run, scenario, df: pd.DataFrame, engine: str = "auto", stream=None) -> int:
@@ -259,11 +271,9 @@ def _with_starts(toy):
 
 
 def _stream_with_starts(predictor, df: pd.DataFrame, shuffle_seed: int):
-    rng = np.random.default_rng(shuffle_seed)
-    for t, (time_s, rows) in enumerate(df.groupby("time", sort=True)):
-        rows = rows.iloc[rng.permutation(len(rows))]
-        yield t, predictor.step(time_s, rows.agent_id.to_numpy(), rows[STATE_COLUMNS].to_numpy(),
-                                track_start=rows.track_start.to_numpy())
+    columns = ("agent_id", "track_start", *STATE_COLUMNS)
+    for t, (time_s, (ids, starts, *states)) in enumerate(_samples(df, shuffle_seed, columns)):
+        yield t, predictor.step(time_s, ids, np.stack(states, axis=1), track_start=starts)
 
 
 @pytest.mark.parametrize("name", sorted(MODELS))
