@@ -14,7 +14,8 @@ files store them as they are):
 =====================  ====================================================================
 ``speed_mps``          median speed over active agent-samples
 ``altitude_m``         median altitude z
-``turn_rate_rps``      median |turn rate| over agent-samples that have a previous sample
+``turn_rate_rps``      median |heading change| per second over :data:`TURN_HORIZON_S`, over
+                       agents active at both ends
 ``nn_distance_m``      median distance of an agent to its nearest other active agent
 ``agent_count``        median number of active agents per sample
 ``sample_interval_s``  median time step of the recording (before any resampling)
@@ -38,10 +39,16 @@ from mrtgn.errors import MrtgnError
 from mrtgn.io import atomic_write_json
 
 PROFILE_FILE = "input_profile.json"
-PROFILE_FORMAT = "mrtgn-input-profile/1"
+PROFILE_FORMAT = "mrtgn-input-profile/2"
 
 STATISTICS: tuple[str, ...] = ("speed_mps", "altitude_m", "turn_rate_rps", "nn_distance_m", "agent_count",
                                "sample_interval_s")
+
+TURN_HORIZON_S = 5.0
+"""The time over which the turn-rate statistic takes each heading change. A tracker that holds
+its estimate between reports (1-4 s apart) turns in steps: the per-sample turn rate is then 0
+at most samples, and its median says nothing about the flight; the heading change over a few
+seconds is the same for held and clean tracks."""
 
 PROFILE_MARGIN = 1.0
 """How far the accepted range reaches past the training medians, as a factor: ``[min / (1 +
@@ -51,12 +58,12 @@ scenarios of the training recipe pass, narrow enough that near-static aircraft (
 metre per second, against hundreds) fail."""
 
 
-def scenario_statistics(time_s: np.ndarray, nodes: np.ndarray, active: np.ndarray, first_sample: np.ndarray,
+def scenario_statistics(time_s: np.ndarray, nodes: np.ndarray, active: np.ndarray,
                         sample_interval_s: float | None = None) -> dict[str, float]:
     """The :data:`STATISTICS` of one dense scenario.
 
     ``time_s (T,)``, ``nodes (T, N, 10)`` unnormalised node features
-    (:data:`mrtgn.dataset.features.NODE_FEATURE_NAMES`), ``active`` and ``first_sample (T, N)``.
+    (:data:`mrtgn.dataset.features.NODE_FEATURE_NAMES`), ``active (T, N)``.
     ``sample_interval_s``: the recording's own step, where ``time_s`` is a resampled grid
     (default: the median step of ``time_s``). NaN where a statistic has no data (no active
     pair for the nearest-neighbour distance, say).
@@ -69,8 +76,10 @@ def scenario_statistics(time_s: np.ndarray, nodes: np.ndarray, active: np.ndarra
 
     speed = median(nodes[..., 6][active].astype(np.float64))
     altitude = median(nodes[..., 2][active].astype(np.float64))
-    turning = active & ~np.asarray(first_sample, dtype=bool)
-    turn = median(np.abs(nodes[..., 8][turning].astype(np.float64)))
+    if sample_interval_s is None:
+        steps = np.diff(np.asarray(time_s, dtype=np.float64))
+        sample_interval_s = median(steps)
+    turn = median(_turn_rates(np.asarray(time_s, dtype=np.float64), nodes[..., 7].astype(np.float64), active))
     pos = nodes[..., 0:3].astype(np.float64)
     nearest = []
     for t in range(active.shape[0]):  # per sample: (n, n) distances of the agents present
@@ -82,16 +91,26 @@ def scenario_statistics(time_s: np.ndarray, nodes: np.ndarray, active: np.ndarra
         nearest.append(d.min(axis=1))
     nn = median(np.concatenate(nearest)) if nearest else math.nan
     count = median(active.sum(axis=1).astype(np.float64))
-    if sample_interval_s is None:
-        steps = np.diff(np.asarray(time_s, dtype=np.float64))
-        sample_interval_s = median(steps)
     return {"speed_mps": speed, "altitude_m": altitude, "turn_rate_rps": turn, "nn_distance_m": nn,
             "agent_count": count, "sample_interval_s": float(sample_interval_s)}
 
 
+def _turn_rates(time_s: np.ndarray, heading: np.ndarray, active: np.ndarray) -> np.ndarray:
+    """|heading change| / elapsed time (rad/s) from each sample to the one :data:`TURN_HORIZON_S`
+    later (the last sample, in a shorter recording), for agents active at both."""
+    if time_s.size < 2:
+        return np.empty(0)
+    dt = float(np.median(np.diff(time_s)))
+    lag = int(min(max(1, round(TURN_HORIZON_S / dt)), time_s.size - 1))
+    both = active[lag:] & active[:-lag]
+    change = np.angle(np.exp(1j * (heading[lag:] - heading[:-lag])))  # wrapped to (-pi, pi]
+    elapsed = (time_s[lag:] - time_s[:-lag])[:, None]
+    return np.abs(change / elapsed)[both]
+
+
 def graph_statistics(graph) -> dict[str, float]:
     """:func:`scenario_statistics` of a :class:`~mrtgn.dataset.graphs.ScenarioGraph`."""
-    return scenario_statistics(graph.time, graph.node_features, graph.active, graph.first_sample)
+    return scenario_statistics(graph.time, graph.node_features, graph.active)
 
 
 @dataclass(frozen=True)

@@ -274,8 +274,8 @@ def source_statistics(res: Resampled) -> dict[str, float]:
     from mrtgn.dataset.features import node_features
     from mrtgn.dataset.profile import scenario_statistics
 
-    nodes, first = node_features(res.time, res.position, res.velocity, res.active, res.yaw)
-    return scenario_statistics(res.time, nodes, res.active, first, sample_interval_s=res.source_interval_s)
+    nodes, _ = node_features(res.time, res.position, res.velocity, res.active, res.yaw)
+    return scenario_statistics(res.time, nodes, res.active, sample_interval_s=res.source_interval_s)
 
 
 # --- prediction ----------------------------------------------------------------------------------

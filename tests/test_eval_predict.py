@@ -139,11 +139,32 @@ def test_statistics_by_hand():
     vel[..., 1] = 10.0
     active = np.ones((3, 3), dtype=bool)
     active[0, 2] = False
-    nodes, first = node_features(time, pos, vel, active)
-    s = scenario_statistics(time, nodes, active, first)
+    nodes, _ = node_features(time, pos, vel, active)
+    s = scenario_statistics(time, nodes, active)
     assert s["speed_mps"] == 10.0 and s["altitude_m"] == 100.0 and s["turn_rate_rps"] == 0.0
     assert s["nn_distance_m"] == 30.0  # 30, 30 at sample 0; 30, 30, 224 at samples 1 and 2
     assert s["agent_count"] == 3.0 and s["sample_interval_s"] == 0.5
+
+
+def test_turn_rate_statistic_is_the_heading_change_over_the_horizon_and_ignores_holding():
+    from mrtgn.dataset.profile import TURN_HORIZON_S, scenario_statistics
+
+    dt = 0.1
+    time = np.arange(201) * dt  # 20 s
+    nodes = np.zeros((201, 2, 10))
+    nodes[:, 0, 7] = 0.02 * time  # agent 0 turns at 0.02 rad/s, agent 1 flies straight
+    active = np.ones((201, 2), dtype=bool)
+    active[150:, 1] = False  # agent 1 leaves at 15 s: 101 straight pairs against 151 turning ones
+    assert TURN_HORIZON_S == 5.0
+    assert scenario_statistics(time, nodes, active)["turn_rate_rps"] == pytest.approx(0.02)
+    turning = scenario_statistics(time, nodes[:, :1], active[:, :1])
+    assert turning["turn_rate_rps"] == pytest.approx(0.02)
+    held = nodes[:, :1].copy()
+    held[:, 0, 7] = held[(np.arange(201) // 10) * 10, 0, 7]  # a report a second, held in between
+    assert scenario_statistics(time, held, active[:, :1])["turn_rate_rps"] == pytest.approx(0.02)
+    wrapped = nodes[:, :1].copy()
+    wrapped[:, 0, 7] = np.angle(np.exp(1j * (np.pi - 0.01 + 0.02 * time)))  # crosses +-pi
+    assert scenario_statistics(time, wrapped, active[:, :1])["turn_rate_rps"] == pytest.approx(0.02)
 
 
 def test_near_static_and_published_like_inputs_warn(toy, tmp_path):
