@@ -33,6 +33,7 @@ class SyntheticWindow:
     time_index: Tensor      # (B, L) long
     agent_ids: Tensor       # (B, N) long
     scenario_ids: list[str]
+    track_start: Tensor | None = None  # (B, L, N) bool: a new track in a reused slot; None: none
 
     def to(self, device: torch.device | str) -> "SyntheticWindow":
         return replace(self, **{k: v.to(device) for k, v in vars(self).items() if isinstance(v, Tensor)})
@@ -41,7 +42,7 @@ class SyntheticWindow:
         """Samples [start, stop) of this window; ``reset`` only if ``start == 0``."""
         out = {}
         for k, v in vars(self).items():
-            if k in ("reset", "agent_ids", "scenario_ids"):
+            if k in ("reset", "agent_ids", "scenario_ids") or v is None:
                 out[k] = v
             else:
                 out[k] = v[:, start:stop]
