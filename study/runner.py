@@ -130,8 +130,7 @@ def _kind_train(job: Job, ctx: JobContext) -> Sequence[str]:
     train(ctx.graph_dir(), ctx.folder(job), model_name=p["model"], model_config=model_config,
           train_config=train_config, resume=ctx.resume, progress=ctx.progress)
     outputs = ("config.toml", "run.json", "metrics.csv", "checkpoints/best.pt", "checkpoints/last.pt")
-    calibrated = ("calibration.json",) if (ctx.folder(job) / "calibration.json").is_file() else ()
-    return outputs + calibrated
+    return outputs + tuple(name for name in RUN_FILES_IF_PRESENT if (ctx.folder(job) / name).is_file())
 
 
 def _train_resources(job: Job) -> Resources:
@@ -151,6 +150,9 @@ def _kind_evaluate(job: Job, ctx: JobContext) -> Sequence[str]:
 
 RUN_FILES = ("config.toml", "run.json", "normalization.json", "checkpoints/best.pt")
 """What an evaluation reads of its run folder (``load_run`` with the best checkpoint)."""
+RUN_FILES_IF_PRESENT = ("calibration.json", "input_profile.json")
+"""Run files an evaluation reads where the training wrote them (the team threshold calibrated on
+validation; the input profile its warnings check against)."""
 
 
 def _always(job: Job, folder: Path) -> bool:
@@ -178,7 +180,7 @@ JOB_KINDS: dict[str, JobKind] = {
     "build-graphs": JobKind(_kind_build_graphs, can_continue=_always, on_driver=True),
     "train": JobKind(_kind_train, can_continue=_train_can_continue, resume_params=_train_resume_params,
                      resources=_train_resources),
-    "evaluate": JobKind(_kind_evaluate, reads=RUN_FILES, reads_if_present=("calibration.json",)),
+    "evaluate": JobKind(_kind_evaluate, reads=RUN_FILES, reads_if_present=RUN_FILES_IF_PRESENT),
 }
 """Job kinds by name; an evaluation always restarts from an empty folder (it is short)."""
 
