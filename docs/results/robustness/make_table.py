@@ -64,20 +64,20 @@ def summary(rows: pd.DataFrame) -> pd.DataFrame:
     return table.reset_index()
 
 
-def _sweep(table: pd.DataFrame, pattern: re.Pattern, perfect_value: float | None) -> pd.DataFrame:
+def _sweep(table: pd.DataFrame, pattern: re.Pattern, shared: dict[str, float]) -> pd.DataFrame:
+    """The rows of one sweep with their x value; ``shared``: settings of the other sweep that
+    are also a point of this one (the 25 m, 1 s setting is both sweeps' point)."""
     values = table["observation"].str.extract(pattern)["value"].astype(float)
-    picked = table[values.notna()].assign(x=values[values.notna()])
-    if perfect_value is not None:
-        picked = pd.concat([picked, table[table["observation"] == "perfect"].assign(x=perfect_value)])
-    return picked.sort_values("x")
+    values = values.fillna(table["observation"].map(shared))
+    return table[values.notna()].assign(x=values[values.notna()]).sort_values("x")
 
 
 def plot(table: pd.DataFrame, path: Path) -> None:
     fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharey="row")
-    sweeps = ((SIGMA_SWEEP, None, "position sigma (m), 1 s updates"),
-              (INTERVAL_SWEEP, None, "update interval (s), 25 m sigma"))
-    for col, (pattern, perfect_value, xlabel) in enumerate(sweeps):
-        sweep = _sweep(table, pattern, perfect_value)
+    sweeps = ((SIGMA_SWEEP, {}, "position sigma (m), 1 s updates"),
+              (INTERVAL_SWEEP, {"sigma-25m-1s": 1.0}, "update interval (s), 25 m sigma"))
+    for col, (pattern, shared, xlabel) in enumerate(sweeps):
+        sweep = _sweep(table, pattern, shared)
         for (model, trained_on), line in sweep.groupby(["model", "trained_on"]):
             for row_i, score in enumerate(("ip_accuracy", "ta_pair_f1")):
                 ax = axes[row_i, col]
