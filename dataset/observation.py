@@ -47,6 +47,25 @@ spec asks for zero noise (the estimate then equals the truth to within this)."""
 OBSERVED_COLUMNS: tuple[str, ...] = ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw")
 
 
+def check_numbers(spec: Any) -> None:
+    """Every float field of a spec dataclass is a finite number >= 0 and every int field an int
+    >= 0 (bools refused): the check every observation level starts with."""
+    for f in fields(spec):
+        value = getattr(spec, f.name)
+        if f.type in ("float", float):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise MrtgnError(f"expected float, got {type(value).__name__} {value!r}", field=f.name)
+            if not math.isfinite(value):
+                raise MrtgnError(f"must be finite, got {value!r}", field=f.name)
+            if value < 0:
+                raise MrtgnError(f"must be >= 0, got {value!r}", field=f.name)
+        elif f.type in ("int", int):
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise MrtgnError(f"expected int, got {type(value).__name__} {value!r}", field=f.name)
+            if value < 0:
+                raise MrtgnError(f"must be >= 0, got {value!r}", field=f.name)
+
+
 @dataclass(frozen=True)
 class NoiseObservation:
     """One ``noise``-level observation spec; every field's unit is in its name (seconds, metres,
@@ -66,20 +85,7 @@ class NoiseObservation:
     level: str = "noise"
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if f.type in ("float", float):
-                if isinstance(value, bool) or not isinstance(value, (int, float)):
-                    raise MrtgnError(f"expected float, got {type(value).__name__} {value!r}", field=f.name)
-                if not math.isfinite(value):
-                    raise MrtgnError(f"must be finite, got {value!r}", field=f.name)
-                if value < 0:
-                    raise MrtgnError(f"must be >= 0, got {value!r}", field=f.name)
-            elif f.type in ("int", int):
-                if isinstance(value, bool) or not isinstance(value, int):
-                    raise MrtgnError(f"expected int, got {type(value).__name__} {value!r}", field=f.name)
-                if value < 0:
-                    raise MrtgnError(f"must be >= 0, got {value!r}", field=f.name)
+        check_numbers(self)
         for name, choices in (("level", ("noise",)), ("between_reports", BETWEEN_REPORTS),
                               ("velocity", VELOCITY_SOURCES)):
             if getattr(self, name) not in choices:

@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import importlib
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from datetime import datetime, timedelta
 from typing import Any
 
@@ -47,7 +47,7 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import linear_sum_assignment
 
-from mrtgn.dataset.observation import OBSERVED_COLUMNS, stable_hash
+from mrtgn.dataset.observation import OBSERVED_COLUMNS, check_numbers, stable_hash
 from mrtgn.errors import MrtgnError
 
 ALTITUDE_SOURCES: tuple[str, ...] = ("elevation", "transponder")
@@ -106,16 +106,7 @@ class RadarObservation:
     level: str = "radar"
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if f.type in ("float", float):
-                if isinstance(value, bool) or not isinstance(value, (int, float)):
-                    raise MrtgnError(f"expected float, got {type(value).__name__} {value!r}", field=f.name)
-                if not math.isfinite(value) or value < 0:
-                    raise MrtgnError(f"must be finite and >= 0, got {value!r}", field=f.name)
-            elif f.type in ("int", int):
-                if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                    raise MrtgnError(f"expected an int >= 0, got {value!r}", field=f.name)
+        check_numbers(self)
         for name, choices in (("level", ("radar",)), ("altitude_source", ALTITUDE_SOURCES),
                               ("between_reports", RADAR_BETWEEN_REPORTS)):
             if getattr(self, name) not in choices:
