@@ -40,6 +40,9 @@ from mrtgn.io import atomic_write_json
 
 PROFILE_FILE = "input_profile.json"
 PROFILE_FORMAT = "mrtgn-input-profile/2"
+OLD_PROFILE_FORMATS = ("mrtgn-input-profile/1",)
+"""Formats of runs trained before a statistic changed: not comparable, so not checked (one
+warning says so) rather than refused."""
 
 STATISTICS: tuple[str, ...] = ("speed_mps", "altitude_m", "turn_rate_rps", "nn_distance_m", "agent_count",
                                "sample_interval_s")
@@ -192,3 +195,21 @@ def read_profile(path: str | Path) -> InputProfile:
         return InputProfile.from_json(obj)
     except (OSError, ValueError, KeyError, TypeError, AttributeError) as err:
         raise MrtgnError(f"not a readable input profile ({err})", path=path) from None
+
+
+def run_profile(run_dir: str | Path) -> tuple[InputProfile | None, list[str]]:
+    """The input profile of a run folder, or None with the one warning line saying why it is not
+    checked (a run trained before runs stored a profile, or with an older statistic)."""
+    path = Path(run_dir) / PROFILE_FILE
+    name = Path(run_dir).name
+    if not path.is_file():
+        return None, [f"warning: {name}: the run has no {PROFILE_FILE}; inputs are not checked against its "
+                      "training range"]
+    try:
+        fmt = json.loads(path.read_text(encoding="utf-8")).get("format")
+    except (OSError, ValueError, AttributeError):
+        fmt = None
+    if fmt in OLD_PROFILE_FORMATS:
+        return None, [f"warning: {name}: the run's {PROFILE_FILE} is of an older format ({fmt}); inputs are not "
+                      "checked against its training range"]
+    return read_profile(path), []

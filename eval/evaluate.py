@@ -453,20 +453,12 @@ def evaluate_run(
 def input_warnings(run_dir: Path, scenarios: Sequence["ScenarioGraph"]) -> list[str]:
     """The out-of-distribution warnings of ``scenarios`` against the run's ``input_profile.json``
     (:mod:`mrtgn.dataset.profile`), one line each; one line saying so for a run without one."""
-    from mrtgn.dataset.profile import PROFILE_FILE, graph_statistics, read_profile
+    from mrtgn.dataset.profile import graph_statistics, run_profile
 
-    path = Path(run_dir) / PROFILE_FILE
-    if not path.is_file():
-        return [no_profile_warning(run_dir)]
-    profile = read_profile(path)
+    profile, notes = run_profile(run_dir)
+    if profile is None:
+        return notes
     return [w for sc in scenarios for w in profile.check(sc.scenario_id, graph_statistics(sc))]
-
-
-def no_profile_warning(run_dir: str | Path) -> str:
-    """The one warning of a run trained before runs stored their input profile."""
-    from mrtgn.dataset.profile import PROFILE_FILE
-
-    return f"warning: {Path(run_dir).name}: the run has no {PROFILE_FILE}; inputs are not checked against its training range"
 
 
 def _use_team_decoder(run: "Run", team_decoder: str | None) -> str:

@@ -424,8 +424,7 @@ def predict(inputs: Sequence[str | Path], out: str | Path, run_dir: str | Path |
     """``mrtgn predict``: read and check every input, then predict each and write the outputs
     (see the module docstring). Nothing is written when an input is unreadable, or, with
     ``strict``, outside the run's training range (:class:`OutOfRange`)."""
-    from mrtgn.dataset.profile import PROFILE_FILE, read_profile
-    from mrtgn.eval.evaluate import no_profile_warning
+    from mrtgn.dataset.profile import run_profile
     from mrtgn.io import atomic_path, atomic_write_json, atomic_write_text
     from mrtgn.model import load_run
     from mrtgn.model.runfolder import code_version, read_run_json, RunPaths
@@ -438,9 +437,7 @@ def predict(inputs: Sequence[str | Path], out: str | Path, run_dir: str | Path |
         run_dir = default_run()
     run_dir, out = Path(run_dir), Path(out)
     info = read_run_json(RunPaths(run_dir))
-    profile_path = run_dir / PROFILE_FILE
-    profile = read_profile(profile_path) if profile_path.is_file() else None
-    notes = [] if profile is not None else [no_profile_warning(run_dir)]
+    profile, notes = run_profile(run_dir)
     dt = run_sample_interval(profile)
     seen: dict[str, Path] = {}
     sources: list[tuple[Tracks, Resampled]] = []

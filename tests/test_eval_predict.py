@@ -269,6 +269,24 @@ def test_run_without_profile_warns_once_and_continues(toy, tmp_path):
     assert res.output.count("warning:") == 1 and f"no {PROFILE_FILE}" in res.output
 
 
+def test_run_with_an_older_profile_format_warns_once_and_continues(toy, tmp_path):
+    import shutil
+
+    old = tmp_path / "old-format"
+    shutil.copytree(toy / "run", old)
+    profile = json.loads((old / PROFILE_FILE).read_text())
+    (old / PROFILE_FILE).write_text(json.dumps({**profile, "format": "mrtgn-input-profile/1"}))
+    res = runner.invoke(app, ["predict", str(toy / "raw" / "toy_000.parquet"), "--out", str(tmp_path / "p"),
+                              "--run", str(old), "--strict"])
+    assert res.exit_code == 0, res.output  # not an out-of-range warning: --strict does not stop it
+    assert res.output.count("warning:") == 1 and "older format (mrtgn-input-profile/1)" in res.output
+    (old / PROFILE_FILE).write_text(json.dumps({**profile, "format": "something-else"}))
+    res = runner.invoke(app, ["predict", str(toy / "raw" / "toy_000.parquet"), "--out", str(tmp_path / "q"),
+                              "--run", str(old)])
+    _one_line(res, PROFILE_FILE, "not a readable input profile")
+    assert not (tmp_path / "q").exists()
+
+
 def _one_line(res, *needles):
     lines = [line for line in res.output.splitlines() if line.strip()]
     assert res.exit_code == 2 and len(lines) == 1, res.output
