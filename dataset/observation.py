@@ -47,9 +47,13 @@ spec asks for zero noise (the estimate then equals the truth to within this)."""
 OBSERVED_COLUMNS: tuple[str, ...] = ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw")
 
 
-def check_numbers(spec: Any) -> None:
-    """Every float field of a spec dataclass is a finite number >= 0 and every int field an int
-    >= 0 (bools refused): the check every observation level starts with."""
+def check_fields(spec: Any, choices: dict[str, tuple[str, ...]]) -> None:
+    """Every float field of a spec dataclass is a finite number >= 0, every int field an int
+    >= 0 (bools refused), and each field named in ``choices`` one of its values: the check every
+    observation level starts with."""
+    for name, known in choices.items():
+        if getattr(spec, name) not in known:
+            raise MrtgnError(f"unknown value {getattr(spec, name)!r} (known: {', '.join(known)})", field=name)
     for f in fields(spec):
         value = getattr(spec, f.name)
         if f.type in ("float", float):
@@ -85,11 +89,7 @@ class NoiseObservation:
     level: str = "noise"
 
     def __post_init__(self) -> None:
-        check_numbers(self)
-        for name, choices in (("level", ("noise",)), ("between_reports", BETWEEN_REPORTS),
-                              ("velocity", VELOCITY_SOURCES)):
-            if getattr(self, name) not in choices:
-                raise MrtgnError(f"unknown value {getattr(self, name)!r} (known: {', '.join(choices)})", field=name)
+        check_fields(self, {"level": ("noise",), "between_reports": BETWEEN_REPORTS, "velocity": VELOCITY_SOURCES})
         if self.update_interval_s <= 0:
             raise MrtgnError(f"must be > 0, got {self.update_interval_s!r}", field="update_interval_s")
         if not 0 < self.detection_probability <= 1:

@@ -47,7 +47,7 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import linear_sum_assignment
 
-from mrtgn.dataset.observation import OBSERVED_COLUMNS, check_numbers, stable_hash
+from mrtgn.dataset.observation import OBSERVED_COLUMNS, check_fields, stable_hash
 from mrtgn.errors import MrtgnError
 
 ALTITUDE_SOURCES: tuple[str, ...] = ("elevation", "transponder")
@@ -106,11 +106,8 @@ class RadarObservation:
     level: str = "radar"
 
     def __post_init__(self) -> None:
-        check_numbers(self)
-        for name, choices in (("level", ("radar",)), ("altitude_source", ALTITUDE_SOURCES),
-                              ("between_reports", RADAR_BETWEEN_REPORTS)):
-            if getattr(self, name) not in choices:
-                raise MrtgnError(f"unknown value {getattr(self, name)!r} (known: {', '.join(choices)})", field=name)
+        check_fields(self, {"level": ("radar",), "altitude_source": ALTITUDE_SOURCES,
+                            "between_reports": RADAR_BETWEEN_REPORTS})
         radars = self.radar_positions_m
         if not isinstance(radars, tuple) or not radars:
             raise MrtgnError("expected a non-empty list of [x, y, z] positions", field="radar_positions_m")
