@@ -260,6 +260,20 @@ def report_schedule(time: np.ndarray, active: np.ndarray, spec: NoiseObservation
     return due & detected & ~in_burst & active
 
 
+def truth_grid(df: pd.DataFrame) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A truth table on its (T, N) grid: sample times (T,), each cell's row in ``df`` (-1 where
+    the agent has none), ``active``, positions and velocities (T, N, 3), agents by sorted id."""
+    time, ti = np.unique(df["time"].to_numpy(np.float64), return_inverse=True)
+    agents, ai = np.unique(df["agent_id"].to_numpy(), return_inverse=True)
+    row = np.full((len(time), len(agents)), -1, dtype=np.int64)
+    row[ti, ai] = np.arange(len(df))
+    pos = np.zeros(row.shape + (3,))
+    vel = np.zeros(row.shape + (3,))
+    pos[ti, ai] = df[["x", "y", "z"]].to_numpy(np.float64)
+    vel[ti, ai] = df[["vx", "vy", "vz"]].to_numpy(np.float64)
+    return time, row, row >= 0, pos, vel
+
+
 def observe_trajectory(df: pd.DataFrame, spec: NoiseObservation, scenario_seed: int = 0) -> pd.DataFrame:
     """The observed table of one scenario's truth table ``df`` (same columns and dtypes).
 
@@ -272,16 +286,8 @@ def observe_trajectory(df: pd.DataFrame, spec: NoiseObservation, scenario_seed: 
         return df.copy()
     scenario_id = str(df["scenario_id"].iloc[0])
     rng = np.random.default_rng([spec.seed, int(scenario_seed) & 0xFFFFFFFF, stable_hash(scenario_id)])
-    time, ti = np.unique(df["time"].to_numpy(np.float64), return_inverse=True)
-    agents, ai = np.unique(df["agent_id"].to_numpy(), return_inverse=True)
-    n_t, n = len(time), len(agents)
-    row = np.full((n_t, n), -1, dtype=np.int64)
-    row[ti, ai] = np.arange(len(df))
-    active = row >= 0
-    pos = np.zeros((n_t, n, 3))
-    vel = np.zeros((n_t, n, 3))
-    pos[ti, ai] = df[["x", "y", "z"]].to_numpy(np.float64)
-    vel[ti, ai] = df[["vx", "vy", "vz"]].to_numpy(np.float64)
+    time, row, active, pos, vel = truth_grid(df)
+    n_t, n = row.shape
 
     report = report_schedule(time, active, spec, rng)
     sigma = np.array([spec.position_sigma_h_m, spec.position_sigma_h_m, spec.position_sigma_v_m])

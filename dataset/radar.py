@@ -47,7 +47,7 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import linear_sum_assignment
 
-from mrtgn.dataset.observation import OBSERVED_COLUMNS, check_fields, stable_hash
+from mrtgn.dataset.observation import OBSERVED_COLUMNS, check_fields, stable_hash, truth_grid
 from mrtgn.errors import MrtgnError
 
 ALTITUDE_SOURCES: tuple[str, ...] = ("elevation", "transponder")
@@ -451,14 +451,7 @@ def observe_radar(df: pd.DataFrame, spec: RadarObservation, scenario_seed: int =
         return df.copy().assign(track_start=pd.Series(dtype=bool))
     scenario_id = str(df["scenario_id"].iloc[0])
     rng = np.random.default_rng([spec.seed, int(scenario_seed) & 0xFFFFFFFF, stable_hash(scenario_id), 0x7ADA])
-    time, ti = np.unique(df["time"].to_numpy(np.float64), return_inverse=True)
-    agents, ai = np.unique(df["agent_id"].to_numpy(), return_inverse=True)
-    n_t, n = len(time), len(agents)
-    row = np.full((n_t, n), -1, dtype=np.int64)
-    row[ti, ai] = np.arange(len(df))
-    active = row >= 0
-    pos = np.zeros((n_t, n, 3))
-    pos[ti, ai] = df[["x", "y", "z"]].to_numpy(np.float64)
+    time, row, active, pos, _ = truth_grid(df)
 
     records = run_tracker(draw_scans(time, pos, active, spec, rng), time, spec)
     assign_slots(records)
