@@ -193,6 +193,9 @@ def intervals_section(sets: Sequence[EvalSetRows], protocols: Sequence[str], fou
            "both; the difference of the seed-averaged figures in percentage points with its bootstrap "
            "interval, and beside it the t-interval over the seeds' differences. A difference is **decided** "
            "only when its bootstrap interval excludes 0. Every interval is in `intervals.csv`.", ""]
+    claims = claims_section(sets, protocols, found, protocol_labels)
+    if claims:
+        out += [claims, ""]
     for s in sets:
         names = [r.variant for r in _variants(s.rows)]
         pairs = comparisons(s.rows)
@@ -215,6 +218,40 @@ def intervals_section(sets: Sequence[EvalSetRows], protocols: Sequence[str], fou
                 short = [f"{columns.column(f).short} (pp)" for f in REPORT_FIGURES]
                 out += [md_table(["Comparison", short[0], f"{short[0]}: t over seeds", *short[1:]], diff), ""]
     return "\n".join(out)
+
+
+def verdict(iv: Interval) -> str:
+    """A comparison's answer to the paper's claim (MR-TGN above the other): ``holds`` or
+    ``reversed`` when the paired interval excludes 0, else ``not decided``."""
+    if not iv.decided:
+        return "not decided"
+    return "holds" if iv.estimate > 0 else "reversed"
+
+
+def claims_section(sets: Sequence[EvalSetRows], protocols: Sequence[str], found: Sequence[IntervalRow],
+                   protocol_labels: Mapping[str, str]) -> str:
+    """The paper's claims answered: one row per comparison (MR-TGN above each other model and
+    each ablation), evaluation set and protocol, with the IP difference, its paired interval and
+    :func:`verdict`; empty without a comparison."""
+    at = _lookup(found)
+    body = []
+    for s in sets:
+        for a, b in comparisons(s.rows):
+            for observe in protocols:
+                iv = at.get((s.name, observe, a, b, "ip_accuracy"))
+                if iv is not None:
+                    body.append([f"{label(s.rows, a)} > {label(s.rows, b)}", f"{s.name} ({iv.scenarios})",
+                                 protocol_labels.get(observe, observe), str(iv.seeds),
+                                 f"{_pp(iv.estimate, sign=True)} [{_pp(iv.low)}, {_pp(iv.high)}]",
+                                 fmt_seed_difference(iv), verdict(iv)])
+    if not body:
+        return ""
+    return "\n".join(["### The paper's claims", "",
+                      "Each claim is that the full MR-TGN identifies intent better than the other model or "
+                      "ablation. It **holds** when the paired 95 % bootstrap interval of the IP difference lies "
+                      "above 0, is **reversed** when it lies below 0, and is **not decided** otherwise.", "",
+                      md_table(["Claim", "set (scenarios)", "protocol", "seeds", "IP difference (pp)",
+                                "t over seeds (pp)", "verdict"], body), ""])
 
 
 def resolution_note(found: Sequence[IntervalRow], split: str, observe: str = "full") -> str:

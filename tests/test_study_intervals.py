@@ -25,6 +25,13 @@ def per_scenario(ids, correct, total=100):
             for sid, c in zip(ids, correct)]
 
 
+def test_verdict_reads_the_interval_and_its_sign():
+    iv = intervals.Interval
+    assert interval_report.verdict(iv(0.02, 0.01, 0.03, None, None, 5, 1)) == "holds"
+    assert interval_report.verdict(iv(-0.02, -0.03, -0.01, None, None, 5, 1)) == "reversed"
+    assert interval_report.verdict(iv(0.02, -0.01, 0.05, None, None, 5, 1)) == "not decided"
+
+
 def test_report_shows_intervals_and_paired_comparisons(tmp_path, toy_graphs):
     spec = ex.load_spec(write_spec(tmp_path, SPEC.format(graphs=toy_graphs)))
     plan = ex.plan_study(spec)
@@ -59,6 +66,12 @@ def test_report_shows_intervals_and_paired_comparisons(tmp_path, toy_graphs):
     abl = next(l for l in lines if l.startswith("| MR-TGN − w/o Attention |"))
     cell = abl.split("|")[2].strip()
     assert cell.startswith("+0.0 [-") and "decided" not in cell and abl.split("|")[3].strip() == "[0.0, 0.0]"
+    # the claims table answers each comparison: a constant +5 gap holds, a swing is not decided
+    claims = {l.split("|")[1].strip() + " / " + l.split("|")[3].strip(): l.split("|")[7].strip()
+              for l in lines if l.startswith("| MR-TGN > ")}
+    assert claims == {"MR-TGN > TGN / full history": "holds", "MR-TGN > w/o Attention / full history": "not decided",
+                      "MR-TGN > TGN / observation from phase 2": "holds",
+                      "MR-TGN > w/o Attention / observation from phase 2": "not decided"}
     # the figure table: MR-TGN's pooled IP per seed 494 / 600 and 488 / 600 -> mean 81.8 %
     mr = next(l for l in lines if l.startswith("| MR-TGN |"))
     assert mr.split("|")[2].strip().startswith("81.8 [")
