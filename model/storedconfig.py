@@ -26,7 +26,7 @@ LEGACY_MODEL_FIELDS: dict[str, Any] = {"input_features": "paper", "role_loss_wei
 
 LEGACY_TRAIN_FIELDS: dict[str, Any] = {
     "lr_schedule": "constant", "weight_decay": 0.0, "tbptt_window": 0, "calibrate_team_decoder": False,
-    "ema_decay": 0.0,
+    "ema_decay": 0.0, "observation_redraw": False,
 }
 """TrainConfig fields added after checkpoint format 1, with the value every older run had."""
 
