@@ -131,6 +131,11 @@ class ExperimentSpec:
         ``--graphs``: reuse a dataset built earlier by ``mrtgn build-graphs``)."""
         if graphs is None:
             return self
+        for key, fix in (("observation", "build them with `mrtgn build-graphs --observation`"),
+                         ("split_by", "build them with `mrtgn build-graphs --split-by`")):
+            if getattr(self.data, key) is not None:  # refused, not dropped: the study would not be what it says
+                raise _fail(self.path, f"data.{key}", f"does not apply to the graphs given with --graphs, which "
+                                                      f"already exist: {fix}, or leave --graphs out")
         return dataclasses.replace(self, data=DataSpec(graphs=Path(graphs).expanduser().resolve()))
 
 

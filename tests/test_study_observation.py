@@ -115,6 +115,20 @@ def test_whole_study_observed(tmp_path):
     assert dict(plan.trained_on) == {"tgn": "tracker"} and plan.eval_jobs()[0].observation == "tracker"
 
 
+def test_graphs_option_refuses_a_data_observation_it_cannot_apply(tmp_path, toy_graphs):
+    text = BASE.replace('recipe = "recipe.toml"', 'recipe = "recipe.toml"\nobservation = "obs/tracker.toml"')
+    spec = ex.load_spec(spec_folder(tmp_path, text))
+    with pytest.raises(MrtgnError, match="does not apply to the graphs given with --graphs") as err:
+        spec.with_graphs(toy_graphs)
+    assert err.value.field == "data.observation" and err.value.path == str(spec.path)
+    split = ex.load_spec(spec_folder(tmp_path, BASE.replace('recipe = "recipe.toml"', 'recipe = "recipe.toml"\nsplit_by = "mission"'), "s.toml"))
+    with pytest.raises(MrtgnError, match="--split-by") as err:
+        split.with_graphs(toy_graphs)
+    assert err.value.field == "data.split_by"
+    plain = ex.load_spec(spec_folder(tmp_path, BASE, "plain.toml")).with_graphs(toy_graphs)
+    assert plain.data.graphs == toy_graphs.resolve() and plain.data.observation is None
+
+
 @pytest.mark.parametrize("extra, key, message", [
     ('[[variants]]\nname = "v"\nmodel = "tgn"\nobservation = "nope.toml"\n', "variants[0].observation", "not found"),
     ('[[eval_sets]]\nname = "e"\nobservation = "obs/tracker.toml"\ngraphs = "g"\n', "eval_sets[0]", "exactly one"),
