@@ -377,6 +377,7 @@ def evaluate_run(
     progress: Progress = NullProgress(),
     team_decoder: str | None = None,
     device: str = "cpu",
+    plots: bool = True,
 ) -> dict:
     """Evaluate one run on ``split`` under protocol ``observe``; return the ``metrics.json`` dict.
 
@@ -399,7 +400,8 @@ def evaluate_run(
     folder: :func:`mrtgn.io.resolve_stored`), ``split``, ``observe``, ``team_decoder`` (the one used;
     ``team_decoder`` replaces the run's own, e.g. ``average-linkage`` for a run trained with
     ``components``), ``warnings`` (the scenarios' out-of-distribution lines against the run's
-    input profile, :func:`input_warnings`). Accuracies are fractions in [0, 1]. Metric definitions:
+    input profile, :func:`input_warnings`), ``plots`` (the figures drawn: none when ``plots`` is
+    False, as a study with ``[output] plots = false`` asks). Accuracies are fractions in [0, 1]. Metric definitions:
     :mod:`mrtgn.eval.metrics`, :mod:`mrtgn.eval.early`, :mod:`mrtgn.eval.roles`.
     """
     target = EvalTarget(split=split, observe=observe, team_decoder=team_decoder)
@@ -443,7 +445,7 @@ def evaluate_run(
     table = predictions_table(results, active)
     with atomic_path(out / "predictions.parquet") as tmp:
         table.to_parquet(tmp, index=False)
-    m["plots"] = _write_plots(m, out, run_dir.name)
+    m["plots"] = _write_plots(m, out, run_dir.name) if plots else []
     atomic_write_text(out / "summary.md", summary_markdown(m, f"Evaluation of {run_dir.name}"))
     atomic_write_json(out / "metrics.json", m)  # last: its presence means the evaluation is complete
     progress.log(f"{run_dir.name}: wrote {out}")

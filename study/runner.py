@@ -144,7 +144,7 @@ def _kind_evaluate(job: Job, ctx: JobContext) -> Sequence[str]:
     p = job.params
     assert ctx.inputs is not None  # the run folder
     evaluate_run(ctx.inputs, ctx.graph_dir(), split=p["split"], observe=p["observe"], out_dir=ctx.folder(job),
-                 progress=ctx.progress)
+                 progress=ctx.progress, plots=ctx.plan.spec.output.plots)
     return ("metrics.json",)
 
 

@@ -185,10 +185,13 @@ def _toy_simulate(job, ctx):
     return ("manifest.json",)
 
 
-def test_observed_study_end_to_end(tmp_path, monkeypatch, no_evaluation_figures):
+def test_observed_study_end_to_end(tmp_path, monkeypatch):
     monkeypatch.setitem(runner.JOB_KINDS, "simulate",
                         runner.JobKind(_toy_simulate, can_continue=lambda job, folder: True, on_driver=True))
-    spec = ex.load_spec(spec_folder(tmp_path, BASE + OBSERVED))
+    # the observed variant trains its second epoch on a fresh draw, from the study's raw folder
+    redrawn = OBSERVED.replace('observation = "obs/tracker.toml"\n',
+                               'observation = "obs/tracker.toml"\ntrain_config = { epochs = 2, observation_redraw = true }\n', 1)
+    spec = ex.load_spec(spec_folder(tmp_path, BASE + redrawn))
     out = tmp_path / "out"
     result = ex.run_study(spec, out)
     assert len(result.ran) == 3 + 2 + 4
@@ -203,7 +206,11 @@ def test_observed_study_end_to_end(tmp_path, monkeypatch, no_evaluation_figures)
     assert [(r["variant"], r["split"], r["eval_set"], r["trained_on"], r["observation"]) for r in rows] == [
         ("tgn", "test", "test", "perfect", "perfect"), ("tgn-obs", "test", "test", "tracker", "perfect"),
         ("tgn", "test", "seen", "perfect", "tracker"), ("tgn-obs", "test", "seen", "tracker", "tracker")]
+    assert manifest["raw_dir"] == "../../raw"
+    assert len((out / "runs/tgn-obs/seed-0/metrics.csv").read_text().splitlines()) == 1 + 2
     metrics = json.loads((out / "runs/tgn-obs/seed-0/eval/seen-test-full/metrics.json").read_text())
+    # [output] plots = false: the evaluations draw no figure either
+    assert metrics["plots"] == [] and not list((out / "runs").rglob("*.png"))
     assert float(rows[3]["ip_accuracy"]) == metrics["ip"]["accuracy"]
     assert rows[2]["ip_accuracy"] != rows[0]["ip_accuracy"]  # the observed graphs score otherwise
     report = (out / "REPORT.md").read_text().split("## Extra evaluation sets")[1]
