@@ -97,6 +97,19 @@ def test_plan_builds_each_spec_once_and_keeps_other_hashes(tmp_path):
                        "eval/tgn-obs/seed-0/test-full", "eval/tgn/seed-0/seen-test-full", "train/tgn-obs/seed-0"]
 
 
+def test_a_train_field_added_later_is_no_key_at_its_old_behaviour(tmp_path):
+    """A study planned before ``observation_redraw`` existed keeps its hashes (and runs)."""
+    plain = ex.plan_study(ex.load_spec(spec_folder(tmp_path, BASE + OBSERVED, "plain.toml")))
+    redrawn = OBSERVED.replace('observation = "obs/tracker.toml"\n',
+                               'observation = "obs/tracker.toml"\ntrain_config = { observation_redraw = true }\n', 1)
+    plan = ex.plan_study(ex.load_spec(spec_folder(tmp_path, BASE + redrawn)))
+    assert all("observation_redraw" not in j.params["train_config"] for j in plain.train_jobs())
+    train = {j.variant: j for j in plan.train_jobs()}
+    assert train["tgn-obs"].params["train_config"]["observation_redraw"] is True
+    assert train["tgn"].hash == next(j.hash for j in plain.train_jobs() if j.variant == "tgn")
+    assert train["tgn-obs"].hash != next(j.hash for j in plain.train_jobs() if j.variant == "tgn-obs")
+
+
 def test_an_eval_set_scores_only_the_variants_it_names(tmp_path):
     text = BASE + OBSERVED + 'variants = ["tgn-obs"]\n'
     plan = ex.plan_study(ex.load_spec(spec_folder(tmp_path, text)))
