@@ -339,7 +339,8 @@ def load_spec(path: str | Path) -> ExperimentSpec:
     for key in ("name", "models", "data"):
         if key not in raw:
             raise _fail(path, key, "missing required key")
-    models = tomlio.typed_list(raw["models"], str, path, "models", choices=model_names())
+    # empty when the study trains only its [[variants]] or ablations (checked below)
+    models = tomlio.typed_list(raw["models"], str, path, "models", choices=model_names(), nonempty=False)
     kw: dict[str, Any] = {
         "name": tomlio.typed(raw["name"], str, path, "name"),
         "path": path,
@@ -367,6 +368,8 @@ def load_spec(path: str | Path) -> ExperimentSpec:
         kw["variants"] = _load_variants(raw["variants"], path)
     if "eval_sets" in raw:
         kw["eval_sets"] = _load_eval_sets(raw["eval_sets"], path)
+    if not (models or kw.get("ablations") or kw.get("k_sweep") or kw.get("variants")):
+        raise _fail(path, "models", "must not be empty (unless ablations, k_sweep or [[variants]] give runs)")
     return ExperimentSpec(**kw)
 
 

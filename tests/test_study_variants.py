@@ -217,3 +217,18 @@ def test_lever_round_specs_load():
     assert [v.name for v in ex.plan_variants(r25)] == ["mr-tgn", "grad0.1", "edge16", "grad0.1-edge16"]
     r27 = ex.load_spec(levers / "r27-epochs-12.toml")
     assert r27.splits == ("val",) and r27.models == ("tgn", "mr-tgn")
+
+
+def test_a_study_of_variants_alone(tmp_path, toy_graphs, eval_graphs):
+    """``models = []``: only the named variants train; the report and results hold just them."""
+    path = variant_spec(tmp_path, toy_graphs, eval_graphs)
+    path.write_text(path.read_text().replace('models = ["tgn"]', "models = []"))
+    spec = ex.load_spec(path)
+    assert [v.name for v in ex.plan_variants(spec)] == ["tgn-preset", "mr-tgn-k2"]
+    out = tmp_path / "out"
+    result = ex.run_study(spec, out)
+    assert len(result.ran) == 2 + 2 + 2
+    assert [(r["variant"], r["eval_set"]) for r in read_results(out)] == [
+        ("tgn-preset", "test"), ("mr-tgn-k2", "test"), ("tgn-preset", "toy-all"), ("mr-tgn-k2", "toy-all")]
+    headline = (out / "REPORT.md").read_text().split("## Headline scores, full history")[1].split("\n## ")[0]
+    assert "| tgn-preset |" in headline and "| TGN |" not in headline
