@@ -24,6 +24,7 @@ from mrtgn.model.checkpoint import load_checkpoint
 from mrtgn.model.config import ModelConfig
 from mrtgn.model.runfolder import RunPaths
 from mrtgn.model.train import TrainConfig, train
+from test_model_train import _KillAt  # a progress sink that kills the run after n steps
 
 NOISY = NamedObservation("noisy", NoiseObservation(position_sigma_h_m=30.0, position_sigma_v_m=30.0,
                                                    update_interval_s=0.5, detection_probability=0.9))
@@ -112,24 +113,6 @@ def test_every_stale_or_missing_source_fails_with_one_error(folders, tmp_path):
 
 def _last_weights(out):
     return load_checkpoint(RunPaths(out).last).model_state
-
-
-class _KillAt:
-    """A progress sink that raises after ``n`` training steps (a killed process)."""
-
-    def __init__(self, n):
-        self.left = n
-
-    def start(self, total, description):
-        pass
-
-    def advance(self, n=1, **info):
-        self.left -= n
-        if self.left <= 0:
-            raise KeyboardInterrupt
-
-    def log(self, message):
-        pass
 
 
 def test_training_with_redraws_differs_and_resumes_to_the_same_weights(folders, tmp_path):
