@@ -15,14 +15,12 @@ With an observation spec (:attr:`BuildConfig.observation`, ``build-graphs --obse
 truth table goes through :func:`mrtgn.dataset.observation.observe` before the features; the
 labels stay the truth's. The spec's resolved fields are part of each source's hash (a changed
 spec rebuilds, the same one skips) and ``manifest.json`` records it (``observation``: name and
-fields) and the raw folder (``raw_dir``, relative), from which :mod:`mrtgn.dataset.redraw`
-draws it again at training time. The draw's seed is the spec's ``seed`` with the source file's content hash, so the same
+fields). The draw's seed is the spec's ``seed`` with the source file's content hash, so the same
 spec on the same raw folder gives the same graphs.
 """
 
 from __future__ import annotations
 
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -181,9 +179,9 @@ def _build_graphs(raw_dir: Path, out_dir: Path, sources: list[Source], config: B
              for s in todo)
     for entry in executor.map_unordered(_build_one, tasks, resources=Resources(cpus=1), count=len(todo)):
         entries[entry["scenario_id"]] = entry
-        _write_manifest(out_dir, entries, config.observation, raw_dir)
+        _write_manifest(out_dir, entries, config.observation)
         progress.advance(1, scenario=entry["scenario_id"], status=entry["status"])
-    _write_manifest(out_dir, entries, config.observation, raw_dir)
+    _write_manifest(out_dir, entries, config.observation)
 
     failed = [e for e in entries.values() if e["status"] != "ok"]
     if failed:
@@ -206,13 +204,8 @@ def _up_to_date(entry: dict | None, digest: str, out_dir: Path) -> bool:
             and (out_dir / entry["file"]).exists())
 
 
-def _write_manifest(out_dir: Path, entries: dict[str, dict], observation: NamedObservation | None = None,
-                    raw_dir: Path | None = None) -> None:
-    """``raw_dir``: recorded (relative to ``out_dir``) with an observation, for the training-time
-    redraws of :mod:`mrtgn.dataset.redraw`."""
+def _write_manifest(out_dir: Path, entries: dict[str, dict], observation: NamedObservation | None = None) -> None:
     observed = {} if observation is None else {"observation": observation.record()}
-    if observation is not None and raw_dir is not None:
-        observed["raw_dir"] = Path(os.path.relpath(raw_dir.resolve(), out_dir.resolve())).as_posix()
     atomic_write_json(out_dir / MANIFEST, {
         "format_version": GRAPH_FORMAT_VERSION,
         **observed,

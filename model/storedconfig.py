@@ -26,7 +26,7 @@ LEGACY_MODEL_FIELDS: dict[str, Any] = {"input_features": "paper", "role_loss_wei
 
 LEGACY_TRAIN_FIELDS: dict[str, Any] = {
     "lr_schedule": "constant", "weight_decay": 0.0, "tbptt_window": 0, "calibrate_team_decoder": False,
-    "ema_decay": 0.0, "observation_redraw": False,
+    "ema_decay": 0.0,
 }
 """TrainConfig fields added after checkpoint format 1, with the value every older run had."""
 
@@ -42,7 +42,7 @@ RETIRED_MODEL_FIELDS: dict[str, Any] = {
 the embedding)."""
 
 RETIRED_TRAIN_FIELDS: dict[str, Any] = {"augment_rotate": False, "augment_translate_m": 0.0, "augment_mirror": False,
-                                        "input_noise": 0.0}
+                                        "input_noise": 0.0, "observation_redraw": False}
 """Retired TrainConfig fields and the value now built in."""
 
 

@@ -10,8 +10,7 @@ others (TBPTT, :mod:`mrtgn.model.windows`). Adam or AdamW, gradient-norm clippin
 epoch the validation split is scored (:mod:`mrtgn.model.validation`), the ``last`` checkpoint
 is written (and ``best`` when ``best_metric`` improved), then metrics.csv and train.log. With
 ``ema_decay`` > 0 the validation and the checkpoints' weights are the moving average of the
-trained ones (:func:`make_weight_average`). With ``observation_redraw`` each epoch after the
-first retrains on a fresh observation draw of the training split (:mod:`mrtgn.dataset.redraw`).
+trained ones (:func:`make_weight_average`).
 
 Reproducibility: one :func:`~mrtgn.model.seeding.seed_everything` call; epoch ``e`` shuffles with
 ``default_rng([seed, e])`` (the loader's rule); the checkpoint holds every RNG state, so ``resume=True``
@@ -31,7 +30,6 @@ import torch
 from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 
 from mrtgn.dataset.loader import WindowLoader
-from mrtgn.dataset.redraw import ObservationRedraw
 from mrtgn.errors import MrtgnError
 from mrtgn.io import atomic_write_json, file_hash, relative_path
 from mrtgn.model.calibration import calibrate_team_decoder
@@ -88,7 +86,6 @@ def _train(graph_dir: str | Path, out_dir: str | Path, model_name: str, model_co
     paths = RunPaths(Path(out_dir))
     device = resolve_device(train_config.device, field="train.device")  # before anything is read or written
     data = load_training_data(graph_dir, train_config.observe, model_config.input_features)
-    redraw = _redraw(graph_dir, train_config)  # before anything is written: a missing raw folder fails here
     seed_everything(train_config.seed)
     model = build_model(model_name, model_config).to(device)
     model_config = model.config  # resolved: the registry forces switches a baseline lacks
@@ -119,12 +116,9 @@ def _train(graph_dir: str | Path, out_dir: str | Path, model_name: str, model_co
 
     average = make_weight_average(model, train_config, ckpt)
     scored = average.module if average is not None else model  # the weights validation and checkpoints see
-    def make_loader() -> WindowLoader:
-        return WindowLoader(data.train_inputs, data.pipeline, window=train_config.tbptt_window or model_config.window,
-                            batch_size=train_config.batch_size, observe=train_config.observe,
-                            shuffle=True, seed=train_config.seed)
-
-    loader = make_loader()
+    loader = WindowLoader(data.train_inputs, data.pipeline, window=train_config.tbptt_window or model_config.window,
+                          batch_size=train_config.batch_size, observe=train_config.observe,
+                          shuffle=True, seed=train_config.seed)
     start_epoch = ckpt.epoch
     if start_epoch == 0:
         graphs = relative_path(data.dataset.root, paths.root)  # as run.json stores it
@@ -134,11 +128,6 @@ def _train(graph_dir: str | Path, out_dir: str | Path, model_name: str, model_co
     for epoch in range(start_epoch, train_config.epochs):
         t0 = time.perf_counter()
         set_learning_rate(optimizer, train_config, epoch)
-        if redraw is not None and epoch > 0:  # a function of the epoch alone, so a resumed run sees the same draws
-            progress.log(f"epoch {epoch + 1}: observation draw {epoch} of the training split")
-            for index, sc in enumerate(data.train):
-                data.recompute_inputs("train", index, redraw.scenario(sc.scenario_id, epoch))
-            loader = make_loader()
         row: dict[str, float] = {"epoch": epoch + 1}  # written as an integer in metrics.csv
         row.update(_train_epoch(model, optimizer, loader, train_config, epoch, progress, last_val, average))
         row.update(validate(scored, data.val_inputs, data.pipeline, model_config=model_config,
@@ -173,15 +162,6 @@ def _train(graph_dir: str | Path, out_dir: str | Path, model_name: str, model_co
         _calibrate(model, paths, data, model_name, model_config, train_config, device, progress)
     return TrainResult(paths.root, max(0, train_config.epochs - start_epoch), ckpt.best_epoch, ckpt.best_value,
                        train_config.best_metric, list(ckpt.metrics))
-
-
-def _redraw(graph_dir: str | Path, train_config: TrainConfig) -> ObservationRedraw | None:
-    if not train_config.observation_redraw:
-        return None
-    try:
-        return ObservationRedraw.from_folder(graph_dir)
-    except MrtgnError as err:
-        raise MrtgnError(f"train.observation_redraw: {err.message}", path=err.path, field=err.field) from None
 
 
 def _calibrate(model, paths: RunPaths, data, model_name: str, model_config: ModelConfig,

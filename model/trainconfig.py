@@ -69,13 +69,6 @@ class TrainConfig:
     """Clip the global gradient norm to this (0 disables clipping)."""
     observe: str = "full"
     """Observation protocol of the training and validation windows (``full`` | ``from-phase-2``)."""
-    observation_redraw: bool = False
-    """Train each epoch on a fresh draw of the sensor noise (``noise``-level observed graph
-    folders only; :mod:`mrtgn.dataset.redraw`): epoch 1 trains on the folder's own draw, epoch
-    e + 1 on draw e, rebuilt from the raw truth the folder was built from. Validation keeps the
-    folder's draw, so the best epoch is chosen on one fixed set. False: the folder's draw every
-    epoch. A lever of issue 23 (a model can learn one draw's particular errors); its measurement:
-    docs/results/robustness/README.md."""
     best_metric: str = "val/ip_accuracy"
     """Validation figure (higher is better) that selects ``checkpoints/best.pt``."""
     device: str = "cpu"
@@ -107,8 +100,6 @@ class TrainConfig:
             raise MrtgnError(f"must be an integer >= 0, got {self.tbptt_window!r}", field="tbptt_window")
         if not self.grad_clip_norm >= 0.0:
             raise MrtgnError(f"must be >= 0, got {self.grad_clip_norm!r}", field="grad_clip_norm")
-        if not isinstance(self.observation_redraw, bool):
-            raise MrtgnError(f"expected true or false, got {self.observation_redraw!r}", field="observation_redraw")
         if self.observe not in PROTOCOLS:
             raise MrtgnError(f"unknown protocol {self.observe!r} (allowed: {', '.join(PROTOCOLS)})", field="observe")
         if self.best_metric not in VALIDATION_METRICS:

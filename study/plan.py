@@ -189,16 +189,6 @@ def _data_jobs(prefix: str, raw: str, graphs: str, recipe: Path, count: int | No
             Job(f"{prefix}/graphs", "build-graphs", graphs, build, depends=(f"{prefix}/simulate",))]
 
 
-TRAIN_FIELDS_ADDED: dict[str, Any] = {"observation_redraw": False}
-"""TrainConfig fields added after studies were first planned, with the value that trains as
-before they existed: a training job's parameters leave a field out at that value, so a study
-planned before keeps its hashes (and its runs); another value is a key like any field."""
-
-
-def _hashed(train_config: dict[str, Any]) -> dict[str, Any]:
-    return {k: v for k, v in train_config.items() if not (k in TRAIN_FIELDS_ADDED and v == TRAIN_FIELDS_ADDED[k])}
-
-
 OBSERVED_DIR = "data/observed"
 """Where a study builds its trajectories as each observation spec sees them (``<stem>/``)."""
 
@@ -292,7 +282,7 @@ def plan_study(spec: ExperimentSpec) -> StudyPlan:
     for v in variants:
         for seed in spec.seeds:
             # resolved configs (every field): a changed default in the code is a changed job
-            train_config = _hashed(dataclasses.asdict(train_config_class()(**{**spec.train, **v.train, "seed": seed})))
+            train_config = dataclasses.asdict(train_config_class()(**{**spec.train, **v.train, "seed": seed}))
             own = variant_graphs.get(v.name)
             jobs.append(Job(f"train/{v.name}/seed-{seed}", "train", f"runs/{v.name}/seed-{seed}",
                             {"model": v.model, "model_config": _resolved_model_config(spec, v.overrides),

@@ -97,19 +97,6 @@ def test_plan_builds_each_spec_once_and_keeps_other_hashes(tmp_path):
                        "eval/tgn-obs/seed-0/test-full", "eval/tgn/seed-0/seen-test-full", "train/tgn-obs/seed-0"]
 
 
-def test_a_train_field_added_later_is_no_key_at_its_old_behaviour(tmp_path):
-    """A study planned before ``observation_redraw`` existed keeps its hashes (and runs)."""
-    plain = ex.plan_study(ex.load_spec(spec_folder(tmp_path, BASE + OBSERVED, "plain.toml")))
-    redrawn = OBSERVED.replace('observation = "obs/tracker.toml"\n',
-                               'observation = "obs/tracker.toml"\ntrain_config = { observation_redraw = true }\n', 1)
-    plan = ex.plan_study(ex.load_spec(spec_folder(tmp_path, BASE + redrawn)))
-    assert all("observation_redraw" not in j.params["train_config"] for j in plain.train_jobs())
-    train = {j.variant: j for j in plan.train_jobs()}
-    assert train["tgn-obs"].params["train_config"]["observation_redraw"] is True
-    assert train["tgn"].hash == next(j.hash for j in plain.train_jobs() if j.variant == "tgn")
-    assert train["tgn-obs"].hash != next(j.hash for j in plain.train_jobs() if j.variant == "tgn-obs")
-
-
 def test_an_eval_set_scores_only_the_variants_it_names(tmp_path):
     text = BASE + OBSERVED + 'variants = ["tgn-obs"]\n'
     plan = ex.plan_study(ex.load_spec(spec_folder(tmp_path, text)))
@@ -201,10 +188,7 @@ def _toy_simulate(job, ctx):
 def test_observed_study_end_to_end(tmp_path, monkeypatch):
     monkeypatch.setitem(runner.JOB_KINDS, "simulate",
                         runner.JobKind(_toy_simulate, can_continue=lambda job, folder: True, on_driver=True))
-    # the observed variant trains its second epoch on a fresh draw, from the study's raw folder
-    redrawn = OBSERVED.replace('observation = "obs/tracker.toml"\n',
-                               'observation = "obs/tracker.toml"\ntrain_config = { epochs = 2, observation_redraw = true }\n', 1)
-    spec = ex.load_spec(spec_folder(tmp_path, BASE + redrawn))
+    spec = ex.load_spec(spec_folder(tmp_path, BASE + OBSERVED))
     out = tmp_path / "out"
     result = ex.run_study(spec, out)
     assert len(result.ran) == 3 + 2 + 4
@@ -219,8 +203,6 @@ def test_observed_study_end_to_end(tmp_path, monkeypatch):
     assert [(r["variant"], r["split"], r["eval_set"], r["trained_on"], r["observation"]) for r in rows] == [
         ("tgn", "test", "test", "perfect", "perfect"), ("tgn-obs", "test", "test", "tracker", "perfect"),
         ("tgn", "test", "seen", "perfect", "tracker"), ("tgn-obs", "test", "seen", "tracker", "tracker")]
-    assert manifest["raw_dir"] == "../../raw"
-    assert len((out / "runs/tgn-obs/seed-0/metrics.csv").read_text().splitlines()) == 1 + 2
     metrics = json.loads((out / "runs/tgn-obs/seed-0/eval/seen-test-full/metrics.json").read_text())
     # [output] plots = false: the evaluations draw no figure either
     assert metrics["plots"] == [] and not list((out / "runs").rglob("*.png"))
