@@ -401,8 +401,8 @@ def evaluate_run(
     ``team_decoder`` replaces the run's own, e.g. ``average-linkage`` for a run trained with
     ``components``), ``warnings`` (the scenarios' out-of-distribution lines against the run's
     input profile, :func:`input_warnings`), ``plots`` (the figures drawn: none when ``plots`` is
-    False, as a study with ``[output] plots = false`` asks). Accuracies are fractions in [0, 1]. Metric definitions:
-    :mod:`mrtgn.eval.metrics`, :mod:`mrtgn.eval.early`, :mod:`mrtgn.eval.roles`.
+    False, as a study with ``[output] plots = false`` asks). Accuracies are fractions in [0, 1].
+    Metric definitions: :mod:`mrtgn.eval.metrics`, :mod:`mrtgn.eval.early`, :mod:`mrtgn.eval.roles`.
     """
     target = EvalTarget(split=split, observe=observe, team_decoder=team_decoder)
     run_dir, graph_dir = Path(run_dir), Path(graph_dir)
