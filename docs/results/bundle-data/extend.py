@@ -5,7 +5,8 @@ scenarios pay on validation?).
     python docs/results/bundle-data/extend.py DEFAULT_RAW DEFAULT_GRAPHS EXTRA_RAW OBSERVATION OUT
 
 Writes OUT/raw/ (symbolic links to the default and the extra raw files: nothing is copied),
-builds OUT/graphs/ from it under the observation spec (``build-graphs --observation``; each
+builds OUT/graphs/ from it under the observation spec (``build-graphs --observation``; OBSERVATION
+``perfect`` builds the truth; each
 default scenario gets the same draw as in any other build of the same raw file, since the draw's
 seed is the file's content hash), then rewrites OUT/graphs/splits.json: train = DEFAULT_GRAPHS'
 train split + every extra scenario, val / test = DEFAULT_GRAPHS' own.
@@ -44,7 +45,8 @@ def main() -> None:
     clash = set(extra) & set(base.train + base.val + base.test)
     if clash:
         raise SystemExit(f"extra scenario ids also in {default_graphs}: {sorted(clash)[:3]}")
-    build_graphs(raw, out / "graphs", BuildConfig(workers=2, observation=load_named_observation(observation)))
+    spec = None if str(observation) == "perfect" else load_named_observation(observation)
+    build_graphs(raw, out / "graphs", BuildConfig(workers=2, observation=spec))
     splits = Splits(base.seed, tuple(sorted(base.train + tuple(extra))), base.val, base.test, base.by)
     write_splits(out / "graphs" / SPLITS, splits)
     print(f"{len(splits.train)} train ({len(base.train)} default + {len(extra)} extra) / {len(splits.val)} val / "
