@@ -232,9 +232,9 @@ def _eval_set_data(spec: ExperimentSpec, i: int, es: EvalSetSpec) -> tuple[list[
     """An extra evaluation set's data jobs, graph folder, parameter naming it and dependency."""
     if es.recipe is not None:
         root = f"eval-sets/{es.name}"
-        data_observation = None if spec.data.observation is None else _observation_record(spec.data.observation)
-        return (_data_jobs(root, f"{root}/raw", f"{root}/graphs", es.recipe, es.count, es.seed, None,
-                           data_observation),
+        seen_through = es.observation if es.observation is not None else spec.data.observation
+        observation = None if seen_through is None else _observation_record(seen_through)
+        return (_data_jobs(root, f"{root}/raw", f"{root}/graphs", es.recipe, es.count, es.seed, None, observation),
                 Path(root) / "graphs", None, (f"{root}/graphs",))
     assert es.graphs is not None
     fingerprint = graph_fingerprint(es.graphs, spec.path, f"eval_sets[{i}].graphs")
@@ -261,14 +261,25 @@ def plan_study(spec: ExperimentSpec) -> StudyPlan:
         data_label = observation_name(graph_dir)
     observed = _ObservedBuilds(spec, jobs[-1].params if data_dep else None)
     eval_sets = []
+    simulated: dict[tuple[Any, ...], str] = {}  # (recipe, its hash, count, seed) -> the simulate job
     for i, es in enumerate(spec.eval_sets):
-        if es.observation is not None:
+        if es.of_study_data:
             folder = observed.folder(es.observation, f"eval_sets[{i}].observation")
             eval_sets.append((es.name, Path(folder), None, (folder,), Path(folder).name))
             continue
         es_jobs, es_dir, es_graphs, es_dep = _eval_set_data(spec, i, es)
+        if es_jobs:  # one recipe seen through several specs is simulated once
+            simulate, build = es_jobs
+            key = tuple(simulate.params[k] for k in ("recipe", "recipe_hash", "count", "seed"))
+            if key in simulated:
+                es_jobs = [dataclasses.replace(build, depends=(simulated[key],))]
+            else:
+                simulated[key] = simulate.job_id
         jobs += es_jobs
-        label = data_label if es.recipe is not None else observation_name(es_dir)
+        if es.recipe is None:
+            label = observation_name(es_dir)
+        else:
+            label = data_label if es.observation is None else _observation_record(es.observation)["name"]
         eval_sets.append((es.name, es_dir, es_graphs, es_dep, label))
     variants = plan_variants(spec)
     variant_graphs = {}
@@ -301,7 +312,7 @@ def plan_study(spec: ExperimentSpec) -> StudyPlan:
                                     depends=(train_id, *data_dep), variant=v.name, observation=data_label))
     for i, (name, _dir, es_graphs, es_dep, label) in enumerate(eval_sets):
         # an observation of the study's own data is scored on the study's splits, not on `all`
-        splits = spec.splits if spec.eval_sets[i].observation is not None else (EVAL_SET_SPLIT,)
+        splits = spec.splits if spec.eval_sets[i].of_study_data else (EVAL_SET_SPLIT,)
         chosen = spec.eval_sets[i].variants
         unknown = sorted(set(chosen) - {v.name for v in variants})
         if unknown:

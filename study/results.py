@@ -251,15 +251,17 @@ def eval_sets_section(plan: StudyPlan, tagged: Sequence[tuple[str, ResultRow]]) 
     split = "test" if "test" in plan.spec.splits else plan.spec.splits[0]
     for es in plan.spec.eval_sets:
         rows = [r for name, r in tagged if name == es.name]
-        if es.observation is not None:
+        if es.of_study_data:
             source = f"the study's data observed through `{es.observation}`, split `{split}`"
+        elif es.recipe is not None:
+            source = f"simulated from `{es.recipe}`" + ("" if es.observation is None else f", observed through `{es.observation}`")
         else:
-            source = f"graphs `{es.graphs}`" if es.graphs is not None else f"simulated from `{es.recipe}`"
+            source = f"graphs `{es.graphs}`"
         out += [f"### {es.name} ({source})", ""]
         if not rows:
             out += ["No finished evaluation yet.", ""]
             continue
-        table = ResultTable(rows, "all" if es.observation is None else split)
+        table = ResultTable(rows, split if es.of_study_data else "all")
         body = []
         for v in plan.variants:
             for observe in plan.spec.protocols:

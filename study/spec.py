@@ -84,15 +84,21 @@ class EvalSetSpec:
     ``all``, under each protocol. Its graphs are an existing folder, or simulated from a recipe
     and built by the study (``DIR/eval-sets/NAME/``), or the study's own trajectories seen
     through an observation spec (``DIR/data/observed/<stem>/``), scored on the study's
-    ``splits`` since they are the same scenarios."""
+    ``splits`` since they are the same scenarios. A recipe with an observation spec is built
+    through that spec (a held-out set as a sensor sees it)."""
 
     name: str
     graphs: Path | None = None
     recipe: Path | None = None
     count: int | None = None  # scenarios to simulate; None = the recipe's own count
     seed: int | None = None  # simulation seed; None = the recipe's own seed
-    observation: Path | None = None  # observation spec applied to the study's own data
+    observation: Path | None = None  # observation spec: of the recipe's scenarios, or of the study's own data
     variants: tuple[str, ...] = ()  # the trained variants scored on it (their names); () = every one
+
+    @property
+    def of_study_data(self) -> bool:
+        """The study's own scenarios seen through ``observation`` (scored on its splits)."""
+        return self.observation is not None and self.recipe is None
 
 
 @dataclass(frozen=True)
@@ -294,8 +300,9 @@ def _load_variants(value: Any, path: Path) -> tuple[VariantSpec, ...]:
 
 
 def _load_eval_sets(value: Any, path: Path) -> tuple[EvalSetSpec, ...]:
-    """``[[eval_sets]]``: ``name`` and exactly one of ``graphs`` (a graph folder) or ``recipe``
-    (with optional ``count`` and ``seed``), paths relative to the spec."""
+    """``[[eval_sets]]``: ``name`` and exactly one of ``graphs`` (a graph folder), ``recipe``
+    (with optional ``count``, ``seed`` and ``observation``) or ``observation`` (of the study's
+    own data), paths relative to the spec."""
     sets = []
     for i, table in enumerate(_array_of_tables(value, path, "eval_sets")):
         where = f"eval_sets[{i}]"
@@ -311,9 +318,10 @@ def _load_eval_sets(value: Any, path: Path) -> tuple[EvalSetSpec, ...]:
                 kw[key] = _resolve_path(path.parent, tomlio.typed(table[key], str, path, f"{where}.{key}"))
         if "observation" in table:
             kw["observation"] = _observation_file(table["observation"], path, f"{where}.observation")
-        if sum(key in kw for key in ("graphs", "recipe", "observation")) != 1:
-            raise _fail(path, where, "give exactly one of 'graphs' (a graph folder), 'recipe' (a simulation recipe) "
-                                     "or 'observation' (an observation spec of the study's own data)")
+        if sum(key in kw for key in ("graphs", "recipe", "observation")) - ({"recipe", "observation"} <= set(kw)) != 1:
+            raise _fail(path, where, "give exactly one of 'graphs' (a graph folder), 'recipe' (a simulation recipe, "
+                                     "optionally seen through an 'observation') or 'observation' (an observation "
+                                     "spec of the study's own data)")
         if "count" in table:
             kw["count"] = tomlio.typed(table["count"], int, path, f"{where}.count", minimum=1)
         if "seed" in table:

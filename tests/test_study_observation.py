@@ -108,6 +108,44 @@ def test_an_eval_set_scores_only_the_variants_it_names(tmp_path):
         ex.plan_study(ex.load_spec(spec_folder(tmp_path, BASE + OBSERVED + 'variants = ["gat"]\n', "bad.toml")))
 
 
+HELD_OUT = """
+[[eval_sets]]
+name = "bench-tracked"
+recipe = "recipe.toml"
+observation = "obs/tracker.toml"
+
+[[eval_sets]]
+name = "bench"
+recipe = "recipe.toml"
+"""
+
+
+def test_a_recipe_seen_through_specs_is_simulated_once(tmp_path):
+    (tmp_path / "b").mkdir()
+    (tmp_path / "b" / "coarse.toml").write_text(OBS.replace("0.5", "2.0"))
+    text = BASE + HELD_OUT + '\n[[eval_sets]]\nname = "bench-coarse"\nrecipe = "recipe.toml"\nobservation = "b/coarse.toml"\n' \
+        + '\n[[eval_sets]]\nname = "fewer"\nrecipe = "recipe.toml"\ncount = 3\n'
+    plan = ex.plan_study(ex.load_spec(spec_folder(tmp_path, text)))
+    data = {j.job_id: j for j in plan.jobs if j.job_id.startswith("eval-sets/")}
+    assert sorted(data) == ["eval-sets/bench-coarse/graphs", "eval-sets/bench-tracked/graphs",
+                            "eval-sets/bench-tracked/simulate", "eval-sets/bench/graphs",
+                            "eval-sets/fewer/graphs", "eval-sets/fewer/simulate"]
+    assert all(data[f"eval-sets/{name}/graphs"].depends == ("eval-sets/bench-tracked/simulate",)
+               for name in ("bench-tracked", "bench", "bench-coarse"))
+    assert data["eval-sets/fewer/graphs"].depends == ("eval-sets/fewer/simulate",)  # another count
+    seen = {name: data[f"eval-sets/{name}/graphs"].params.get("observation", {}).get("name")
+            for name in ("bench-tracked", "bench", "bench-coarse")}
+    assert seen == {"bench-tracked": "tracker", "bench": None, "bench-coarse": "coarse"}
+    assert data["eval-sets/bench-coarse/graphs"].params["observation"]["spec"]["update_interval_s"] == 2.0
+    jobs = {j.eval_set: j for j in plan.eval_set_jobs()}
+    assert {name: (j.job_id, j.params["split"], j.observation) for name, j in jobs.items()} == {
+        "bench-tracked": ("eval/tgn/seed-0/bench-tracked-full", "all", "tracker"),
+        "bench": ("eval/tgn/seed-0/bench-full", "all", "perfect"),
+        "bench-coarse": ("eval/tgn/seed-0/bench-coarse-full", "all", "coarse"),
+        "fewer": ("eval/tgn/seed-0/fewer-full", "all", "perfect")}
+    assert plan.graphs_for(jobs["bench-coarse"]) == Path("eval-sets/bench-coarse/graphs") and plan.observed
+
+
 def test_whole_study_observed(tmp_path):
     text = BASE.replace('recipe = "recipe.toml"', 'recipe = "recipe.toml"\nobservation = "obs/tracker.toml"')
     plan = ex.plan_study(ex.load_spec(spec_folder(tmp_path, text)))
@@ -212,3 +250,22 @@ def test_observed_study_end_to_end(tmp_path, monkeypatch):
     assert "### seen (the study's data observed through" in report and "| tgn-obs | full |" in report
     again = ex.run_study(spec, out)
     assert not again.ran
+
+
+def test_held_out_recipe_through_a_spec_end_to_end(tmp_path, monkeypatch):
+    monkeypatch.setitem(runner.JOB_KINDS, "simulate",
+                        runner.JobKind(_toy_simulate, can_continue=lambda job, folder: True, on_driver=True))
+    out = tmp_path / "out"
+    result = ex.run_study(ex.load_spec(spec_folder(tmp_path, BASE + HELD_OUT)), out)
+    # data (simulate, graphs), one held-out simulation and its two builds, train, three evaluations
+    assert len(result.ran) == 2 + 3 + 1 + 3 and not (out / "eval-sets/bench/raw").exists()
+    assert json.loads((out / "eval-sets/bench-tracked/graphs/manifest.json").read_text())["observation"]["name"] == "tracker"
+    assert "observation" not in json.loads((out / "eval-sets/bench/graphs/manifest.json").read_text())
+    with open(out / "results.csv", newline="") as fh:
+        rows = {r["eval_set"]: r for r in csv.DictReader(fh)}
+    assert {k: (r["split"], r["trained_on"], r["observation"]) for k, r in rows.items()} == {
+        "test": ("test", "perfect", "perfect"), "bench-tracked": ("all", "perfect", "tracker"),
+        "bench": ("all", "perfect", "perfect")}
+    assert rows["bench-tracked"]["ip_accuracy"] != rows["bench"]["ip_accuracy"]
+    report = (out / "REPORT.md").read_text()
+    assert "### bench-tracked (simulated from" in report and "observed through" in report
