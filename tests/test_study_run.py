@@ -153,6 +153,14 @@ def test_shipped_specs_load():
     memory = ex.load_spec(root / "memory-models-30.toml")
     assert memory.models == ("tgn", "mr-tgn") and memory.splits == ("test", "val")
     assert memory.train["epochs"] == 30 and len(ex.plan_variants(memory)) == 2
+    robustness = ex.plan_study(ex.load_spec(root / "robustness.toml"))  # the benchmark as the trackers see it
+    assert [(j.job_id, j.depends) for j in robustness.jobs if j.job_id.startswith("eval-sets/")] == [
+        ("eval-sets/benchmark-tracker-25m-1hz/simulate", ()),
+        ("eval-sets/benchmark-tracker-25m-1hz/graphs", ("eval-sets/benchmark-tracker-25m-1hz/simulate",)),
+        ("eval-sets/benchmark-tracker-50m-2s/graphs", ("eval-sets/benchmark-tracker-25m-1hz/simulate",))]
+    bench = {(j.variant, j.observation) for j in robustness.eval_set_jobs() if j.eval_set.startswith("benchmark")}
+    assert bench == {("mr-tgn", "tracker-25m-1hz"), ("mr-tgn.tracker-25m-1hz", "tracker-25m-1hz"),
+                     ("tgn.tracker-25m-1hz", "tracker-25m-1hz"), ("mr-tgn.tracker-50m-2s", "tracker-50m-2s")}
 
 
 # --- planning -----------------------------------------------------------------------------------
