@@ -116,11 +116,20 @@ def describe_device(train_config: Any) -> str:
             f"{torch.__version__}); no GPU was used")
 
 
+def shown_path(path: Path | str) -> str:
+    """``path`` as REPORT.md names it: relative to the working folder when inside it (a
+    committed report then names the repository's files, not this machine's folders)."""
+    try:
+        return Path(path).resolve().relative_to(Path.cwd().resolve()).as_posix()
+    except ValueError:
+        return str(path)
+
+
 def _data_description(plan: StudyPlan, study_dir: Path, split: str) -> str:
     graph_dir = plan.graph_dir if plan.graph_dir.is_absolute() else study_dir / plan.graph_dir
-    where = f"graphs `{graph_dir}`"
+    where = f"graphs `{shown_path(graph_dir)}`"
     if plan.spec.data.recipe is not None:
-        where = f"simulated from `{plan.spec.data.recipe}` into `{graph_dir}`"
+        where = f"simulated from `{shown_path(plan.spec.data.recipe)}` into `{shown_path(graph_dir)}`"
     observed = next((j.observation for j in plan.eval_jobs()), None)
     if observed is not None and observed != PERFECT:
         where += f", observed through `{observed}`"
@@ -252,11 +261,12 @@ def eval_sets_section(plan: StudyPlan, tagged: Sequence[tuple[str, ResultRow]]) 
     for es in plan.spec.eval_sets:
         rows = [r for name, r in tagged if name == es.name]
         if es.of_study_data:
-            source = f"the study's data observed through `{es.observation}`, split `{split}`"
+            source = f"the study's data observed through `{shown_path(es.observation)}`, split `{split}`"
         elif es.recipe is not None:
-            source = f"simulated from `{es.recipe}`" + ("" if es.observation is None else f", observed through `{es.observation}`")
+            source = f"simulated from `{shown_path(es.recipe)}`" + (
+                "" if es.observation is None else f", observed through `{shown_path(es.observation)}`")
         else:
-            source = f"graphs `{es.graphs}`"
+            source = f"graphs `{shown_path(es.graphs)}`"
         out += [f"### {es.name} ({source})", ""]
         if not rows:
             out += ["No finished evaluation yet.", ""]

@@ -253,6 +253,7 @@ def test_observed_study_end_to_end(tmp_path, monkeypatch):
 
 
 def test_held_out_recipe_through_a_spec_end_to_end(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
     monkeypatch.setitem(runner.JOB_KINDS, "simulate",
                         runner.JobKind(_toy_simulate, can_continue=lambda job, folder: True, on_driver=True))
     out = tmp_path / "out"
@@ -267,5 +268,6 @@ def test_held_out_recipe_through_a_spec_end_to_end(tmp_path, monkeypatch):
         "test": ("test", "perfect", "perfect"), "bench-tracked": ("all", "perfect", "tracker"),
         "bench": ("all", "perfect", "perfect")}
     assert rows["bench-tracked"]["ip_accuracy"] != rows["bench"]["ip_accuracy"]
-    report = (out / "REPORT.md").read_text()
-    assert "### bench-tracked (simulated from" in report and "observed through" in report
+    report = (out / "REPORT.md").read_text()  # paths inside the working folder: relative
+    assert "### bench-tracked (simulated from `recipe.toml`, observed through `obs/tracker.toml`)" in report
+    assert "| Data | simulated from `recipe.toml` into `out/data/graphs` (" in report
