@@ -1,15 +1,17 @@
-"""One CSV of a run-sensor.sh measurement (or benchmark.sh's): a row per split (or set),
-observation and seed, from the evaluations' metrics.json, with the floors of the same graphs.
+"""One CSV of run-sensor.sh measurements (or benchmark.sh's): a row per run group, split (or
+set), observation and seed, from the evaluations' metrics.json, with the floors of the same graphs.
 
-    python docs/results/bundle-data/sensor_csv.py OUT SPEC [EPOCHS] > docs/results/bundle-data/SPEC.csv
+    python docs/results/bundle-data/sensor_csv.py OUT SPEC[:EPOCHS]... [--split val,test] > FILE.csv
 
-OUT/runs/mr-tgn.SPEC.extended[.EPOCHSepochs]/seed-*/eval/<set>-full/metrics.json, where <set> is
+A group is OUT/runs/mr-tgn.SPEC.extended[.EPOCHSepochs]/ (EPOCHS default 6); each of its
+seed-*/eval/<set>-full/metrics.json is a row, where <set> is
 ``val`` / ``test`` (perfect states), ``SPEC-val`` / ``SPEC-test`` (through SPEC) or
 ``benchmark-<observation>`` (the benchmark set, split ``all``).
 """
 
 from __future__ import annotations
 
+import argparse
 import csv
 import json
 import sys
@@ -29,9 +31,7 @@ def where(folder: str, spec: str) -> tuple[str, str]:
     return folder, "perfect"
 
 
-def main() -> None:
-    out, spec = Path(sys.argv[1]), sys.argv[2]
-    epochs = int(sys.argv[3]) if len(sys.argv) > 3 else 6
+def group_rows(out: Path, spec: str, epochs: int) -> list[list]:
     name = f"mr-tgn.{spec}.extended" + ("" if epochs == 6 else f".{epochs}epochs")
     rows = []
     for metrics_file in sorted((out / "runs" / name).glob("seed-*/eval/*-full/metrics.json")):
@@ -43,10 +43,21 @@ def main() -> None:
                      m["ta"]["accuracy"], m["ta"]["f1"], ref["every_agent_alone"]["ta_accuracy"],
                      ref["majority_class"]["ip_accuracy"]])
     order = {"val": 0, "test": 1, "benchmark": 2}
-    rows.sort(key=lambda r: (order.get(r[4], 3), r[5] != "perfect", r[5], r[6]))
+    return sorted(rows, key=lambda r: (order.get(r[4], 3), r[5] != "perfect", r[5], r[6]))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("out", type=Path)
+    parser.add_argument("groups", nargs="+", help="SPEC or SPEC:EPOCHS")
+    parser.add_argument("--split", help="only these splits, comma-separated (val, test, benchmark)")
+    args = parser.parse_args()
+    keep = None if args.split is None else set(args.split.split(","))
     writer = csv.writer(sys.stdout, lineterminator="\n")
     writer.writerow(COLUMNS)
-    writer.writerows(rows)
+    for group in args.groups:
+        spec, _, epochs = group.partition(":")
+        writer.writerows(r for r in group_rows(args.out, spec, int(epochs or 6)) if keep is None or r[4] in keep)
 
 
 if __name__ == "__main__":
