@@ -1,9 +1,10 @@
 """One CSV of run-sensor.sh measurements (or benchmark.sh's): a row per run group, split (or
 set), observation and seed, from the evaluations' metrics.json, with the floors of the same graphs.
 
-    python docs/results/bundle-data/sensor_csv.py OUT SPEC[:EPOCHS]... [--split val,test] > FILE.csv
+    python docs/results/bundle-data/sensor_csv.py OUT SPEC[:EPOCHS[:TAG]]... [--split val,test] > FILE.csv
 
-A group is OUT/runs/mr-tgn.SPEC.extended[.EPOCHSepochs]/ (EPOCHS default 6); each of its
+A group is OUT/runs/mr-tgn.SPEC.extended[.EPOCHSepochs][.TAG]/ (EPOCHS default 6; TAG: a
+lever's runs, run-sensor.sh's TAG, in the ``lever`` column); each of its
 seed-*/eval/<set>-full/metrics.json is a row, where <set> is
 ``val`` / ``test`` (perfect states), ``SPEC-val`` / ``SPEC-test`` (through SPEC) or
 ``benchmark-<observation>`` (the benchmark set, split ``all``).
@@ -18,7 +19,7 @@ import sys
 from pathlib import Path
 
 TRAIN_SCENARIOS = 92  # the default training split + 40 of large.toml (extend.py)
-COLUMNS = ("model", "trained_on", "train_scenarios", "epochs", "split", "observation", "seed", "ip_accuracy",
+COLUMNS = ("model", "trained_on", "train_scenarios", "epochs", "lever", "split", "observation", "seed", "ip_accuracy",
            "ta_accuracy", "ta_pair_f1", "floor_ta_alone", "floor_ip_majority")
 
 
@@ -31,19 +32,19 @@ def where(folder: str, spec: str) -> tuple[str, str]:
     return folder, "perfect"
 
 
-def group_rows(out: Path, spec: str, epochs: int) -> list[list]:
-    name = f"mr-tgn.{spec}.extended" + ("" if epochs == 6 else f".{epochs}epochs")
+def group_rows(out: Path, spec: str, epochs: int, tag: str = "") -> list[list]:
+    name = f"mr-tgn.{spec}.extended" + ("" if epochs == 6 else f".{epochs}epochs") + (f".{tag}" if tag else "")
     rows = []
     for metrics_file in sorted((out / "runs" / name).glob("seed-*/eval/*-full/metrics.json")):
         seed = int(metrics_file.parents[2].name.removeprefix("seed-"))
         split, observation = where(metrics_file.parent.name.removesuffix("-full"), spec)
         m = json.loads(metrics_file.read_text())
         ref = m["reference"]
-        rows.append(["mr-tgn", spec, TRAIN_SCENARIOS, epochs, split, observation, seed, m["ip"]["accuracy"],
+        rows.append(["mr-tgn", spec, TRAIN_SCENARIOS, epochs, tag or "none", split, observation, seed, m["ip"]["accuracy"],
                      m["ta"]["accuracy"], m["ta"]["f1"], ref["every_agent_alone"]["ta_accuracy"],
                      ref["majority_class"]["ip_accuracy"]])
     order = {"val": 0, "test": 1, "benchmark": 2}
-    return sorted(rows, key=lambda r: (order.get(r[4], 3), r[5] != "perfect", r[5], r[6]))
+    return sorted(rows, key=lambda r: (order.get(r[5], 3), r[6] != "perfect", r[6], r[7]))
 
 
 def main() -> None:
@@ -56,8 +57,8 @@ def main() -> None:
     writer = csv.writer(sys.stdout, lineterminator="\n")
     writer.writerow(COLUMNS)
     for group in args.groups:
-        spec, _, epochs = group.partition(":")
-        writer.writerows(r for r in group_rows(args.out, spec, int(epochs or 6)) if keep is None or r[4] in keep)
+        spec, epochs, tag = (group.split(":") + ["", ""])[:3]
+        writer.writerows(r for r in group_rows(args.out, spec, int(epochs or 6), tag) if keep is None or r[5] in keep)
 
 
 if __name__ == "__main__":
