@@ -6,8 +6,8 @@ set), observation and seed, from the evaluations' metrics.json, with the floors 
 A group is OUT/runs/mr-tgn.SPEC.extended[.EPOCHSepochs][.TAG]/ (EPOCHS default 6; TAG: a
 lever's runs, run-sensor.sh's TAG, in the ``lever`` column); each of its
 seed-*/eval/<set>-full/metrics.json is a row, where <set> is
-``val`` / ``test`` (perfect states), ``SPEC-val`` / ``SPEC-test`` (through SPEC) or
-``benchmark-<observation>`` (the benchmark set, split ``all``).
+``val`` / ``test`` (perfect states), ``<stem>-val`` / ``<stem>-test`` (through the spec
+``<stem>``) or ``benchmark-<stem>`` (the benchmark set, split ``all``).
 """
 
 from __future__ import annotations
@@ -23,12 +23,15 @@ COLUMNS = ("model", "trained_on", "train_scenarios", "epochs", "lever", "split",
            "ta_accuracy", "ta_pair_f1", "floor_ta_alone", "floor_ip_majority")
 
 
-def where(folder: str, spec: str) -> tuple[str, str]:
-    """(split, observation) of an evaluation folder name without its ``-full``."""
+def where(folder: str) -> tuple[str, str]:
+    """(split, observation) of an evaluation folder name without its ``-full``: ``val`` /
+    ``test`` (perfect states), ``<stem>-val`` / ``<stem>-test`` (through spec ``<stem>``) or
+    ``benchmark-<stem>`` (the benchmark set, ``<stem>`` or ``perfect``)."""
     if folder.startswith("benchmark-"):
         return "benchmark", folder.removeprefix("benchmark-")
-    if folder.startswith(f"{spec}-"):
-        return folder.removeprefix(f"{spec}-"), spec
+    for split in ("val", "test"):
+        if folder.endswith(f"-{split}"):
+            return split, folder.removesuffix(f"-{split}")
     return folder, "perfect"
 
 
@@ -37,7 +40,7 @@ def group_rows(out: Path, spec: str, epochs: int, tag: str = "") -> list[list]:
     rows = []
     for metrics_file in sorted((out / "runs" / name).glob("seed-*/eval/*-full/metrics.json")):
         seed = int(metrics_file.parents[2].name.removeprefix("seed-"))
-        split, observation = where(metrics_file.parent.name.removesuffix("-full"), spec)
+        split, observation = where(metrics_file.parent.name.removesuffix("-full"))
         m = json.loads(metrics_file.read_text())
         ref = m["reference"]
         rows.append(["mr-tgn", spec, TRAIN_SCENARIOS, epochs, tag or "none", split, observation, seed, m["ip"]["accuracy"],
