@@ -268,18 +268,17 @@ def plan_study(spec: ExperimentSpec) -> StudyPlan:
             eval_sets.append((es.name, Path(folder), None, (folder,), Path(folder).name))
             continue
         es_jobs, es_dir, es_graphs, es_dep = _eval_set_data(spec, i, es)
-        if es_jobs:  # one recipe seen through several specs is simulated once
+        if es_jobs:  # a recipe: its build job's observation; one recipe is simulated once
             simulate, build = es_jobs
+            label = build.params["observation"]["name"] if "observation" in build.params else PERFECT
             key = tuple(simulate.params[k] for k in ("recipe", "recipe_hash", "count", "seed"))
             if key in simulated:
                 es_jobs = [dataclasses.replace(build, depends=(simulated[key],))]
             else:
                 simulated[key] = simulate.job_id
-        jobs += es_jobs
-        if es.recipe is None:
+        else:  # an existing folder: its manifest says
             label = observation_name(es_dir)
-        else:
-            label = data_label if es.observation is None else _observation_record(es.observation)["name"]
+        jobs += es_jobs
         eval_sets.append((es.name, es_dir, es_graphs, es_dep, label))
     variants = plan_variants(spec)
     variant_graphs = {}
