@@ -12,6 +12,7 @@
 #
 # CONFIG=FILE.toml TAG=NAME: train with that --config ([model] / [train] overrides), the runs
 # named mr-tgn.SPEC.extended[.EPOCHSepochs].NAME (a lever measured against the plain runs).
+# SPEC_FILE=FILE.toml: a spec outside scenarios/observation/ (its stem is SPEC).
 set -euo pipefail
 SPEC=${1:?an observation spec stem of scenarios/observation/, or perfect}
 LEVERS=${2:?the robustness-levers study folder}
@@ -24,7 +25,7 @@ DEST="$OUT/extended-$SPEC"
 if [ "$SPEC" = tracker-25m-1hz ]; then DEST="$OUT/extended"; fi  # run.sh's folder for the bundle's spec
 G="$DEST/graphs"
 NAME="mr-tgn.$SPEC.extended$([ "$EPOCHS" = 6 ] || echo ".${EPOCHS}epochs")${TAG:+.$TAG}"
-SPEC_FILE=$([ "$SPEC" = perfect ] && echo perfect || echo "scenarios/observation/$SPEC.toml")
+SPEC_FILE=${SPEC_FILE:-$([ "$SPEC" = perfect ] && echo perfect || echo "scenarios/observation/$SPEC.toml")}
 "$PY" docs/results/bundle-data/extend.py "$LEVERS/data/raw" "$LEVERS/data/graphs" \
     "$OUT/large-raw" "$SPEC_FILE" "$DEST"
 run_seed() {
